@@ -1,0 +1,1 @@
+"""Bundled ROS message definitions (.msg) for presets whose logs may lack them."""

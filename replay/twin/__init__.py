@@ -1,0 +1,1 @@
+"""MuJoCo Go1 twin: plant, nominal controller, scenarios, log writing."""

@@ -1,0 +1,3 @@
+from rina_logs.cli import entry
+
+entry()

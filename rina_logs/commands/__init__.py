@@ -1,0 +1,20 @@
+"""CLI subcommands: one module each, exposing ``register(subparsers)``.
+
+Each module's ``register`` adds its parser(s) and sets ``func`` (``args -> int``)
+as the parser default. The CLI imports only the modules listed here.
+"""
+
+COMMAND_MODULES: tuple[str, ...] = (
+    "import_cmd",
+    "inspect_cmd",
+    "twin_cmd",
+    "estimate_cmd",
+    "dataset_cmd",
+    "train_cmd",
+    "evaluate_cmd",
+    "replay_cmd",
+    "compare_cmd",
+    "diagnose_cmd",
+    "view_cmd",
+    "demo_cmd",
+)

@@ -1,0 +1,1 @@
+"""State estimation: contacts, joint derivatives, base orientation, Kalman filter + RTS smoother."""

@@ -1,0 +1,1 @@
+"""Exports: rerun .rrd timelines, plots."""

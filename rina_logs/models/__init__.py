@@ -1,0 +1,1 @@
+"""Learned residual models: RINA basis network Psi, discriminator zeta, MLP baseline."""

@@ -1,0 +1,1 @@
+"""Unitree Go1 model files (go1.xml, SOURCES.md)."""

@@ -1,0 +1,552 @@
+"""The canonical Run: column names, metadata types and atomic Parquet read/write.
+
+A Run is one Parquet file (zstd) whose columns are flat and named
+``<group>_<field>[_<joint|leg|axis>]`` and whose metadata is JSON under the Parquet
+key ``rina_logs``. Every stage reads a Run and writes a new one; nothing is modified
+in place. This module is the only place that knows the layout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TypeVar, Union
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from rina_logs import __version__
+from rina_logs.errors import OutputExists, SchemaError
+
+SCHEMA_VERSION = 1
+PARQUET_META_KEY = b"rina_logs"
+
+JOINT_NAMES: tuple[str, ...] = (
+    "FR_hip", "FR_thigh", "FR_calf",
+    "FL_hip", "FL_thigh", "FL_calf",
+    "RR_hip", "RR_thigh", "RR_calf",
+    "RL_hip", "RL_thigh", "RL_calf",
+)  # fmt: skip
+LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+XYZ: tuple[str, ...] = ("x", "y", "z")
+WXYZ: tuple[str, ...] = ("w", "x", "y", "z")
+CMD_FIELDS: tuple[str, ...] = ("vx", "vy", "vz", "wx", "wy", "wz")
+WRENCH: tuple[str, ...] = ("fx", "fy", "fz", "mx", "my", "mz")
+
+FloatArray = npt.NDArray[np.float64]
+JSONValue = Union[str, int, float, bool, None, list["JSONValue"], dict[str, "JSONValue"]]
+
+
+def model_joint_name(joint: str) -> str:
+    """Return the model's joint name (``FR_hip`` -> ``FR_hip_joint``)."""
+    return f"{joint}_joint"
+
+
+# --- column groups -------------------------------------------------------------------
+# (group prefix, unit, suffixes, description). A column is `<prefix>_<suffix>`.
+# Joint groups take the Run's joint names as suffixes.
+JOINT = "<joint>"
+
+
+@dataclass(frozen=True)
+class ColumnGroup:
+    """A family of columns sharing a prefix and a unit."""
+
+    prefix: str
+    unit: str
+    suffixes: tuple[str, ...] | str
+    description: str
+
+    def columns(self, joints: Sequence[str] = JOINT_NAMES) -> list[str]:
+        """Return the column names of this group for the given joints."""
+        suffixes = tuple(joints) if self.suffixes == JOINT else self.suffixes
+        return [f"{self.prefix}_{s}" for s in suffixes]
+
+
+COLUMN_GROUPS: tuple[ColumnGroup, ...] = (
+    # joints, raw
+    ColumnGroup("q", "rad", JOINT, "joint position"),
+    ColumnGroup("dq", "rad/s", JOINT, "joint velocity"),
+    ColumnGroup("ddq", "rad/s^2", JOINT, "joint acceleration"),
+    ColumnGroup("tau_meas", "N*m", JOINT, "measured joint torque (motor estimate)"),
+    ColumnGroup("tau_cmd", "N*m", JOINT, "a_ex: commanded torque as the motor applied it"),
+    ColumnGroup("tau_ff", "N*m", JOINT, "feed-forward torque part of the command"),
+    ColumnGroup("q_des", "rad", JOINT, "commanded joint position (PD part)"),
+    ColumnGroup("dq_des", "rad/s", JOINT, "commanded joint velocity (PD part)"),
+    ColumnGroup("kp", "N*m/rad", JOINT, "commanded position gain"),
+    ColumnGroup("kd", "N*m*s/rad", JOINT, "commanded velocity gain"),
+    # IMU (body frame; acc is specific force, +9.81 on z at rest)
+    ColumnGroup("imu_quat", "1", WXYZ, "IMU orientation, world from base, (w, x, y, z)"),
+    ColumnGroup("imu_gyro", "rad/s", XYZ, "IMU angular velocity, base frame"),
+    ColumnGroup("imu_acc", "m/s^2", XYZ, "IMU specific force, base frame"),
+    # expected behaviour b_ex (commanded body-frame twist)
+    ColumnGroup("cmd", "m/s|rad/s", CMD_FIELDS, "b_ex: commanded base twist, base frame"),
+    # foot sensors
+    ColumnGroup("foot_force", "N", LEGS, "measured foot contact force (normal)"),
+    # ground truth (twin or motion capture)
+    ColumnGroup("gt_pos", "m", XYZ, "ground-truth base position, world"),
+    ColumnGroup("gt_quat", "1", WXYZ, "ground-truth base orientation (w, x, y, z)"),
+    ColumnGroup("gt_linvel", "m/s", XYZ, "ground-truth base linear velocity, world"),
+    ColumnGroup("gt_angvel", "rad/s", XYZ, "ground-truth base angular velocity, base frame"),
+    ColumnGroup("gt_contact", "1", LEGS, "ground-truth contact flag (0/1)"),
+    ColumnGroup("gt_force", "N", LEGS, "ground-truth normal contact force"),
+    # estimation stage
+    ColumnGroup("est_pos", "m", XYZ, "estimated base position, world (smoothed)"),
+    ColumnGroup("est_linvel", "m/s", XYZ, "estimated base linear velocity, world (smoothed)"),
+    ColumnGroup("est_linvel_causal", "m/s", XYZ, "causal Kalman filter base velocity, world"),
+    ColumnGroup("est_quat", "1", WXYZ, "estimated base orientation (w, x, y, z)"),
+    ColumnGroup("est_angvel", "rad/s", XYZ, "estimated base angular velocity, base frame"),
+    ColumnGroup("est_linacc", "m/s^2", XYZ, "estimated base linear acceleration, world"),
+    ColumnGroup("est_angacc", "rad/s^2", XYZ, "estimated base angular acceleration, base frame"),
+    ColumnGroup("contact", "1", LEGS, "estimated contact flag (0/1)"),
+    # dynamics stage
+    ColumnGroup("a_act", "N*m", JOINT, "a_act: joint torque the measured motion needed"),
+    ColumnGroup("res", "N*m", JOINT, "y = a_act - a_ex"),
+    ColumnGroup("rfree", "N*m", JOINT, "contact-free residual r, joint rows"),
+    ColumnGroup("rfree_base", "N|N*m", WRENCH, "contact-free residual r, base rows"),
+    ColumnGroup("fhat_FR", "N", XYZ, "estimated stance force, FR foot, world"),
+    ColumnGroup("fhat_FL", "N", XYZ, "estimated stance force, FL foot, world"),
+    ColumnGroup("fhat_RR", "N", XYZ, "estimated stance force, RR foot, world"),
+    ColumnGroup("fhat_RL", "N", XYZ, "estimated stance force, RL foot, world"),
+    # replay stage
+    ColumnGroup("yhat", "N*m", JOINT, "predicted residual (compensation)"),
+    ColumnGroup("a_rina", "N*m", JOINT, "compensated command a_ex - yhat"),
+)
+TIME_COLUMNS: dict[str, str] = {"t_ns": "ns", "t": "s"}
+
+
+def group(prefix: str) -> ColumnGroup:
+    """Return the column group with this prefix."""
+    for g in COLUMN_GROUPS:
+        if g.prefix == prefix:
+            return g
+    known = ", ".join(g.prefix for g in COLUMN_GROUPS)
+    raise SchemaError(f"unknown column group {prefix!r}; known: {known}")
+
+
+def columns(prefix: str, joints: Sequence[str] = JOINT_NAMES) -> list[str]:
+    """Return the column names of group ``prefix`` (``columns('q')`` -> ``q_FR_hip``…)."""
+    return group(prefix).columns(joints)
+
+
+def schema_unit(column: str, joints: Sequence[str] = JOINT_NAMES) -> str | None:
+    """Return the schema's unit for a column name, or None for a column it does not know."""
+    if column in TIME_COLUMNS:
+        return TIME_COLUMNS[column]
+    best: ColumnGroup | None = None
+    for g in COLUMN_GROUPS:
+        if column in g.columns(joints) and (best is None or len(g.prefix) > len(best.prefix)):
+            best = g
+    return None if best is None else best.unit
+
+
+# --- metadata ------------------------------------------------------------------------
+
+
+@dataclass
+class RobotInfo:
+    """Which robot model the Run refers to."""
+
+    name: str = "go1"
+    model_path: str = ""
+    model_sha256: str = ""
+    joint_names: list[str] = field(default_factory=lambda: list(JOINT_NAMES))
+
+
+@dataclass
+class SourceInfo:
+    """One input file that went into the Run."""
+
+    path: str
+    sha256: str
+    format: str
+    topics: list[str] = field(default_factory=list)
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class PayloadInfo:
+    """The payload the log declares; ``label == 'undeclared'`` when it declares none."""
+
+    label: str = "undeclared"
+    mass_kg: float | None = None
+    offset_m: list[float] | None = None  # base frame, from the trunk origin
+
+    @property
+    def declared(self) -> bool:
+        """Return whether the log declares its payload."""
+        return self.label != "undeclared"
+
+
+@dataclass
+class GapInfo:
+    """A stretch where a topic had no messages for longer than the gap threshold."""
+
+    topic: str
+    start_t_ns: int
+    end_t_ns: int
+    missing_samples: int
+
+
+@dataclass
+class TopicStats:
+    """Counts for one topic: what arrived and what was wrong with it."""
+
+    topic: str
+    count: int
+    rate_hz: float = 0.0
+    dropped: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+
+
+@dataclass
+class StageInfo:
+    """A processing stage that produced this Run, with every parameter it used."""
+
+    name: str
+    params: dict[str, JSONValue] = field(default_factory=dict)
+    version: str = __version__
+    created_utc: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
+
+
+@dataclass
+class EffectInfo:
+    """An effect applied to the plant (twin ground truth), e.g. friction on one leg."""
+
+    name: str
+    params: dict[str, JSONValue] = field(default_factory=dict)
+
+
+@dataclass
+class RunMeta:
+    """Everything a Run says about itself besides its columns."""
+
+    schema_version: int = SCHEMA_VERSION
+    robot: RobotInfo = field(default_factory=RobotInfo)
+    sources: list[SourceInfo] = field(default_factory=list)
+    topic_map: dict[str, JSONValue] = field(default_factory=dict)
+    payload: PayloadInfo = field(default_factory=PayloadInfo)
+    terrain: str | None = None
+    sample_rate_hz: float = 0.0
+    gaps: list[GapInfo] = field(default_factory=list)
+    topic_stats: list[TopicStats] = field(default_factory=list)
+    stages: list[StageInfo] = field(default_factory=list)
+    units: dict[str, str] = field(default_factory=dict)
+    nonfinite: dict[str, int] = field(default_factory=dict)  # flagged columns -> count
+    effects: list[EffectInfo] = field(default_factory=list)  # ground truth, twin only
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> str:
+        """Return the metadata as a JSON string."""
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str | bytes, *, path: str | Path | None = None) -> RunMeta:
+        """Parse metadata JSON; unknown keys are an error naming the key."""
+        try:
+            raw = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise SchemaError(f"metadata under key 'rina_logs' is not JSON: {err}", path=path) from err
+        return _from_dict(cls, raw, "metadata", path)
+
+    def stage(self, name: str) -> StageInfo | None:
+        """Return the last stage with this name, or None."""
+        for s in reversed(self.stages):
+            if s.name == name:
+                return s
+        return None
+
+
+T = TypeVar("T")
+
+
+def _from_dict(cls: type[T], raw: Any, where: str, path: str | Path | None) -> T:
+    if not isinstance(raw, dict):
+        raise SchemaError(f"{where}: expected an object, got {type(raw).__name__}", path=path)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(raw) - set(fields))
+    if unknown:
+        raise SchemaError(f"{where}: unknown key(s) {unknown}", path=path)
+    nested: dict[str, type[Any]] = {
+        "robot": RobotInfo, "payload": PayloadInfo,
+    }  # fmt: skip
+    nested_lists: dict[str, type[Any]] = {
+        "sources": SourceInfo, "gaps": GapInfo, "topic_stats": TopicStats,
+        "stages": StageInfo, "effects": EffectInfo,
+    }  # fmt: skip
+    kwargs: dict[str, Any] = {}
+    for key, value in raw.items():
+        if cls is RunMeta and key in nested:
+            kwargs[key] = _from_dict(nested[key], value, f"{where}.{key}", path)
+        elif cls is RunMeta and key in nested_lists:
+            if not isinstance(value, list):
+                raise SchemaError(f"{where}.{key}: expected a list", path=path)
+            kwargs[key] = [_from_dict(nested_lists[key], v, f"{where}.{key}[{i}]", path) for i, v in enumerate(value)]
+        else:
+            kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as err:
+        raise SchemaError(f"{where}: {err}", path=path) from err
+
+
+# --- the Run -------------------------------------------------------------------------
+
+
+@dataclass
+class Run:
+    """A canonical log: a table of signals on one clock plus its metadata."""
+
+    table: pd.DataFrame
+    meta: RunMeta = field(default_factory=RunMeta)
+    path: Path | None = None  # where it was read from, if anywhere
+
+    @property
+    def joints(self) -> list[str]:
+        """Return the Run's joint names in column order."""
+        return list(self.meta.robot.joint_names)
+
+    def __len__(self) -> int:
+        return len(self.table)
+
+    @property
+    def t(self) -> FloatArray:
+        """Return time in seconds from the first sample."""
+        return self.table["t"].to_numpy(dtype=np.float64)
+
+    @property
+    def t_ns(self) -> npt.NDArray[np.int64]:
+        """Return source-clock time stamps in ns."""
+        return self.table["t_ns"].to_numpy(dtype=np.int64)
+
+    def has(self, prefix: str) -> bool:
+        """Return whether every column of group ``prefix`` is present."""
+        return all(c in self.table.columns for c in columns(prefix, self.joints))
+
+    def array(self, prefix: str) -> FloatArray:
+        """Return the group's columns as an (N, k) float array (``array('q')`` -> (N, 12))."""
+        cols = columns(prefix, self.joints)
+        missing = [c for c in cols if c not in self.table.columns]
+        if missing:
+            raise SchemaError(f"Run has no column(s) {missing[:3]}{'…' if len(missing) > 3 else ''}", path=self.path)
+        return self.table[cols].to_numpy(dtype=np.float64)
+
+    def with_columns(
+        self,
+        values: Mapping[str, npt.ArrayLike],
+        *,
+        units: Mapping[str, str] | None = None,
+        stage: StageInfo | None = None,
+    ) -> Run:
+        """Return a new Run with columns added or replaced (this one is left as it is)."""
+        table = self.table.copy()
+        for name, col in values.items():
+            table[name] = np.asarray(col)
+        meta = dataclasses.replace(self.meta)
+        meta.units = dict(self.meta.units)
+        meta.stages = list(self.meta.stages)
+        meta.nonfinite = dict(self.meta.nonfinite)
+        meta.notes = list(self.meta.notes)
+        for name in values:
+            unit = (units or {}).get(name) or schema_unit(name, self.joints)
+            if unit is None:
+                raise SchemaError(f"column {name!r} is not in the schema; give its unit")
+            meta.units[name] = unit
+        if stage is not None:
+            meta.stages.append(stage)
+        return Run(table=table, meta=meta, path=None)
+
+    def with_group(self, prefix: str, values: npt.ArrayLike, **kw: Any) -> Run:
+        """Return a new Run with the (N, k) array ``values`` as group ``prefix``."""
+        arr = np.asarray(values, dtype=np.float64)
+        cols = columns(prefix, self.joints)
+        if arr.ndim != 2 or arr.shape[1] != len(cols):
+            raise SchemaError(f"group {prefix!r} needs shape (N, {len(cols)}), got {arr.shape}")
+        return self.with_columns({c: arr[:, i] for i, c in enumerate(cols)}, **kw)
+
+    def flag_nonfinite(self) -> Run:
+        """Return this Run with metadata listing every column that holds NaN/inf."""
+        counts: dict[str, int] = {}
+        for name in self.table.columns:
+            if name in TIME_COLUMNS:
+                continue
+            values = self.table[name].to_numpy()
+            if values.dtype.kind == "f":
+                bad = int(np.count_nonzero(~np.isfinite(values)))
+                if bad:
+                    counts[name] = bad
+        meta = dataclasses.replace(self.meta, nonfinite=counts)
+        return Run(table=self.table, meta=meta, path=self.path)
+
+
+def make_run(
+    t_ns: npt.ArrayLike,
+    values: Mapping[str, npt.ArrayLike],
+    meta: RunMeta | None = None,
+    *,
+    units: Mapping[str, str] | None = None,
+) -> Run:
+    """Build a Run from time stamps and named columns; ``t`` is derived from ``t_ns``."""
+    t_ns_arr = np.asarray(t_ns, dtype=np.int64)
+    data: dict[str, npt.ArrayLike] = {"t_ns": t_ns_arr}
+    data["t"] = (t_ns_arr - t_ns_arr[0]).astype(np.float64) * 1e-9 if len(t_ns_arr) else np.zeros(0)
+    data.update({k: np.asarray(v) for k, v in values.items()})
+    meta = meta or RunMeta()
+    joints = meta.robot.joint_names
+    for name in data:
+        unit = (units or {}).get(name) or meta.units.get(name) or schema_unit(name, joints)
+        if unit is None:
+            raise SchemaError(f"column {name!r} is not in the schema; give its unit")
+        meta.units[name] = unit
+    return Run(table=pd.DataFrame(data), meta=meta)
+
+
+# --- validation ----------------------------------------------------------------------
+
+
+def validate(run: Run, path: str | Path | None = None) -> None:
+    """Raise SchemaError naming the column and first bad value if the Run breaks the schema."""
+    where = path if path is not None else run.path
+    table = run.table
+    for col in ("t_ns", "t"):
+        if col not in table.columns:
+            raise SchemaError(f"column {col!r} is missing", path=where)
+    t_ns = table["t_ns"].to_numpy()
+    if t_ns.dtype != np.int64:
+        raise SchemaError(f"column 't_ns' must be int64, got {t_ns.dtype}", path=where)
+    if len(t_ns) == 0:
+        raise SchemaError("the Run has no samples", path=where)
+    steps = np.diff(t_ns)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        what = "duplicate timestamp" if steps[i - 1] == 0 else "time goes backwards"
+        raise SchemaError(f"column 't_ns': {what} at row {i}: {int(t_ns[i])} after {int(t_ns[i - 1])}", path=where)
+    joints = run.joints
+    missing = [f"q_{j}" for j in joints if f"q_{j}" not in table.columns]
+    if missing:
+        have = sorted(c[2:] for c in table.columns if c.startswith("q_") and not c.startswith("q_des"))
+        raise SchemaError(f"joint position column(s) {missing} missing; the Run has joints {have}", path=where)
+    for name in table.columns:
+        declared = run.meta.units.get(name)
+        expected = schema_unit(name, joints)
+        if declared is None:
+            raise SchemaError(f"column {name!r} has no declared unit", path=where)
+        if expected is not None and declared != expected:
+            raise SchemaError(f"column {name!r} declares unit {declared!r}, the schema says {expected!r}", path=where)
+        if name in TIME_COLUMNS or name in run.meta.nonfinite:
+            continue
+        values = table[name].to_numpy()
+        if values.dtype.kind not in "fiub":
+            raise SchemaError(f"column {name!r} is not numeric ({values.dtype})", path=where)
+        if values.dtype.kind == "f":
+            nonfinite = np.flatnonzero(~np.isfinite(values))
+            if nonfinite.size:
+                i = int(nonfinite[0])
+                raise SchemaError(
+                    f"column {name!r}: non-finite value {values[i]} at row {i} (t={table['t'].iloc[i]:.4f} s) "
+                    "and the column is not flagged in metadata 'nonfinite'",
+                    path=where,
+                )
+
+
+# --- I/O -----------------------------------------------------------------------------
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Return the hex sha256 of a file, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_run(path: str | Path) -> Run:
+    """Read and validate a Run from Parquet."""
+    p = Path(path)
+    if not p.is_file():
+        raise SchemaError("no such Run file", path=p)
+    try:
+        pf = pq.ParquetFile(p)
+        raw_meta = (pf.schema_arrow.metadata or {}).get(PARQUET_META_KEY)
+        table = pf.read().to_pandas()
+    except (pa.ArrowException, OSError) as err:
+        raise SchemaError(f"not a readable Parquet file: {err}", path=p) from err
+    if raw_meta is None:
+        raise SchemaError("Parquet file has no 'rina_logs' metadata: not a Run", path=p)
+    meta = RunMeta.from_json(raw_meta, path=p)
+    if meta.schema_version > SCHEMA_VERSION:
+        raise SchemaError(f"schema_version {meta.schema_version} is newer than this rina-logs ({SCHEMA_VERSION})", path=p)
+    run = Run(table=table, meta=meta, path=p)
+    validate(run, p)
+    return run
+
+
+def atomic_write_bytes(path: str | Path, data: bytes, *, inputs: Iterable[str | Path] = (), overwrite: bool = True) -> Path:
+    """Write bytes to ``path`` atomically (temp file in the same folder, then rename)."""
+    target = Path(path)
+    _check_target(target, inputs, overwrite)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def _check_target(target: Path, inputs: Iterable[str | Path], overwrite: bool) -> None:
+    resolved = target.resolve()
+    for inp in inputs:
+        if Path(inp).resolve() == resolved:
+            raise OutputExists("refusing to overwrite an input file", path=target)
+    if target.exists() and not overwrite:
+        raise OutputExists("output exists; pass --force to replace it", path=target)
+
+
+def write_run(
+    run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), overwrite: bool = False
+) -> Path:
+    """Validate and write a Run atomically; never overwrites an input, nor an output unless asked."""
+    target = Path(path)
+    inputs = list(inputs) + ([run.path] if run.path is not None else [])
+    _check_target(target, inputs, overwrite)
+    validate(run, target)
+    table = pa.Table.from_pandas(run.table, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[PARQUET_META_KEY] = run.meta.to_json().encode()
+    table = table.replace_schema_metadata(meta)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def run_filename(stem: str) -> str:
+    """Return a safe Parquet file name for a Run derived from ``stem``."""
+    return _SAFE.sub("_", stem).strip("_") + ".parquet"
