@@ -324,12 +324,12 @@ class Run:
     @property
     def t(self) -> FloatArray:
         """Return time in seconds from the first sample."""
-        return self.table["t"].to_numpy(dtype=np.float64)
+        return np.asarray(self.table["t"].to_numpy(dtype=np.float64), dtype=np.float64)
 
     @property
     def t_ns(self) -> npt.NDArray[np.int64]:
         """Return source-clock time stamps in ns."""
-        return self.table["t_ns"].to_numpy(dtype=np.int64)
+        return np.asarray(self.table["t_ns"].to_numpy(dtype=np.int64), dtype=np.int64)
 
     def has(self, prefix: str) -> bool:
         """Return whether every column of group ``prefix`` is present."""
@@ -341,7 +341,7 @@ class Run:
         missing = [c for c in cols if c not in self.table.columns]
         if missing:
             raise SchemaError(f"Run has no column(s) {missing[:3]}{'…' if len(missing) > 3 else ''}", path=self.path)
-        return self.table[cols].to_numpy(dtype=np.float64)
+        return np.array(self.table[cols].to_numpy(dtype=np.float64), dtype=np.float64)  # writable copy
 
     def with_columns(
         self,
@@ -504,11 +504,18 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, inputs: Iterable[str | 
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _check_target(target: Path, inputs: Iterable[str | Path], overwrite: bool) -> None:
@@ -537,6 +544,7 @@ def write_run(
     os.close(fd)
     try:
         pq.write_table(table, tmp, compression="zstd")
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

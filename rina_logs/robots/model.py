@@ -44,7 +44,7 @@ class RobotModel:
 
     def configuration(self, base_pos: npt.ArrayLike, base_quat_wxyz: npt.ArrayLike, q: npt.ArrayLike) -> np.ndarray:
         """Return Pinocchio's q from base position, base quaternion (w, x, y, z) and joints (our order)."""
-        out = pin.neutral(self.model)
+        out: np.ndarray = np.array(pin.neutral(self.model), dtype=float)
         out[:3] = np.asarray(base_pos, dtype=float)
         w, x, y, z = np.asarray(base_quat_wxyz, dtype=float)
         out[3:7] = (x, y, z, w)  # Pinocchio stores quaternions (x, y, z, w)

@@ -1,0 +1,91 @@
+"""Closed-loop acceptance of issue 6, end to end in the twin; prints JSON and leaves the compare report.
+
+1. Record training data in the twin with no compensation (0, 5, 10 lb centred, indoor operator mix): the
+   features and the residual y exactly as the closed loop sees them (``RecordingCompensator``).
+2. Build the dataset and train RINA (Algorithm 1) and the MLP baseline (``rina_logs.models``).
+3. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
+
+    .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps 3000]
+        [--duration 20] [--seeds 0 1] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+TRAIN_CONDITIONS = ("0lb", "5lb", "10lb")
+
+
+def record(args: tuple[str, float, int, str]) -> str:
+    """Simulate one training condition without compensation and write its residual Run; return the path."""
+    from rina_logs.replay.closed_loop import RecordingCompensator, run_meta_from_twin
+    from rina_logs.replay.twin.scenarios import Scenario
+    from rina_logs.replay.twin.sim import simulate
+    from rina_logs.run import write_run
+
+    cond, duration, seed, folder = args
+    rec = RecordingCompensator()
+    log = simulate(Scenario(f"train-{cond}", payload=cond, seed=seed), duration=duration, compensator=rec, seed=seed)
+    run = rec.to_run(run_meta_from_twin(log.metadata))
+    keep = run.t >= 1.0  # drop the settle phase
+    run.table = run.table[keep].reset_index(drop=True)
+    run.table["t"] = run.table["t"] - run.table["t"].iloc[0]
+    return str(write_run(run, Path(folder) / f"train_{cond}.parquet", overwrite=True))
+
+
+def main() -> int:
+    """Run the three steps and print the figures as JSON."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--work", type=Path, default=Path("outputs/replay_acceptance"))
+    p.add_argument("--train-s", type=float, default=60.0, help="simulated seconds per training condition")
+    p.add_argument("--steps", type=int, default=3000, help="training steps per model")
+    p.add_argument("--duration", type=float, default=20.0, help="seconds per comparison run")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--drop-at", type=float, default=8.0)
+    p.add_argument("--skip-train", action="store_true", help="reuse the models already in --work")
+    a = p.parse_args()
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    work: Path = a.work
+    work.mkdir(parents=True, exist_ok=True)
+    figures: dict[str, object] = {}
+    if not a.skip_train:
+        t0 = time.perf_counter()
+        jobs = [(c, a.train_s, 100 + i, str(work)) for i, c in enumerate(TRAIN_CONDITIONS)]
+        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
+            paths = list(pool.map(record, jobs))
+        figures["record_s"] = time.perf_counter() - t0
+        from rina_logs.datasets import DatasetOptions, build_dataset_from_paths
+        from rina_logs.models.checkpoint import save_model
+        from rina_logs.models.train import TrainConfig, train
+
+        ds = build_dataset_from_paths(paths, work / "dataset", DatasetOptions(features="paper"), overwrite=True)
+        for kind in ("rina", "mlp"):
+            t1 = time.perf_counter()
+            res = train(ds, TrainConfig(kind=kind, steps=a.steps, device="cpu"), progress=False)
+            save_model(res, ds, work / f"model_{kind}", overwrite=True)
+            figures[f"train_{kind}_s"] = time.perf_counter() - t1
+    from rina_logs.cli import main as cli
+
+    argv = ["compare", "--table", "indoor", "--model", str(work / "model_rina"), str(work / "model_mlp"),
+            "--seeds", *map(str, a.seeds), "--duration", str(a.duration), "--jobs", str(a.jobs),
+            "--drop-at", str(a.drop_at), "--out", str(work / "compare"), "--force"]  # fmt: skip
+    t2 = time.perf_counter()
+    rc = cli(argv)
+    figures["compare_s"] = time.perf_counter() - t2
+    figures["compare_rc"] = rc
+    results = json.loads((work / "compare" / "results.json").read_text())
+    figures["averages"] = results["table"]["averages"]
+    figures["payload_drop"] = results["payload_drop"]
+    print(json.dumps(figures, indent=2))
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Training speed and the paper-protocol acceptance on residual Runs; prints one JSON object.
+
+Train on 0/5/10 lb centred (``--train-min`` minutes in all, split evenly), test on 5 and 7.5 lb at F/L/FL.
+Runs come from the synthetic generator (rina_logs.models.synthetic) unless ``--runs DIR`` names a folder of
+residual Runs (``<label>.parquet``, e.g. from `rina-logs twin run` + `rina-logs estimate`).
+
+    .venv/bin/python benchmarks/train_speed.py --out outputs/bench_train [--steps 3000] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from rina_logs.datasets import DatasetOptions, build_dataset
+from rina_logs.models.checkpoint import load_model, save_model
+from rina_logs.models.evaluate import evaluate, summary_table, to_markdown
+from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
+from rina_logs.models.train import TrainConfig, train
+from rina_logs.run import Run, read_run, write_run
+
+TRAIN = ("0lb_C", "5lb_C", "10lb_C")
+TEST = ("5lb_F", "5lb_L", "5lb_FL", "7.5lb_F", "7.5lb_L", "7.5lb_FL")
+
+
+def _runs(labels: tuple[str, ...], seconds: float, rate: float, seed: int, src: Path | None, out: Path) -> list[Run]:
+    runs = []
+    for i, label in enumerate(labels):
+        if src is not None:
+            runs.append(read_run(src / f"{label}.parquet"))
+            continue
+        path = out / "runs" / f"{label}.parquet"
+        run = synthetic_residual_run(label, SyntheticOptions(duration_s=seconds, rate_hz=rate, seed=seed + i))
+        write_run(run, path, overwrite=True)
+        runs.append(read_run(path))
+    return runs
+
+
+def main() -> int:
+    """Run the benchmark and print its JSON figures."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("outputs/bench_train"))
+    p.add_argument("--runs", type=Path, default=None, help="folder of residual Runs <label>.parquet")
+    p.add_argument("--train-min", type=float, default=12.0, help="minutes of training data in all (12)")
+    p.add_argument("--test-s", type=float, default=60.0, help="seconds per OOD condition (60)")
+    p.add_argument("--rate", type=float, default=200.0, help="synthetic sample rate in Hz (200)")
+    p.add_argument("--steps", type=int, default=TrainConfig().steps)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--features", default="paper")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    train_runs = _runs(TRAIN, args.train_min * 60 / len(TRAIN), args.rate, 0, args.runs, args.out)
+    test_runs = _runs(TEST, args.test_s, args.rate, 100, args.runs, args.out)
+    gen_s = time.perf_counter() - t0
+    opts = DatasetOptions(features=args.features)
+    ds_train = build_dataset(train_runs, args.out / "ds_train", opts, overwrite=True)
+    ds_test = build_dataset(test_runs, args.out / "ds_ood", DatasetOptions(features=args.features, val_fraction=0.0),
+                            overwrite=True)
+    figures: dict[str, object] = {"data_generation_s": gen_s, "train_samples": len(ds_train.tables["train"]),
+                                  "threads": args.threads, "source": str(args.runs or "synthetic")}
+    models = []
+    for kind in ("rina", "mlp"):
+        result = train(ds_train, TrainConfig(kind=kind, steps=args.steps), progress=False)
+        save_model(result, ds_train, args.out / f"model_{kind}", overwrite=True)
+        models.append(load_model(args.out / f"model_{kind}"))
+        figures[kind] = {k: result.summary[k] for k in ("seconds", "samples_per_s", "steps", "device")}
+    for name, ds in (("id", ds_train), ("ood", ds_test)):
+        table = summary_table(evaluate(models, ds))
+        md = to_markdown(table, title=f"Residual prediction ({name.upper()})", note=f"dataset {ds.path}")
+        (args.out / f"evaluation_{name}.md").write_text(md)
+        mean = table.xs(f"{name.upper()} mean", level="condition").iloc[0]
+        figures[f"{name}_mean_rmse"] = {k: round(float(v), 4) for k, v in mean.items() if k != "n_scored"}
+    print(json.dumps(figures, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""The importer contract: a small Protocol, typed summaries, and the IMPORTERS registry.
+
+Each format module (rosbag.py, mcap_reader.py, csv_reader.py) provides one reader object
+with ``summarize`` (what ``inspect`` shows) and ``extract`` (per-topic arrays for a topic map).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from rina_logs.errors import CorruptLog, UnsupportedFormat
+from rina_logs.importers.topicmap import TopicMap
+from rina_logs.run import JSONValue
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+LOG_SUFFIXES = (".bag", ".mcap", ".db3", ".csv")
+
+
+@dataclass
+class TopicSummary:
+    """One topic (or CSV table) of a raw log."""
+
+    topic: str
+    msgtype: str
+    count: int
+    encoding: str = "cdr"
+    first_ns: int | None = None
+    last_ns: int | None = None
+    skipped: str | None = None  # why it cannot be decoded, if it cannot
+    connections: int = 1  # ROS 1 bags may record one topic over several connections
+
+    @property
+    def rate_hz(self) -> float:
+        """Return the mean message rate over the topic's own span (0 when it has under two messages)."""
+        if self.count < 2 or self.first_ns is None or self.last_ns is None or self.last_ns <= self.first_ns:
+            return 0.0
+        return (self.count - 1) / ((self.last_ns - self.first_ns) * 1e-9)
+
+
+@dataclass
+class LogSummary:
+    """What a raw log holds: its topics with types and counts, and its time span."""
+
+    path: Path
+    format: str
+    topics: list[TopicSummary]
+    start_ns: int | None = None
+    end_ns: int | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        """Return the span between the first and the last message in seconds."""
+        if self.start_ns is None or self.end_ns is None:
+            return 0.0
+        return max(0, self.end_ns - self.start_ns) * 1e-9
+
+    def topic(self, name: str) -> TopicSummary | None:
+        """Return the summary of topic ``name`` or None."""
+        return next((t for t in self.topics if t.topic == name), None)
+
+
+@dataclass
+class Series:
+    """The samples one topic spec produced: arrival-order stamps and one (n, k) array per group."""
+
+    label: str
+    topic: str
+    t_ns: IntArray
+    groups: dict[str, FloatArray]
+
+
+@dataclass
+class Extracted:
+    """Everything a reader pulls out of one log for a topic map."""
+
+    series: dict[str, Series]
+    metadata: dict[str, JSONValue] | None
+    summary: LogSummary
+    notes: list[str] = field(default_factory=list)
+    topic_map: TopicMap | None = None  # the map actually used, when the reader chose it (CSV in Run columns)
+
+
+class LogReader(Protocol):
+    """A reader for one family of formats."""
+
+    name: str
+
+    def summarize(self, path: Path) -> LogSummary:
+        """Return what the log holds (topics, types, counts, time span)."""
+        ...
+
+    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
+        """Return the per-topic arrays the topic map asks for."""
+        ...
+
+
+def _registry() -> dict[str, LogReader]:
+    from rina_logs.importers.csv_reader import CSV_READER
+    from rina_logs.importers.mcap_reader import MCAP_READER
+    from rina_logs.importers.rosbag import ROSBAG_READER
+
+    return {"rosbag": ROSBAG_READER, "mcap": MCAP_READER, "csv": CSV_READER}
+
+
+IMPORTERS: dict[str, LogReader] = {}
+
+
+def get_importer(name: str) -> LogReader:
+    """Return the reader registered as ``name``; an unknown name lists the known ones."""
+    if not IMPORTERS:
+        IMPORTERS.update(_registry())
+    if name not in IMPORTERS:
+        raise UnsupportedFormat(f"unknown importer {name!r}; known: {', '.join(IMPORTERS)}")
+    return IMPORTERS[name]
+
+
+def detect_importer(path: Path) -> str:
+    """Return the importer name for a log path (file extension, or a ROS 2 bag folder)."""
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return "rosbag"
+        storage = orphan_storage(path)
+        if storage:
+            raise CorruptLog(
+                f"folder holds ROS 2 storage files ({', '.join(storage[:3])}) but no metadata.yaml", path=path
+            )
+        raise UnsupportedFormat("folder is not a ROS 2 bag: no metadata.yaml", path=path)
+    if not path.exists():
+        raise UnsupportedFormat("no such file", path=path)
+    if path.stat().st_size == 0:
+        raise CorruptLog("file is empty (0 bytes)", path=path)
+    suffix = path.suffix.lower()
+    if suffix in (".bag", ".db3"):
+        return "rosbag"
+    if suffix == ".mcap":
+        return "mcap"
+    if suffix == ".csv":
+        return "csv"
+    raise UnsupportedFormat(
+        f"unsupported extension {path.suffix or '(none)'!r}; rina-logs reads "
+        f"{', '.join(LOG_SUFFIXES)} files and ROS 2 bag folders",
+        path=path,
+    )
+
+
+def orphan_storage(folder: Path) -> list[str]:
+    """Return storage files named like the folder's own bag (``<folder>_0.db3``) when metadata.yaml is gone."""
+    if (folder / "metadata.yaml").is_file():
+        return []
+    prefix = f"{folder.name}_"
+    return sorted(
+        p.name
+        for p in folder.iterdir()
+        if p.suffix in (".db3", ".mcap") and p.stem.startswith(prefix) and p.stem[len(prefix) :].isdigit()
+    )
+
+
+def check_magic(path: Path) -> None:
+    """Raise if the file's first bytes contradict its extension (a renamed or truncated file)."""
+    expected = {".bag": b"#ROSBAG V2.0\n", ".mcap": b"\x89MCAP0\r\n", ".db3": b"SQLite format 3\x00"}
+    magic = expected.get(path.suffix.lower())
+    if magic is None or path.is_dir():
+        return
+    with open(path, "rb") as fh:
+        head = fh.read(len(magic))
+    if head != magic:
+        raise UnsupportedFormat(f"file does not start like a {path.suffix} file (first bytes {head[:8]!r})", path=path)

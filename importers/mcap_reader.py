@@ -1,0 +1,179 @@
+"""Bare MCAP files through the mcap library: ROS 2 CDR, JSON and protobuf channels.
+
+CDR channels are decoded with rosbags from the ``ros2msg``/``ros2idl`` schema the file embeds;
+JSON channels become dicts; protobuf channels use mcap-protobuf-support. A channel with any
+other encoding is reported by name (``inspect`` and the import notes) and skipped; the rest
+still imports.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Schema
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.base import TypesysError
+from zstandard import ZstdError
+
+from rina_logs.errors import CorruptLog, RinaLogsError
+from rina_logs.importers.base import Extracted, LogSummary, TopicSummary, check_magic
+from rina_logs.importers.extract import MapExtractor
+from rina_logs.importers.topicmap import TopicMap
+
+Decoder = Callable[[bytes], Any]
+_ERRORS = (McapError, struct.error, ValueError, KeyError, EOFError, OSError, AssertionError, IndexError,
+           TypeError, UnicodeDecodeError, TypesysError, SerdeError, ZstdError, RuntimeError)  # fmt: skip
+
+
+class _Decoders:
+    """Builds one decoder per channel, or the reason there is none."""
+
+    def __init__(self) -> None:
+        self.store = get_typestore(Stores.EMPTY)
+        self.protobuf = ProtobufDecoderFactory()
+        self.cache: dict[int, Decoder | str] = {}
+
+    def get(self, schema: Schema | None, channel: Channel) -> Decoder | str:
+        """Return the decoder for ``channel``, or a string saying why it cannot be decoded."""
+        found = self.cache.get(channel.id)
+        if found is None:
+            found = self._build(schema, channel)
+            self.cache[channel.id] = found
+        return found
+
+    def _build(self, schema: Schema | None, channel: Channel) -> Decoder | str:
+        enc = channel.message_encoding
+        if enc == "json":
+            return json.loads
+        if enc == "cdr" and schema is not None and schema.encoding in ("ros2msg", "ros2idl"):
+            text = schema.data.decode("utf-8")
+            if schema.encoding == "ros2msg":
+                types = get_types_from_msg(text, schema.name)
+            else:
+                types = {}
+                for part in text.split("=" * 80 + "\n"):
+                    if part.strip():
+                        types.update(get_types_from_idl(part.split("\n", 1)[1] if part.startswith("IDL:") else part))
+            self.store.register({k: v for k, v in types.items() if k not in self.store.fielddefs})
+            name = schema.name
+            store = self.store
+            return lambda data: store.deserialize_cdr(data, name)
+        if enc == "protobuf":
+            dec = self.protobuf.decoder_for(enc, schema)
+            if dec is not None:
+                return dec
+        schema_enc = schema.encoding if schema is not None else "(none)"
+        return f"message encoding {enc!r} with schema encoding {schema_enc!r} is not supported"
+
+
+def _reader(fh: Any, path: Path) -> Any:
+    try:
+        return make_reader(fh, validate_crcs=True)
+    except _ERRORS as err:
+        raise CorruptLog(f"cannot open MCAP: {err}", path=path) from err
+
+
+def _channel_type(schema: Schema | None) -> str:
+    return schema.name if schema is not None and schema.name else "(no schema)"
+
+
+class McapFileReader:
+    """Reader for bare MCAP files."""
+
+    name = "mcap"
+
+    def summarize(self, path: Path) -> LogSummary:
+        """Return the file's channels with types, encodings, counts and spans (decodable or not)."""
+        check_magic(path)
+        decoders = _Decoders()
+        topics: dict[int, TopicSummary] = {}
+        with open(path, "rb") as fh:
+            reader = _reader(fh, path)
+            try:
+                for schema, channel, message in reader.iter_messages(log_time_order=False):
+                    ts = topics.get(channel.id)
+                    if ts is None:
+                        dec = decoders.get(schema, channel)
+                        ts = topics[channel.id] = TopicSummary(
+                            topic=channel.topic,
+                            msgtype=_channel_type(schema),
+                            count=0,
+                            encoding=channel.message_encoding,
+                            skipped=dec if isinstance(dec, str) else None,
+                        )
+                    ts.count += 1
+                    t = message.log_time
+                    ts.first_ns = t if ts.first_ns is None else min(ts.first_ns, t)
+                    ts.last_ns = t if ts.last_ns is None else max(ts.last_ns, t)
+                summary = reader.get_summary()
+            except _ERRORS as err:
+                raise CorruptLog(f"cannot read MCAP: {err}", path=path) from err
+        if summary is not None:  # channels that have no messages still belong in the listing
+            for cid, channel in summary.channels.items():
+                if cid not in topics:
+                    schema = summary.schemas.get(channel.schema_id)
+                    dec = decoders.get(schema, channel)
+                    topics[cid] = TopicSummary(
+                        topic=channel.topic,
+                        msgtype=_channel_type(schema),
+                        count=0,
+                        encoding=channel.message_encoding,
+                        skipped=dec if isinstance(dec, str) else None,
+                    )
+        listed = sorted(topics.values(), key=lambda t: (t.topic, t.msgtype))
+        firsts = [t.first_ns for t in listed if t.first_ns is not None]
+        lasts = [t.last_ns for t in listed if t.last_ns is not None]
+        notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
+        return LogSummary(
+            path=path,
+            format="mcap",
+            topics=listed,
+            start_ns=min(firsts) if firsts else None,
+            end_ns=max(lasts) if lasts else None,
+            notes=notes,
+        )
+
+    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
+        """Return the arrays ``tmap`` asks for; undecodable channels are skipped and named in the notes."""
+        check_magic(path)
+        decoders = _Decoders()
+        ex = MapExtractor(tmap, path)
+        wanted = ex.topics
+        seen: dict[str, TopicSummary] = {}
+        with open(path, "rb") as fh:
+            reader = _reader(fh, path)
+            try:
+                for schema, channel, message in reader.iter_messages(topics=sorted(wanted)):
+                    dec = decoders.get(schema, channel)
+                    ts = seen.get(channel.topic)
+                    if ts is None:
+                        ts = seen[channel.topic] = TopicSummary(
+                            topic=channel.topic,
+                            msgtype=_channel_type(schema),
+                            count=0,
+                            encoding=channel.message_encoding,
+                            skipped=dec if isinstance(dec, str) else None,
+                        )
+                    ts.count += 1
+                    if isinstance(dec, str):
+                        continue
+                    ex.add(channel.topic, message.log_time, dec(message.data))
+            except RinaLogsError:
+                raise
+            except _ERRORS as err:
+                raise CorruptLog(f"cannot decode MCAP: {err}", path=path) from err
+        listed = list(seen.values())
+        notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
+        summary = LogSummary(path=path, format="mcap", topics=listed, notes=notes)
+        return Extracted(series=ex.series(), metadata=ex.metadata, summary=summary, notes=notes)
+
+
+MCAP_READER = McapFileReader()

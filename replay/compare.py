@@ -1,0 +1,219 @@
+"""Compensators compared the way the paper's Tables I and II do: payload conditions × methods (× terrains) × seeds.
+
+Closed loop: every trial is one twin run (``replay.twin.sim.simulate``) with the method's compensator in the
+loop; the metric is the RMSE between b_ex and the true base velocity (linear m/s over vx, vy; angular rad/s on
+the yaw rate, ``TwinLog.tracking_rmse``), plus per-axis RMSE (x, y, z / roll, pitch, yaw, base frame) for the
+radar plots. A trial whose robot fell is a failure: its RMSE covers the time before the fall and is marked †.
+Trials are independent, so they run in worker processes (``jobs``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from rina_logs.errors import ConfigError
+from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
+from rina_logs.run import JSONValue
+
+INDOOR_CONDITIONS: tuple[str, ...] = (
+    "0lb", "5lb", "10lb", "5lb-F", "7.5lb-F", "5lb-L", "7.5lb-L", "5lb-FL", "7.5lb-FL",
+)  # fmt: skip
+# Table II also has 7.5 lb centred; the twin's payload list has no such condition, so it is left out.
+OUTDOOR_CONDITIONS: tuple[str, ...] = ("5lb", "5lb-F", "7.5lb-F", "5lb-L", "7.5lb-L")
+OUTDOOR_TERRAINS: tuple[str, ...] = ("dirt", "gravel", "grass")
+TABLES: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
+    "indoor": (INDOOR_CONDITIONS, ("concrete",), "indoor"),
+    "outdoor": (OUTDOOR_CONDITIONS, OUTDOOR_TERRAINS, "outdoor"),
+}
+SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5 s)
+LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman"}
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A compensator spec as the twin names it: ``none``, ``mlp:MODEL``, ``rina:MODEL``, ``physics:JSON``…"""
+
+    spec: str
+
+    @property
+    def kind(self) -> str:
+        """Return the part before ':'."""
+        return self.spec.partition(":")[0]
+
+    @property
+    def label(self) -> str:
+        """Return the column label (WBIC, MLP, RINA, RINA-Kalman, or the spec)."""
+        return LABELS.get(self.kind, self.spec)
+
+    def build(self, config: AdaptationConfig) -> object | None:
+        """Return a fresh compensator (None for the uncompensated controller)."""
+        from rina_logs.replay.compensators import KINDS, build_compensator
+        from rina_logs.replay.twin.compensator import make_compensator
+
+        if self.kind == "none":
+            return None
+        if self.kind in KINDS:
+            return build_compensator(self.kind, self.spec.partition(":")[2] or None, config)
+        return make_compensator(self.spec)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One closed-loop run: payload condition, terrain, method, seed."""
+
+    condition: str
+    terrain: str
+    method: MethodSpec
+    seed: int
+    profile: str = "indoor"
+    realism: str = "ideal"
+    duration: float | None = None
+
+
+@dataclass
+class TrialResult:
+    """What one trial measured."""
+
+    condition: str
+    terrain: str
+    method: str
+    label: str
+    seed: int
+    linear: float
+    angular: float
+    linear_axes: list[float]  # x, y, z, base frame
+    angular_axes: list[float]  # roll, pitch, yaw rate
+    fell: bool
+    fell_at: float | None
+    sim_seconds: float
+    wall_seconds: float
+    residual_rmse: float | None = None  # rms of the loop's residual y = a_act − a_ex (N·m), the compensation error
+    error: str | None = None
+    extra: dict[str, JSONValue] = field(default_factory=dict)
+
+
+def axis_rmse(t: FloatArray, b_ex: FloatArray, v_body: FloatArray, w_body: FloatArray) -> tuple[list[float], list[float]]:
+    """Return per-axis RMSE of base-frame linear (x, y, z) and angular (roll, pitch, yaw) velocity vs b_ex."""
+    keep = t >= SKIP_S
+    if not keep.any():
+        return [math.nan] * 3, [math.nan] * 3
+    lin = np.sqrt(np.mean((v_body[keep] - b_ex[keep, :3]) ** 2, axis=0))
+    ang = np.sqrt(np.mean((w_body[keep] - b_ex[keep, 3:]) ** 2, axis=0))
+    return [float(v) for v in lin], [float(v) for v in ang]
+
+
+def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
+    """Return the result of one twin run (errors inside the run are reported, not raised)."""
+    from rina_logs.replay.closed_loop import RecordingCompensator
+    from rina_logs.replay.twin.scenarios import Scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    start = time.perf_counter()
+    scenario = Scenario(f"{trial.condition}@{trial.terrain}", payload=trial.condition, terrain=trial.terrain,
+                        profile=trial.profile, realism=trial.realism, seed=trial.seed)  # fmt: skip
+    rec = RecordingCompensator(inner=trial.method.build(config), name=trial.method.spec)
+    log = simulate(scenario, duration=trial.duration, compensator=rec, seed=trial.seed)
+    rmse = log.tracking_rmse(skip_s=SKIP_S)
+    lin_axes, ang_axes = axis_rmse(log.t, log.b_ex, log.body_linvel(), log.gt_angvel)
+    y = np.array([r[1][-12:] for r in rec.rows[1:]])
+    keep = np.array([r[0] for r in rec.rows[1:]]) >= SKIP_S
+    residual = float(np.sqrt(np.nanmean((y[keep] - _yhat(rec)[keep]) ** 2))) if keep.any() else None
+    return TrialResult(
+        trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, rmse.linear, rmse.angular,
+        lin_axes, ang_axes, bool(log.fell), log.fell_at, float(log.duration), time.perf_counter() - start, residual,
+    )  # fmt: skip
+
+
+def _yhat(rec: object) -> FloatArray:
+    rows = rec.rows  # type: ignore[attr-defined]
+    return np.array([r[1][-24:-12] for r in rows[:-1]])
+
+
+def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
+    trial, config = args
+    try:
+        return run_trial(trial, config)
+    except Exception as err:  # noqa: BLE001 - one failed trial must not lose the others; reported in the table
+        nan = math.nan
+        return TrialResult(trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, nan, nan,
+                           [nan] * 3, [nan] * 3, False, None, 0.0, 0.0, None, f"{type(err).__name__}: {err}")  # fmt: skip
+
+
+def run_trials(
+    trials: Sequence[Trial], config: AdaptationConfig, *, jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[TrialResult]:
+    """Return the results of all trials, in order, using ``jobs`` worker processes."""
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {jobs}")
+    work = [(t, config) for t in trials]
+    out: list[TrialResult] = []
+    if jobs == 1:
+        for i, w in enumerate(work):
+            out.append(_safe_trial(w))
+            if progress is not None:
+                progress(i + 1, len(work))
+        return out
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for i, res in enumerate(pool.map(_safe_trial, work)):
+            out.append(res)
+            if progress is not None:
+                progress(i + 1, len(work))
+    return out
+
+
+def plan_trials(
+    conditions: Sequence[str], terrains: Sequence[str], methods: Sequence[MethodSpec], seeds: Sequence[int],
+    *, profile: str, realism: str = "ideal", duration: float | None = None,
+) -> list[Trial]:
+    """Return every (condition, terrain, method, seed) trial, validating names before any simulation."""
+    from rina_logs.replay.twin.scenarios import Scenario
+
+    for c in conditions:
+        for terr in terrains:
+            Scenario("check", payload=c, terrain=terr, profile=profile, realism=realism)
+    if not methods or not seeds:
+        raise ConfigError("compare needs at least one method and one seed")
+    return [Trial(c, terr, m, s, profile, realism, duration)
+            for terr in terrains for c in conditions for m in methods for s in seeds]  # fmt: skip
+
+
+def results_json(results: Sequence[TrialResult]) -> list[JSONValue]:
+    """Return the results as JSON-ready dicts."""
+    return [asdict(r) for r in results]  # type: ignore[misc]
+
+
+def run_drop_trial(method: MethodSpec, config: AdaptationConfig, *, t_drop: float, duration: float,
+                   seed: int = 0, payload: str = "10lb", profile: str = "indoor") -> dict[str, JSONValue]:  # fmt: skip
+    """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
+
+    The error is the loop's residual after compensation, e_t = y_t − ŷ_t (N·m, rms over joints, trailing 0.1 s);
+    recovery is the time until it stays within 20 % of its steady state (the last 2 s of the run).
+    """
+    from rina_logs.replay.closed_loop import RecordingCompensator
+    from rina_logs.replay.metrics import recovery_time
+    from rina_logs.replay.twin.scenarios import PayloadEvent, Scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    if not 0 < t_drop < duration - 2.5:
+        raise ConfigError(f"--drop-at {t_drop} must leave > 2.5 s of the {duration} s run after the drop")
+    scenario = Scenario(f"{payload}-drop@{t_drop:g}", payload=payload, profile=profile, seed=seed,
+                        payload_events=(PayloadEvent(t_drop, "drop"),))  # fmt: skip
+    rec = RecordingCompensator(inner=method.build(config), name=method.spec)
+    log = simulate(scenario, duration=duration, compensator=rec, seed=seed)
+    if log.fell:
+        return {"method": method.spec, "label": method.label, "fell_at": log.fell_at, "recovery_s": None}
+    run = rec.to_run()
+    t = run.t + float(rec.rows[0][0])
+    err = run.array("res") - run.array("yhat")
+    out = recovery_time(t, err, t_drop, window_s=0.1, tol=0.2, steady_s=2.0)
+    before = (t > t_drop - 2.0) & (t < t_drop)
+    out.update(method=method.spec, label=method.label, t_drop=t_drop, duration=duration, seed=seed,
+               rmse_before_drop=float(np.sqrt(np.mean(err[before] ** 2))))  # fmt: skip
+    return out

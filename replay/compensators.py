@@ -1,0 +1,52 @@
+"""Registers the replay compensators with the twin: ``rina:MODEL``, ``rina-kalman:MODEL``, ``mlp:MODEL``.
+
+Imported by ``rina_logs.replay.twin.compensator`` on first lookup (it lists this module in PROVIDERS).
+The adaptation uses ``AdaptationConfig()`` defaults; ``rina-logs compare`` passes its own options.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from rina_logs.errors import ConfigError
+from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
+from rina_logs.replay.open_loop import ResidualModel
+from rina_logs.replay.twin.compensator import Compensator, register_compensator
+
+KINDS: tuple[str, ...] = ("rina", "rina-kalman", "mlp")
+
+
+@lru_cache(maxsize=16)
+def _load(path: str) -> ResidualModel:
+    from rina_logs.models import load_model
+
+    model: ResidualModel = load_model(path)
+    return model
+
+
+def build_compensator(kind: str, model_path: str | None, config: AdaptationConfig | None = None,
+                      *, init_from_training: bool = False) -> Compensator:  # fmt: skip
+    """Return a fresh compensator of ``kind`` for the model folder ``model_path``."""
+    if kind not in KINDS:
+        raise ConfigError(f"unknown replay compensator {kind!r}; known: {', '.join(KINDS)}")
+    if not model_path:
+        raise ConfigError(f"compensator {kind!r} needs a model: '{kind}:MODEL_FOLDER'")
+    model = _load(str(Path(model_path)))
+    name = f"{kind}:{Path(model_path).name}"
+    if kind == "mlp":
+        if model.kind != "mlp":
+            raise ConfigError(f"compensator 'mlp' needs an mlp model; {model_path} is {model.kind!r}")
+        return MlpCompensator(model, name)
+    if model.kind != "rina":
+        raise ConfigError(f"compensator {kind!r} needs a rina model; {model_path} is {model.kind!r}")
+    law = "kalman" if kind == "rina-kalman" else "ls"
+    cfg = config or AdaptationConfig()
+    if cfg.law != law:
+        cfg = AdaptationConfig(**{**cfg.__dict__, "law": law})
+    return RinaCompensator(model, name, cfg, init_from_training=init_from_training)
+
+
+for _kind in KINDS:
+    register_compensator(_kind, lambda arg, _k=_kind: build_compensator(_k, arg))

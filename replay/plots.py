@@ -1,0 +1,54 @@
+"""Radar plots of per-axis tracking RMSE, as the paper's Figs. 3 (indoor) and 5 (per outdoor terrain)."""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from rina_logs.replay.compare import TrialResult
+
+LIN_AXES = ("x", "y", "z")
+ANG_AXES = ("roll", "pitch", "yaw")
+
+
+def mean_axes(results: Sequence[TrialResult], label: str, attr: str, terrain: str | None = None) -> list[float]:
+    """Return the mean per-axis RMSE of one method over conditions and seeds (optionally one terrain)."""
+    rows = [getattr(r, attr) for r in results if r.label == label and (terrain is None or r.terrain == terrain)]
+    rows = [v for v in rows if all(math.isfinite(x) for x in v)]
+    return [float(x) for x in np.mean(rows, axis=0)] if rows else [math.nan] * 3
+
+
+def radar_png(results: Sequence[TrialResult], labels: Sequence[str], groups: Sequence[str | None],
+              title: str) -> bytes:  # fmt: skip
+    """Return a PNG: for each group (terrain or None = all) two radars, linear (x, y, z) and angular (r, p, y)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    fig, axes = plt.subplots(len(groups), 2, subplot_kw={"projection": "polar"}, figsize=(8, 3.8 * len(groups)),
+                             squeeze=False, dpi=100)  # fmt: skip
+    angles = np.linspace(0, 2 * np.pi, 3, endpoint=False)
+    closed = np.concatenate([angles, angles[:1]])
+    for row, group in enumerate(groups):
+        for col, (attr, names, unit) in enumerate((("linear_axes", LIN_AXES, "m/s"),
+                                                    ("angular_axes", ANG_AXES, "rad/s"))):  # fmt: skip
+            ax = axes[row][col]
+            for lab in labels:
+                vals = mean_axes(results, lab, attr, group)
+                ax.plot(closed, [*vals, vals[0]], marker="o", label=lab)
+                ax.fill(closed, [*vals, vals[0]], alpha=0.08)
+            ax.set_xticks(angles)
+            ax.set_xticklabels(names)
+            kind = "linear" if col == 0 else "angular"
+            ax.set_title(f"{group or 'all conditions'}: {kind} velocity RMSE ({unit})", fontsize=9)
+    axes[0][1].legend(loc="upper right", bbox_to_anchor=(1.35, 1.15), fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,115 @@
+"""The analogue of the paper's Tables I and II from trial results, as data and as Markdown."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rina_logs.replay.compare import TrialResult
+from rina_logs.replay.report import markdown_table
+from rina_logs.run import JSONValue
+
+FELL = "†"  # at least one trial in the cell fell (its RMSE covers the time before the fall)
+FAILED = "✗"  # every trial in the cell failed to produce a number
+
+
+def is_ood(condition: str) -> bool:
+    """Return whether a payload condition is off-centre (F, L, FL): out of the training distribution."""
+    return "-" in condition
+
+
+@dataclass
+class Cell:
+    """Mean of one (condition, method) over seeds and terrains."""
+
+    linear: float
+    angular: float
+    n: int
+    fell: int
+    failed: int
+
+    def mark(self) -> str:
+        """Return the failure mark of the cell."""
+        return FAILED if self.n == 0 else (FELL if self.fell else "")
+
+
+def cells(results: Sequence[TrialResult]) -> dict[tuple[str, str], Cell]:
+    """Return the (condition, method label) cells, averaging finite results over seeds and terrains."""
+    out: dict[tuple[str, str], Cell] = {}
+    keys = sorted({(r.condition, r.label) for r in results})
+    for key in keys:
+        rs = [r for r in results if (r.condition, r.label) == key]
+        ok = [r for r in rs if math.isfinite(r.linear)]
+        lin = float(np.mean([r.linear for r in ok])) if ok else math.nan
+        ang = float(np.mean([r.angular for r in ok])) if ok else math.nan
+        out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok))
+    return out
+
+
+def improvement(method: float, base: float) -> float:
+    """Return the % improvement of ``method`` over ``base`` (positive = lower error)."""
+    return 100.0 * (base - method) / base if base > 0 and math.isfinite(method) else math.nan
+
+
+def table_data(results: Sequence[TrialResult], conditions: Sequence[str], labels: Sequence[str],
+               baseline: str = "WBIC") -> dict[str, JSONValue]:  # fmt: skip
+    """Return the table: per condition and method the mean linear/angular RMSE, averages and % improvement."""
+    c = cells(results)
+    rows: dict[str, JSONValue] = {}
+    for cond in conditions:
+        rows[cond] = {lab: {"linear": c[(cond, lab)].linear, "angular": c[(cond, lab)].angular,
+                            "n": c[(cond, lab)].n, "fell": c[(cond, lab)].fell, "failed": c[(cond, lab)].failed}
+                      for lab in labels if (cond, lab) in c}  # fmt: skip
+    averages: dict[str, JSONValue] = {}
+    for name, subset in (("all", list(conditions)), ("ood", [k for k in conditions if is_ood(k)])):
+        avg: dict[str, JSONValue] = {}
+        for lab in labels:
+            vals = [c[(k, lab)] for k in subset if (k, lab) in c and c[(k, lab)].n]
+            if vals:
+                avg[lab] = {"linear": float(np.mean([v.linear for v in vals])),
+                            "angular": float(np.mean([v.angular for v in vals])), "conditions": len(vals)}  # fmt: skip
+        if baseline in avg:
+            base = avg[baseline]
+            assert isinstance(base, dict)
+            for lab, v in avg.items():
+                assert isinstance(v, dict)
+                v["linear_improvement_pct"] = improvement(float(v["linear"]), float(base["linear"]))  # type: ignore[arg-type]
+                v["angular_improvement_pct"] = improvement(float(v["angular"]), float(base["angular"]))  # type: ignore[arg-type]
+        averages[name] = avg
+    return {"rows": rows, "averages": averages, "baseline": baseline}
+
+
+def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], labels: Sequence[str],
+                   baseline: str = "WBIC") -> str:  # fmt: skip
+    """Return the Markdown table in the paper's layout (linear block, then angular block)."""
+    c = cells(results)
+    data = table_data(results, conditions, labels, baseline)
+    header = ["Payload", *(f"{lab} lin (m/s)" for lab in labels), *(f"{lab} ang (rad/s)" for lab in labels)]
+    rows = []
+    for cond in conditions:
+        row = [cond]
+        for key in ("linear", "angular"):
+            for lab in labels:
+                cell = c.get((cond, lab))
+                if cell is None:
+                    row.append("–")
+                elif not cell.n:
+                    row.append(f"{FAILED} (fell < {1.0:g} s)" if cell.fell else FAILED)
+                else:
+                    row.append(f"{getattr(cell, key):.3f}{cell.mark()}")
+        rows.append(row)
+    averages = data["averages"]
+    assert isinstance(averages, dict)
+    for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
+        avg = averages.get(name)
+        if not isinstance(avg, dict) or not avg:
+            continue
+        rows.append([title] + [f"{avg[lab][key]:.3f}" if lab in avg else "–"  # type: ignore[index]
+                               for key in ("linear", "angular") for lab in labels])  # fmt: skip
+        rows.append([f"% Im. ({title})"] + [
+            "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{key}_improvement_pct']:.2f}%"  # type: ignore[index]
+            for key in ("linear", "angular") for lab in labels])  # fmt: skip
+    return markdown_table(header, rows)

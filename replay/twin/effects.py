@@ -1,0 +1,299 @@
+"""Effects the nominal model lacks, injected into the twin's plant: registry, parsing, application.
+
+An effect is plain data (:class:`EffectSpec`: kind, parameters, whether the log declares it). Kinds that change the
+physics live in the compiled MjModel (friction, springs, link mass, extra payload, foot friction); kinds that act on
+the motor command act in the loop (:class:`MotorModel`: torque scale, torque bias, command delay). Every effect
+applied is written to the log's metadata as ground truth, with ``declared`` saying whether the log admits to it.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from rina_logs.errors import ConfigError
+from rina_logs.run import JOINT_NAMES, LEGS, JSONValue
+
+ParamValue = float | str
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of an effect kind: its default, its allowed range and what it means."""
+
+    default: ParamValue
+    help: str
+    low: float | None = None
+    high: float | None = None
+
+
+# kind -> (description, parameters). Adding an effect kind = one entry here plus its application below.
+EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
+    "friction": ("joint Coulomb + viscous friction (MuJoCo frictionloss, damping)", {
+        "joints": ParamSpec("*", "joint glob(s) joined by '+', e.g. FR_* or *_calf"),
+        "coulomb": ParamSpec(0.0, "Coulomb friction torque, N*m", 0.0, 20.0),
+        "viscous": ParamSpec(0.0, "viscous friction, N*m*s/rad", 0.0, 20.0),
+    }),
+    "motor_scale": ("motor torque scale: applied = scale * command", {
+        "joints": ParamSpec("*", "joint glob(s)"),
+        "scale": ParamSpec(1.0, "torque scale", 0.0, 3.0),
+    }),
+    "torque_bias": ("constant torque added by the motor", {
+        "joints": ParamSpec("*", "joint glob(s)"),
+        "bias": ParamSpec(0.0, "bias torque, N*m", -20.0, 20.0),
+    }),
+    "spring": ("joint spring about a rest angle (MuJoCo stiffness, springref)", {
+        "joints": ParamSpec("*", "joint glob(s)"),
+        "stiffness": ParamSpec(0.0, "stiffness, N*m/rad", 0.0, 500.0),
+        "rest": ParamSpec(0.0, "rest angle, rad", -5.0, 5.0),
+    }),
+    "delay": ("command delay: the motors apply the command of `steps` control steps ago (2 ms each)", {
+        "steps": ParamSpec(0.0, "delay in control steps (integer)", 0.0, 50.0),
+    }),
+    "foot_friction": ("foot-ground friction coefficient, overriding the terrain's", {
+        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+        "mu": ParamSpec(0.8, "sliding friction coefficient", 0.01, 5.0),
+    }),
+    "link_mass": ("extra point mass on one leg link, at the link's centre of mass", {
+        "link": ParamSpec("FR_calf", "link name, e.g. FR_calf or RL_thigh"),
+        "mass": ParamSpec(0.0, "added mass, kg", 0.0, 10.0),
+    }),
+    "payload": ("extra payload on the trunk (a box), beyond the scenario's payload", {
+        "mass": ParamSpec(0.0, "mass, kg", 0.0, 30.0),
+        "x": ParamSpec(0.0, "COM offset forward from the trunk origin, m", -0.4, 0.4),
+        "y": ParamSpec(0.0, "COM offset left, m", -0.3, 0.3),
+        "z": ParamSpec(0.09, "COM offset up, m", -0.2, 0.4),
+        "size": ParamSpec(0.10, "edge of the cube used for its inertia, m", 0.0, 0.5),
+    }),
+}
+MODEL_KINDS = ("friction", "spring", "foot_friction", "link_mass", "payload")
+MOTOR_KINDS = ("motor_scale", "torque_bias", "delay")
+
+
+def _known_kinds() -> str:
+    return ", ".join(EFFECT_KINDS)
+
+
+@dataclass(frozen=True)
+class EffectSpec:
+    """One injected effect: ``kind`` from EFFECT_KINDS, its parameters, and whether the log declares it."""
+
+    kind: str
+    params: Mapping[str, ParamValue] = field(default_factory=dict)
+    declared: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in EFFECT_KINDS:
+            raise ConfigError(f"unknown effect {self.kind!r}; known: {_known_kinds()}")
+        schema = EFFECT_KINDS[self.kind][1]
+        full: dict[str, ParamValue] = {k: s.default for k, s in schema.items()}
+        for key, value in self.params.items():
+            if key not in schema:
+                raise ConfigError(f"effect {self.kind!r} has no parameter {key!r}; it has {', '.join(schema)}")
+            spec = schema[key]
+            if isinstance(spec.default, str):
+                full[key] = str(value)
+                continue
+            try:
+                number = float(value)
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"effect {self.kind!r}: {key}={value!r} is not a number") from err
+            if not np.isfinite(number) or (spec.low is not None and number < spec.low) or (
+                spec.high is not None and number > spec.high
+            ):
+                raise ConfigError(f"effect {self.kind!r}: {key}={value!r} outside [{spec.low}, {spec.high}]")
+            full[key] = number
+        if self.kind == "delay" and float(full["steps"]) != int(float(full["steps"])):
+            raise ConfigError(f"effect 'delay': steps={full['steps']!r} must be a whole number of control steps")
+        if "joints" in full:
+            match_joints(str(full["joints"]))
+        if "legs" in full:
+            match_legs(str(full["legs"]))
+        if self.kind == "link_mass" and full["link"] not in _LINKS:
+            raise ConfigError(f"effect 'link_mass': unknown link {full['link']!r}; known: {', '.join(_LINKS)}")
+        object.__setattr__(self, "params", full)
+
+    def number(self, key: str) -> float:
+        """Return a numeric parameter."""
+        return float(self.params[key])
+
+    def to_json(self) -> dict[str, JSONValue]:
+        """Return the metadata record {name, params} of this effect, ``declared`` among the params."""
+        params: dict[str, JSONValue] = dict(self.params)
+        params["declared"] = self.declared
+        return {"name": self.kind, "params": params}
+
+
+_LINKS = tuple(f"{leg}_{part}" for leg in LEGS for part in ("hip", "thigh", "calf"))
+
+
+def _globs(text: str) -> list[str]:
+    return [g.strip() for g in text.replace("|", "+").split("+") if g.strip()]
+
+
+def match_joints(pattern: str) -> list[int]:
+    """Return the indices (Unitree order) of the joints matching the '+'-joined globs in ``pattern``."""
+    globs = _globs(pattern)
+    hits = [i for i, j in enumerate(JOINT_NAMES) if any(fnmatch.fnmatchcase(j, g) for g in globs)]
+    if not hits:
+        raise ConfigError(f"joints={pattern!r} matches no joint; joints are {', '.join(JOINT_NAMES)}")
+    return hits
+
+
+def match_legs(pattern: str) -> list[int]:
+    """Return the indices of the legs (FR FL RR RL) matching the '+'-joined globs in ``pattern``."""
+    globs = _globs(pattern)
+    hits = [i for i, leg in enumerate(LEGS) if any(fnmatch.fnmatchcase(leg, g) for g in globs)]
+    if not hits:
+        raise ConfigError(f"legs={pattern!r} matches no leg; legs are {', '.join(LEGS)}")
+    return hits
+
+
+def parse_effect(text: str, *, declared: bool = True) -> EffectSpec:
+    """Return the effect written as ``kind:key=value,key=value`` (the CLI's ``--effect``)."""
+    kind, _, rest = text.partition(":")
+    kind = kind.strip()
+    params: dict[str, ParamValue] = {}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ConfigError(f"--effect {text!r}: {item!r} is not key=value")
+        params[key.strip()] = value.strip()
+    return EffectSpec(kind, params, declared=declared)
+
+
+def effects_from_toml(items: Sequence[Mapping[str, object]], where: str) -> tuple[EffectSpec, ...]:
+    """Return effects from TOML tables ``{kind = ..., declared = ..., <params>...}``."""
+    out = []
+    for i, item in enumerate(items):
+        if not isinstance(item, Mapping) or "kind" not in item:
+            raise ConfigError(f"{where}.effects[{i}]: each effect needs a 'kind' ({_known_kinds()})")
+        params = {str(k): v for k, v in item.items() if k not in ("kind", "declared")}
+        out.append(EffectSpec(str(item["kind"]), params, declared=bool(item.get("declared", True))))  # type: ignore[arg-type]
+    return tuple(out)
+
+
+# --- application ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PlantIndex:
+    """Where each of our joints, legs and links lives in a compiled MjModel."""
+
+    qadr: np.ndarray  # (12,) qpos address per joint, Unitree order
+    dofadr: np.ndarray  # (12,) qvel address per joint
+    jnt_id: np.ndarray  # (12,) joint ids
+    actuator: np.ndarray  # (12,) actuator id driving each joint
+    foot_geom: np.ndarray  # (4,) geom id of each foot
+    link_body: dict[str, int]  # link name -> body id
+    floor_geom: int
+
+
+def box_inertia(mass: float, size: Sequence[float]) -> np.ndarray:
+    """Return the principal inertia (3,) of a solid box of this mass and full edge lengths."""
+    a, b, c = (float(s) for s in size)
+    return mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+
+
+def apply_model_effects(m: mujoco.MjModel, index: PlantIndex, effects: Sequence[EffectSpec], extra_body: int) -> None:
+    """Write the model-level effects into ``m`` (in place); ``extra_body`` receives the extra payloads."""
+    extra_mass, extra_moment = 0.0, np.zeros(3)
+    extra_inertia = np.zeros((3, 3))
+    extras: list[tuple[float, np.ndarray, float]] = []
+    for e in effects:
+        apply = _MODEL_APPLY.get(e.kind)
+        if apply is not None:
+            apply(m, index, e)
+        elif e.kind == "payload" and e.number("mass") > 0:
+            pos = np.array([e.number("x"), e.number("y"), e.number("z")])
+            extras.append((e.number("mass"), pos, e.number("size")))
+            extra_mass += e.number("mass")
+            extra_moment += e.number("mass") * pos
+    if extra_mass > 0:
+        com = extra_moment / extra_mass
+        for mass, pos, size in extras:
+            d = pos - com
+            shift = mass * (d @ d * np.eye(3) - np.outer(d, d))  # parallel axis
+            extra_inertia += np.diag(box_inertia(mass, (size, size, size))) + shift
+        set_body_inertia(m, extra_body, extra_mass, com - m.body_pos[extra_body], extra_inertia)
+
+
+def set_body_inertia(m: mujoco.MjModel, body: int, mass: float, ipos: np.ndarray, inertia: np.ndarray) -> None:
+    """Set a body's mass, COM (body frame) and full 3x3 inertia about that COM, in place."""
+    evals, evecs = np.linalg.eigh(inertia)
+    if np.linalg.det(evecs) < 0:
+        evecs[:, 0] *= -1
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, evecs.flatten())
+    m.body_mass[body] = mass
+    m.body_ipos[body] = ipos
+    m.body_iquat[body] = quat
+    m.body_inertia[body] = np.maximum(evals, 0.0)
+
+
+def _friction(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    dofs = index.dofadr[match_joints(str(e.params["joints"]))]
+    m.dof_frictionloss[dofs] += e.number("coulomb")
+    m.dof_damping[dofs] += e.number("viscous")
+
+
+def _spring(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    sel = match_joints(str(e.params["joints"]))
+    m.jnt_stiffness[index.jnt_id[sel]] = e.number("stiffness")
+    m.qpos_spring[index.qadr[sel]] = e.number("rest")
+
+
+def _foot_friction(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    geoms = index.foot_geom[match_legs(str(e.params["legs"]))]
+    # The foot outranks the floor, so the contact takes the foot's friction and (copied here) the floor's softness.
+    m.geom_priority[geoms] = m.geom_priority[index.floor_geom] + 1
+    m.geom_friction[geoms, 0] = e.number("mu")
+    m.geom_solref[geoms] = m.geom_solref[index.floor_geom]
+    m.geom_solimp[geoms] = m.geom_solimp[index.floor_geom]
+
+
+def _link_mass(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    # a point mass at the link's COM: the COM and the inertia about it stay, the mass (and so the first moment about
+    # the joint and the inertia about the joint) grows
+    m.body_mass[index.link_body[str(e.params["link"])]] += e.number("mass")
+
+
+_MODEL_APPLY: dict[str, Callable[[mujoco.MjModel, PlantIndex, EffectSpec], None]] = {
+    "friction": _friction, "spring": _spring, "foot_friction": _foot_friction, "link_mass": _link_mass,
+}  # fmt: skip
+
+
+class MotorModel:
+    """The motors between command and joint: delay (control steps), then per-joint scale and bias."""
+
+    def __init__(self, effects: Sequence[EffectSpec]) -> None:
+        self.scale = np.ones(len(JOINT_NAMES))
+        self.bias = np.zeros(len(JOINT_NAMES))
+        self.delay = 0
+        for e in effects:
+            if e.kind == "motor_scale":
+                self.scale[match_joints(str(e.params["joints"]))] *= e.number("scale")
+            elif e.kind == "torque_bias":
+                self.bias[match_joints(str(e.params["joints"]))] += e.number("bias")
+            elif e.kind == "delay":
+                self.delay += int(e.number("steps"))
+        self._buffer = np.zeros((self.delay + 1, len(JOINT_NAMES)))
+        self._k = 0
+
+    def reset(self, first_command: np.ndarray) -> None:
+        """Fill the delay line with the first command (the motors held it before the run)."""
+        self._buffer[:] = first_command
+        self._k = 0
+
+    def apply(self, command: np.ndarray) -> np.ndarray:
+        """Return the torque the motors produce this step for ``command`` (before the actuator limits)."""
+        if self.delay:
+            self._buffer[self._k % (self.delay + 1)] = command
+            self._k += 1
+            command = self._buffer[self._k % (self.delay + 1)]
+        out: np.ndarray = self.scale * command + self.bias
+        return out

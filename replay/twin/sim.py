@@ -1,0 +1,226 @@
+"""The closed loop: controller at 500 Hz, MuJoCo at 1 kHz, sensors with noise, effects, optional compensator.
+
+Per control step k (dt = 2 ms): read the plant state, add sensor noise, the controller turns (noisy state, b_ex)
+into a_ex, a compensator (if any) gives ŷ, the motors get a_ex − ŷ through the motor model (delay, scale, bias)
+and the actuator limits, then two 1 ms physics steps. The controller sees the noisy encoders and IMU (orientation,
+gyro) and the true base position and linear velocity (a stand-in for a state estimator). Contact forces and the
+accelerometer come from the last physics step's forward pass (1 ms before the sample); everything else is exact
+at the sample time. The log (:class:`TwinLog`) holds the measured signals, the commands, and the ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from rina_logs.errors import ConfigError
+from rina_logs.replay.twin.compensator import Compensator
+from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
+from rina_logs.replay.twin.effects import MotorModel
+from rina_logs.replay.twin.plant import Plant, build_plant
+from rina_logs.replay.twin.scenarios import Scenario
+from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
+from rina_logs.robots.model import RobotModel, load_robot
+from rina_logs.run import LEGS
+
+FALL_HEIGHT = 0.15  # m, trunk height below which the robot has fallen
+FALL_TILT = 1.0  # rad, |roll| or |pitch| above which the robot has fallen
+CONTACT_THRESHOLD_N = 1.0  # a foot is in contact when its normal force exceeds this
+
+
+class Controller(Protocol):
+    """What the loop needs of a controller (WBICController is one)."""
+
+    dt: float
+
+    def reset(self, obs: ControllerObs) -> None:
+        """Start from ``obs``."""
+
+    def step(self, obs: ControllerObs, b_ex: np.ndarray) -> ControlOutput:
+        """Return the torque command for this step."""
+        ...
+
+
+def _roll_pitch(quat: np.ndarray) -> tuple[float, float]:
+    w, x, y, z = quat
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    return roll, pitch
+
+
+def _noisy_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    out = np.empty(4)
+    dq = np.empty(4)
+    mujoco.mju_axisAngle2Quat(dq, rotvec / (np.linalg.norm(rotvec) or 1.0), float(np.linalg.norm(rotvec)))
+    mujoco.mju_mulQuat(out, quat, dq)
+    return out
+
+
+def _foot_normal_forces(m: mujoco.MjModel, d: mujoco.MjData, foot_of_geom: np.ndarray, out: np.ndarray) -> None:
+    """Write the summed normal contact force on each foot (FR FL RR RL) into ``out``."""
+    out[:] = 0.0
+    if d.ncon == 0:
+        return
+    contact = d.contact
+    geoms = contact.geom
+    legs = np.maximum(foot_of_geom[geoms[:, 0]], foot_of_geom[geoms[:, 1]])
+    if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+        # elliptic cones: the first constraint row of a contact is its normal force (what mj_contactForce reads)
+        adr = contact.efc_address
+        sel = (legs >= 0) & (adr >= 0)
+        out += np.bincount(legs[sel], weights=d.efc_force[adr[sel]], minlength=len(out))
+        return
+    f6 = np.empty(6)
+    for i in np.flatnonzero(legs >= 0):
+        mujoco.mj_contactForce(m, d, int(i), f6)
+        out[legs[i]] += f6[0]
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """Return a slice equal to ``index`` when it is a contiguous ascending run, else ``index`` itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
+class _ResidualProbe:
+    """y(t−1) = a_act(t−1) − a_ex(t−1) from the measured motion and the NOMINAL model (rina_logs.dynamics)."""
+
+    def __init__(self, robot: RobotModel, dt: float) -> None:
+        from rina_logs.dynamics import actual_torque_sample
+
+        self._a_act: Callable[..., np.ndarray] = actual_torque_sample
+        self.robot, self.data, self.dt = robot, robot.new_data(), dt
+        self.prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def update(self, obs: ControllerObs, a_ex: np.ndarray, contact: np.ndarray) -> np.ndarray | None:
+        """Return y(t−1) (None on the first step) and remember this step."""
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, obs.base_quat_wxyz)
+        q = self.robot.configuration(obs.base_pos, obs.base_quat_wxyz, obs.q)
+        v = self.robot.velocity(rot.reshape(3, 3).T @ obs.base_linvel_world, obs.base_angvel_body, obs.dq)
+        y = None
+        if self.prev is not None:
+            q0, v0, a0, c0 = self.prev
+            y = self._a_act(self.robot, self.data, q0, v0, (v - v0) / self.dt, c0) - a0
+        self.prev = (q, v, a_ex.copy(), contact.copy())
+        return y
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    duration: float | None = None,
+    plant: str | Path | None = None,
+    compensator: Compensator | None = None,
+    seed: int | None = None,
+    progress: bool = False,
+    controller: Controller | None = None,
+) -> TwinLog:
+    """Return the log of one closed-loop run of ``scenario`` (stops early, ``fell=True``, if the robot falls)."""
+    seed = scenario.seed if seed is None else seed
+    sim_plant: Plant = build_plant(scenario, plant, seed=seed)
+    m, d, idx = sim_plant.model, sim_plant.data, sim_plant.index
+    if controller is None:
+        from rina_logs.replay.twin.controller import WBICController
+
+        controller = WBICController()
+    dt = float(controller.dt)
+    n_sub = max(1, round(dt / m.opt.timestep))
+    total = scenario.command_profile.duration if duration is None else float(duration)
+    if not (math.isfinite(total) and total > 0):
+        raise ConfigError(f"duration={duration!r} must be a positive number of seconds")
+    n = max(1, round(total / dt))
+    t = np.arange(n) * dt
+    b_ex = scenario.command_profile.sample(t)
+    noise = scenario.noise
+    # one generator per signal (the terrain uses `seed` alone), so a shorter run's noise is a prefix of a longer one's
+    nz = {k: np.random.default_rng([seed, i]).normal(0.0, float(getattr(noise, k)), (n, w)) for i, (k, w) in
+          enumerate((("q", 12), ("dq", 12), ("tau", 12), ("gyro", 3), ("acc", 3), ("quat", 3)))}
+    motor = MotorModel(scenario.all_effects())
+    events = sorted(scenario.payload_events, key=lambda e: e.t)
+    acc_adr = int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "imu_acc")])
+    foot_of_geom = -np.ones(m.ngeom, dtype=np.int64)
+    foot_of_geom[idx.foot_geom] = np.arange(len(LEGS))
+    probe = None
+    if compensator is not None:
+        compensator.reset()
+        probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt)
+
+    log = TwinLog.allocate(scenario, n)
+    timing = {"physics": 0.0, "controller": 0.0, "compensator": 0.0, "logging": 0.0}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(n * dt, 1), unit="sim s", desc=scenario.name, leave=False)
+    fell_at: float | None = None
+    k_end = n
+    qpos, qvel = d.qpos, d.qvel
+    qsel, vsel = _as_slice(idx.qadr), _as_slice(idx.dofadr)  # a view instead of a gather when contiguous (Go1)
+    noisy = any(float(getattr(noise, k)) > 0 for k in ("q", "dq", "gyro", "acc"))
+    for k in range(n):
+        t0 = time.perf_counter()
+        while events and events[0].t <= t[k]:
+            sim_plant.set_plates(events.pop(0).action == "attach")
+        pos, quat, linvel, angvel = qpos[:3].copy(), qpos[3:7].copy(), qvel[:3].copy(), qvel[3:6].copy()
+        q_meas, dq_meas, gyro = qpos[qsel].copy(), qvel[vsel].copy(), angvel.copy()
+        acc = d.sensordata[acc_adr: acc_adr + 3].copy()
+        if noisy:
+            q_meas += nz["q"][k]
+            dq_meas += nz["dq"][k]
+            gyro += nz["gyro"][k]
+            acc += nz["acc"][k]
+        quat_meas = _noisy_quat(quat, nz["quat"][k]) if noise.quat > 0 else quat
+        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel,
+                            base_angvel_body=gyro, q=q_meas, dq=dq_meas)
+        log.record_state(k, obs, quat, angvel, acc)
+        _foot_normal_forces(m, d, foot_of_geom, log.foot_force[k])
+        t1 = time.perf_counter()
+        if k == 0:
+            controller.reset(obs)
+        out = controller.step(obs, b_ex[k])
+        a_ex = np.asarray(out.tau, dtype=float)
+        t2 = time.perf_counter()
+        yhat = np.zeros(12)
+        if compensator is not None and probe is not None:
+            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool))
+            yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
+        command = a_ex - yhat
+        if k == 0:
+            motor.reset(command)
+        d.ctrl[idx.actuator] = motor.apply(command)
+        t3 = time.perf_counter()
+        mujoco.mj_step(m, d, n_sub)
+        t4 = time.perf_counter()
+        log.record_command(k, a_ex, yhat, command, d.qfrc_actuator[vsel] + nz["tau"][k], out.contact_plan)
+        roll, pitch = _roll_pitch(quat)
+        if not pos[2] >= FALL_HEIGHT or abs(roll) > FALL_TILT or abs(pitch) > FALL_TILT:  # NaN height falls too
+            fell_at, k_end = float(t[k]), k + 1
+        if bar is not None and k % 250 == 249:
+            bar.update(round(250 * dt, 1))
+        t5 = time.perf_counter()
+        timing["logging"] += (t1 - t0) + (t5 - t4)
+        timing["controller"] += t2 - t1
+        timing["compensator"] += t3 - t2
+        timing["physics"] += t4 - t3
+        if fell_at is not None:
+            break
+    if bar is not None:
+        bar.close()
+    log = log.truncated(k_end)
+    log.t, log.b_ex = t[:k_end], b_ex[:k_end]
+    log.contact = log.foot_force > CONTACT_THRESHOLD_N
+    log.fell, log.fell_at = fell_at is not None, fell_at
+    log.timing = timing
+    warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}
+    log.metadata = twin_metadata(scenario, sim_plant, seed=seed, duration=float(k_end * dt),
+                                 compensator=None if compensator is None else compensator.name,
+                                 fell_at=fell_at, contact_threshold=CONTACT_THRESHOLD_N, warnings=warnings)
+    return log

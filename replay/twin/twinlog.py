@@ -1,0 +1,197 @@
+"""What a twin run leaves behind: every signal as arrays, tracking metrics, and the ros2-standard log streams.
+
+Kept apart from the loop (sim.py) so that readers of twin results need neither MuJoCo state nor the controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from rina_logs.errors import ConfigError
+from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
+from rina_logs.replay.twin.terrain import get_terrain
+from rina_logs.run import JOINT_NAMES, JSONValue, model_joint_name, sha256_file
+
+if TYPE_CHECKING:
+    from rina_logs.replay.twin.controller import ControllerObs
+    from rina_logs.replay.twin.plant import Plant
+
+T0_NS = 1_700_000_000_000_000_000  # log clock at t = 0 (a fixed epoch keeps logs reproducible)
+CMD_VEL_EVERY = 10  # /cmd_vel is written at 1/10 of the control rate (50 Hz), as a joystick driver would
+
+
+class TrackingRMSE(NamedTuple):
+    """Tracking error of b_ex: linear = RMS of |(vx, vy) − cmd| (m/s), angular = RMS of wz − cmd (rad/s)."""
+
+    linear: float
+    angular: float
+
+
+def _quat_to_matrices(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = (quat / np.linalg.norm(quat, axis=1, keepdims=True)).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], 1)  # fmt: skip
+
+
+@dataclass
+class TwinLog:
+    """Arrays of one twin run on the control clock (500 Hz), measured, commanded and ground truth."""
+
+    scenario: Scenario
+    t: np.ndarray  # (N,) s
+    b_ex: np.ndarray  # (N, 6) commanded base twist (vx, vy, vz, wx, wy, wz), base frame
+    q: np.ndarray  # (N, 12) measured (encoder noise), Unitree order
+    dq: np.ndarray
+    tau_meas: np.ndarray  # (N, 12) torque the motors applied (after delay, scale, bias, limits; + sensing noise)
+    tau_cmd: np.ndarray  # (N, 12) command sent to the motors: a_ex − ŷ
+    a_ex: np.ndarray  # (N, 12) nominal controller output
+    yhat: np.ndarray  # (N, 12) compensator output (zeros without one)
+    imu_quat: np.ndarray  # (N, 4) measured orientation (w, x, y, z)
+    imu_gyro: np.ndarray  # (N, 3) measured, base frame
+    imu_acc: np.ndarray  # (N, 3) measured specific force, base frame
+    gt_pos: np.ndarray  # (N, 3) world
+    gt_quat: np.ndarray  # (N, 4)
+    gt_linvel: np.ndarray  # (N, 3) world
+    gt_angvel: np.ndarray  # (N, 3) base frame
+    foot_force: np.ndarray  # (N, 4) normal contact force per foot, FR FL RR RL
+    contact: np.ndarray  # (N, 4) bool, force > threshold
+    contact_plan: np.ndarray  # (N, 4) bool, the controller's stance schedule
+    fell: bool = False
+    fell_at: float | None = None
+    timing: dict[str, float] = field(default_factory=dict)  # seconds spent per part of the loop
+    metadata: dict[str, JSONValue] = field(default_factory=dict)  # the /rina_logs/metadata record
+
+    @classmethod
+    def allocate(cls, scenario: Scenario, n: int) -> TwinLog:
+        """Return a log with room for ``n`` samples."""
+        z = np.zeros
+        return cls(scenario, z(n), z((n, 6)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)),
+                   z((n, 12)), z((n, 4)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, 4)), z((n, 3)), z((n, 3)),
+                   z((n, 4)), z((n, 4), dtype=bool), z((n, 4), dtype=bool))
+
+    def record_state(self, k: int, obs: ControllerObs, quat: np.ndarray, angvel: np.ndarray, acc: np.ndarray) -> None:
+        """Store sample k's measurements (``obs``) and true orientation / angular velocity."""
+        self.q[k], self.dq[k] = obs.q, obs.dq
+        self.imu_quat[k], self.imu_gyro[k], self.imu_acc[k] = obs.base_quat_wxyz, obs.base_angvel_body, acc
+        self.gt_pos[k], self.gt_quat[k], self.gt_linvel[k], self.gt_angvel[k] = (
+            obs.base_pos, quat, obs.base_linvel_world, angvel)
+
+    def record_command(self, k: int, a_ex: np.ndarray, yhat: np.ndarray, command: np.ndarray, applied: np.ndarray,
+                       plan: np.ndarray) -> None:
+        """Store sample k's commands and the torque the motors applied."""
+        self.a_ex[k], self.yhat[k], self.tau_cmd[k], self.tau_meas[k], self.contact_plan[k] = (
+            a_ex, yhat, command, applied, plan)
+
+    def truncated(self, n: int) -> TwinLog:
+        """Return the first ``n`` samples."""
+        arrays = {f.name: getattr(self, f.name)[:n] for f in dataclasses.fields(self)
+                  if isinstance(getattr(self, f.name), np.ndarray)}
+        return dataclasses.replace(self, **arrays)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def duration(self) -> float:
+        """Return the simulated time in seconds."""
+        return float(len(self.t) * (self.t[1] - self.t[0])) if len(self.t) > 1 else 0.0
+
+    def body_linvel(self) -> np.ndarray:
+        """Return the true base linear velocity in the base frame (N, 3)."""
+        out: np.ndarray = np.einsum("nji,nj->ni", _quat_to_matrices(self.gt_quat), self.gt_linvel)
+        return out
+
+    def tracking_rmse(self, skip_s: float = 1.0) -> TrackingRMSE:
+        """Return RMSE of true body-frame (vx, vy) and yaw rate against b_ex, ignoring the first ``skip_s``."""
+        keep = self.t >= skip_s
+        if not np.any(keep):
+            return TrackingRMSE(float("nan"), float("nan"))
+        v = self.body_linvel()[keep]
+        lin = np.sqrt(np.mean(np.sum((v[:, :2] - self.b_ex[keep, :2]) ** 2, axis=1)))
+        ang = np.sqrt(np.mean((self.gt_angvel[keep, 2] - self.b_ex[keep, 5]) ** 2))
+        return TrackingRMSE(float(lin), float(ang))
+
+    def summary(self) -> str:
+        """Return one line: scenario, duration, fell or not, tracking RMSE."""
+        rmse = self.tracking_rmse()
+        fell = f"FELL at {self.fell_at:.2f} s" if self.fell else "no fall"
+        if not np.isfinite(rmse.linear):
+            return f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE n/a (under 1 s)"
+        return (f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE linear "
+                f"{rmse.linear:.3f} m/s, angular {rmse.angular:.3f} rad/s")
+
+    def streams(self, rate_hz: float | None = None) -> LogStreams:
+        """Return the ros2-standard log streams (joint topics at ``rate_hz``, default the control rate)."""
+        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.002
+        if rate_hz is not None and not (np.isfinite(rate_hz) and 0 < rate_hz <= 1.0 / dt + 1e-9):
+            raise ConfigError(f"log rate {rate_hz!r} Hz must be in (0, {1.0 / dt:g}] (the control rate)")
+        every = 1 if rate_hz is None else max(1, int(1.0 / (dt * rate_hz) + 0.5))  # nearest divisor of 500 Hz
+        sel = np.arange(0, len(self.t), every)
+        stamps = T0_NS + np.round(self.t * 1e9).astype(np.int64)
+        ts = stamps[sel]
+        cmd_sel = sel[:: max(1, CMD_VEL_EVERY // every)]
+        rot = _quat_to_matrices(self.gt_quat[sel])
+        return LogStreams(
+            joint_names=[model_joint_name(j) for j in JOINT_NAMES],
+            joint_t_ns=ts, q=self.q[sel], dq=self.dq[sel], tau_meas=self.tau_meas[sel],
+            cmd_t_ns=ts, tau_cmd=self.tau_cmd[sel],
+            imu_t_ns=ts, imu_quat_wxyz=self.imu_quat[sel], imu_gyro=self.imu_gyro[sel], imu_acc=self.imu_acc[sel],
+            cmd_vel_t_ns=stamps[cmd_sel], cmd_lin=self.b_ex[cmd_sel, :3], cmd_ang=self.b_ex[cmd_sel, 3:],
+            contacts_t_ns=ts, foot_forces=self.foot_force[sel],
+            odom_t_ns=ts, odom_pos=self.gt_pos[sel], odom_quat_wxyz=self.gt_quat[sel],
+            odom_linvel_body=np.einsum("nji,nj->ni", rot, self.gt_linvel[sel]), odom_angvel_body=self.gt_angvel[sel],
+            metadata=dict(self.metadata),
+        )  # fmt: skip
+
+    def write(self, path: str | Path, *, fmt: str | None = None, overwrite: bool = False,
+              rate_hz: float | None = None) -> Path:
+        """Write the log as .mcap / .db3 / .bag / .csv (by extension or ``fmt``) atomically; return the path."""
+        written: Path = write_log(Path(path), self.streams(rate_hz), fmt=fmt, overwrite=overwrite)
+        return written
+
+
+def _payload_truth(scenario: Scenario) -> tuple[dict[str, JSONValue], dict[str, JSONValue]]:
+    mass, com, inertia = scenario.payload_spec.combined()
+    declared: dict[str, JSONValue] = {"label": scenario.payload, "mass_kg": round(float(mass), 6),
+                                      "offset_m": [round(float(c), 6) for c in com]}
+    params: dict[str, JSONValue] = {
+        "label": scenario.payload, "mass": float(mass), "x": float(com[0]), "y": float(com[1]), "z": float(com[2]),
+        "inertia": [float(inertia[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))],
+        "mount_kg": MOUNT_MASS, "declared": scenario.declare_payload,
+    }  # fmt: skip
+    return declared, {"name": "payload", "params": params}
+
+
+def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: float, compensator: str | None,
+                  fell_at: float | None, contact_threshold: float,
+                  warnings: dict[str, int] | None = None) -> dict[str, JSONValue]:
+    """Return the /rina_logs/metadata record: declared payload (if declared), terrain, effects (ground truth)..."""
+    declared, payload_effect = _payload_truth(scenario)
+    effects: list[JSONValue] = [payload_effect, *(e.to_json() for e in scenario.all_effects())]
+    meta: dict[str, JSONValue] = {
+        "terrain": scenario.terrain,
+        "terrain_params": get_terrain(scenario.terrain).to_json(),
+        "effects": effects,
+        "scenario": {
+            "name": scenario.name, "payload": scenario.payload, "terrain": scenario.terrain,
+            "profile": scenario.profile, "realism": scenario.realism, "seed": seed, "duration_s": duration,
+            "plant": plant.path.name, "plant_sha256": sha256_file(plant.path), "compensator": compensator,
+            "declare_payload": scenario.declare_payload,
+            "payload_events": [{"t": e.t, "action": e.action} for e in scenario.payload_events],
+            "noise": scenario.noise.to_json(),
+            "fell_at_s": fell_at, "mujoco_warnings": dict(warnings or {}),
+        },
+        "gt_contact_threshold_n": contact_threshold,
+    }  # fmt: skip
+    if scenario.declare_payload:
+        meta["payload"] = declared
+    return meta

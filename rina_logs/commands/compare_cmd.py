@@ -1,0 +1,80 @@
+"""``rina-logs compare``: the paper's Tables I/II and Figs. 3/5 for the twin (closed loop) or for logs (open loop)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
+from rina_logs.errors import ConfigError, OutputExists
+
+
+def register(sub: Any) -> None:
+    """Add the ``compare`` subcommand."""
+    p = sub.add_parser(
+        "compare",
+        help="compare compensators over payload conditions x methods (x terrains) x seeds, as Tables I/II",
+        description="Closed loop (default): run every payload condition with every method over several seeds in "
+        "the MuJoCo twin and write the analogue of Table I (indoor) or II (outdoor, averaged over terrains): "
+        "linear/angular velocity RMSE, % improvement over the uncompensated controller (WBIC), failures marked; "
+        "radar plots of per-axis RMSE (Figs. 3/5); a Markdown report with the command that regenerates it. "
+        "--drop-at adds a payload-drop run and the time the residual prediction needs to recover. "
+        "--open-loop RUN... makes the same table from residual prediction over historical residual Runs.",
+    )
+    p.add_argument("--table", choices=("indoor", "outdoor"), default="indoor", help="paper protocol (default indoor)")
+    p.add_argument("--model", nargs="*", default=[], type=Path, metavar="MODEL",
+                   help="trained model folders: a rina model adds RINA (and RINA-Kalman with --law kalman), "
+                   "an mlp model adds MLP")  # fmt: skip
+    p.add_argument("--law", nargs="+", choices=("ls", "kalman"), default=["ls", "kalman"],
+                   help="adaptation laws for rina models (default both)")  # fmt: skip
+    p.add_argument("--methods", nargs="*", default=[], metavar="SPEC",
+                   help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json)")
+    p.add_argument("--conditions", nargs="+", default=None, help="payload conditions (default: the table's)")
+    p.add_argument("--terrains", nargs="+", default=None, help="terrains (default: the table's)")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")
+    p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the whole profile)")
+    p.add_argument("--realism", default="ideal", help="twin realism preset (default ideal)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes for independent runs (default 1)")
+    p.add_argument("--drop-at", type=float, default=None, metavar="S",
+                   help="also drop a 10 lb payload at S seconds and time the recovery of each RINA method")
+    p.add_argument("--drop-duration", type=float, default=16.0, help="length of the payload-drop run (default 16 s)")
+    p.add_argument("--open-loop", nargs="+", default=None, type=Path, metavar="RUN",
+                   help="instead of the twin: residual prediction over these residual Runs")
+    add_adaptation_args(p)
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=run)
+
+
+def _method_specs(args: argparse.Namespace) -> list[str]:
+    from rina_logs.models import load_model
+
+    specs = ["none"]
+    for path in args.model:
+        kind = load_model(path).kind
+        if kind == "mlp":
+            specs.append(f"mlp:{path}")
+        else:
+            specs += [f"{'rina' if law == 'ls' else 'rina-kalman'}:{path}" for law in args.law]
+    return specs + list(args.methods)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison and write table, plots and report; return 0, or 1 when some trials failed."""
+    out: Path = args.out
+    report = out / "report.md"
+    if report.exists() and not args.force:
+        raise OutputExists("output exists; pass --force to replace it", path=report)
+    config = adaptation_from_args(args)
+    for law in args.law:
+        adaptation_from_args(args, law)
+    if args.open_loop is not None:
+        from rina_logs.replay.compare_report import open_loop_compare
+
+        return open_loop_compare(args, config)
+    from rina_logs.replay.compare_report import closed_loop_compare
+
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    return closed_loop_compare(args, config, _method_specs(args))

@@ -1,0 +1,127 @@
+"""``rina-logs diagnose``: trace the residual to named physical effects, add them to the model, report before/after."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from rina_logs.diagnose.design import SplitConfig
+from rina_logs.diagnose.effects import EFFECTS
+from rina_logs.diagnose.fit import SelectionConfig
+from rina_logs.diagnose.output import check_output_folder, diagnose_to_folder, run_names, write_summary
+from rina_logs.diagnose.pipeline import DiagnoseConfig
+from rina_logs.diagnose.report import RunReport
+from rina_logs.errors import ConfigError, RinaLogsError
+from rina_logs.robots.model import load_robot
+from rina_logs.run import Run, read_run
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``diagnose`` subcommand."""
+    p = sub.add_parser(
+        "diagnose",
+        help="find the physical effect behind a Run's residual, fit it, write the augmented model and a report",
+        description="For each RUN (a Run .parquet, ideally after `rina-logs estimate`; a raw log is imported with "
+        "the ros2-standard preset): forms the contact-free residual r of the nominal model, fits every candidate "
+        "effect of the registry (--list-effects) on training time blocks, keeps what explains the residual "
+        "with plausible parameters, and judges it on held-out blocks. Writes DIR/report.md, DIR/results.json and, "
+        "per Run, DIR/<run>/augmented.xml, params.json (usable as `--compensator physics:params.json`) and plots.",
+    )
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUN", help="Runs (.parquet) or raw logs")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--robot", type=Path, metavar="PATH", help="nominal robot model (MJCF/URDF), default bundled Go1")
+    p.add_argument("--effects", metavar="A,B", help="comma-separated effects to test (default: all)")
+    p.add_argument("--list-effects", action="store_true", help="list the effect registry and exit")
+    p.add_argument("--blocks", type=int, default=SplitConfig.n_blocks, help="time blocks (default %(default)s)")
+    p.add_argument("--test-every", type=int, default=SplitConfig.test_every,
+                   help="hold out every N-th block (default %(default)s)")
+    p.add_argument("--min-gain", type=float, default=SelectionConfig.min_gain,
+                   help="share of the residual an effect must explain (default %(default)s)")
+    p.add_argument("--min-torque", type=float, default=SelectionConfig.min_torque_rms,
+                   help="smallest joint-torque RMS (N*m) an effect may have (default %(default)s)")
+    p.add_argument("--bootstrap", type=int, default=SelectionConfig.n_bootstrap,
+                   help="bootstrap resamples for uncertainties (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default %(default)s)")
+    p.add_argument("--no-zoh", action="store_true",
+                   help="the command acts at its own time stamp (default: zero-order hold over the next period)")
+    p.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    p.set_defaults(func=run)
+
+
+def _list_effects() -> int:
+    for e in EFFECTS.values():
+        params = ", ".join(f"{n} [{u}]" for n, u in e.parameters)
+        print(f"{e.name:<15} {e.description}\n{'':<15} parameters: {params}; candidates: {len(e.candidates(0.002))}")
+    return 0
+
+
+def _load(path: Path) -> Run:
+    if path.suffix == ".parquet":
+        return read_run(path)
+    from rina_logs.importers.pipeline import import_log
+    from rina_logs.importers.presets import get_preset
+
+    run_: Run = import_log(path, get_preset("ros2-standard"))
+    return run_
+
+
+def _config(args: argparse.Namespace) -> DiagnoseConfig:
+    effects = tuple(EFFECTS) if not args.effects else tuple(e.strip() for e in args.effects.split(",") if e.strip())
+    selection = SelectionConfig(min_gain=args.min_gain, min_torque_rms=args.min_torque, n_bootstrap=args.bootstrap,
+                                seed=args.seed)
+    if args.min_torque < 0:
+        raise ConfigError(f"--min-torque {args.min_torque} must be >= 0")
+    return DiagnoseConfig(effects=effects, split=SplitConfig(args.blocks, args.test_every), selection=selection,
+                          zero_order_hold=not args.no_zoh)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Diagnose every RUN into --out; return 0, or 1 when some Runs failed."""
+    if args.list_effects:
+        return _list_effects()
+    if not args.runs or args.out is None:
+        raise ConfigError("give at least one RUN and --out DIR (or --list-effects)")
+    config = _config(args)
+    robot = load_robot(args.robot)
+    out: Path = args.out
+    check_output_folder(out, args.force)
+    command = reproducing_command(args)
+    reports: list[RunReport] = []
+    failures: list[str] = []
+    for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True):
+        try:
+            rep = diagnose_to_folder(_load(path), robot, config, out / name, name=name, source=str(path),
+                                     overwrite=args.force)
+        except RinaLogsError as err:
+            if len(args.runs) == 1:
+                raise
+            failures.append(str(err) if err.path is not None else f"{path}: {err}")
+            print(f"error: {failures[-1]}", file=sys.stderr)
+            continue
+        reports.append(rep)
+        found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
+        print(f"{path}: {found}; held-out joint RMSE {rep.joint_rmse(False):.4f} -> {rep.joint_rmse(True):.4f} N*m")
+    write_summary(out, reports, failures, config, command, overwrite=args.force)
+    print(f"report: {out / 'report.md'}")
+    return 1 if failures else 0
+
+
+def reproducing_command(args: argparse.Namespace) -> str:
+    """Return the command line that reproduces this diagnosis (every non-default option, plus --force)."""
+    parts = ["rina-logs", "diagnose", *map(str, args.runs), "--out", str(args.out)]
+    if args.robot:
+        parts += ["--robot", str(args.robot)]
+    if args.effects:
+        parts += ["--effects", args.effects]
+    defaults = {"blocks": SplitConfig.n_blocks, "test_every": SplitConfig.test_every,
+                "min_gain": SelectionConfig.min_gain, "min_torque": SelectionConfig.min_torque_rms,
+                "bootstrap": SelectionConfig.n_bootstrap, "seed": 0}
+    for key, default in defaults.items():
+        if getattr(args, key) != default:
+            parts += [f"--{key.replace('_', '-')}", str(getattr(args, key))]
+    if args.no_zoh:
+        parts.append("--no-zoh")
+    parts.append("--force")
+    return " ".join(shlex.quote(p) for p in parts)

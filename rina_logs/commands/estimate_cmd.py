@@ -1,0 +1,120 @@
+"""``rina-logs estimate``: canonical Runs -> Runs with base state, contacts, accelerations and residuals."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from rina_logs.dynamics_stage import ALIGNMENTS, dynamics_run
+from rina_logs.errors import ModelError, OutputExists, RinaLogsError
+from rina_logs.estimation.config import EstimateConfig
+from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS, estimate_run
+from rina_logs.robots.model import RobotModel, default_model_path, load_robot
+from rina_logs.run import Run, read_run, run_filename, write_run
+
+EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``estimate`` subcommand."""
+    p = sub.add_parser(
+        "estimate",
+        help="estimate base state, contacts and accelerations; compute a_act, y and r",
+        description="Read canonical Runs and write DIR/<name>.parquet with the estimated base pose and velocity "
+        "(Kalman filter + RTS smoother on IMU and leg kinematics; est_linvel_causal is the filter alone), contact "
+        "flags, joint accelerations, and the inverse-dynamics columns a_act, fhat_<leg>, res (y = a_act - a_ex) "
+        "and rfree / rfree_base (r, the contact-force-free residual). Every parameter is recorded in the Run's "
+        "stages 'estimate' and 'dynamics'. A Run without tau_cmd gets the state estimate and a_act only (a note "
+        "says so). Inputs are never modified. Exit code 0: all done; 1: some failed; 2: all failed or bad usage.",
+    )
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="canonical Run files (.parquet)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--robot", type=Path, metavar="PATH",
+                   help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
+                        "else the bundled Go1")  # fmt: skip
+    p.add_argument("--causal-only", action="store_true",
+                   help="use the causal Kalman filter as the estimate (no RTS smoother)")  # fmt: skip
+    p.add_argument("--kalman", choices=sorted(KALMAN_IMPLEMENTATIONS), default="banded",
+                   help="implementation of the same filter and smoother: 'banded' (default, fastest), 'scan' "
+                        "(parallel prefix scan) or 'filterpy' (the reference, per-step Python)")  # fmt: skip
+    p.add_argument("--config", type=Path, metavar="FILE",
+                   help="TOML with any EstimateConfig key at top level and KalmanConfig keys under [kalman] "
+                        "(see rina_logs/estimation/config.py and kalman.py); the options below override it")
+    p.add_argument("--sg-window", type=float, default=None, metavar="S",
+                   help=f"Savitzky-Golay window for joint derivatives, s (default {EstimateConfig.sg_window_s})")
+    p.add_argument("--sg-order", type=int, default=None, metavar="N",
+                   help=f"Savitzky-Golay polynomial order (default {EstimateConfig.sg_order})")
+    p.add_argument("--foot-radius", type=float, default=None, metavar="M",
+                   help=f"radius of the round feet, m (default {EstimateConfig.foot_radius_m}; 0 for point feet)")
+    p.add_argument("--no-foot-height", action="store_true",
+                   help="do not assume flat ground at z = 0 for planted feet (rough terrain)")
+    p.add_argument("--alignment", choices=ALIGNMENTS, default="zoh",
+                   help="pair the command at t_k with the motion over [t_k, t_k+1) ('zoh', default) or at t_k")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace) -> EstimateConfig:
+    """Return the validated estimation configuration: ``--config`` (or the defaults) with the options applied."""
+    base = EstimateConfig.from_toml(args.config) if args.config is not None else EstimateConfig()
+    kalman = dataclasses.replace(base.kalman, use_foot_height=False) if args.no_foot_height else base.kalman
+    changes: dict[str, object] = {"kalman": kalman}
+    for key, value in (("sg_window_s", args.sg_window), ("sg_order", args.sg_order),
+                       ("foot_radius_m", args.foot_radius)):  # fmt: skip
+        if value is not None:
+            changes[key] = value
+    if args.causal_only:
+        changes["causal_only"] = True
+    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+
+def robot_for(run: Run, override: Path | None, cache: dict[str, RobotModel]) -> RobotModel:
+    """Return the robot model for ``run``: ``override``, else the model file its metadata names, else the Go1."""
+    info = run.meta.robot
+    if override is not None:
+        path = override
+    elif info.model_path and Path(info.model_path).is_file():
+        path = Path(info.model_path)
+    elif info.name in ("go1", default_model_path().stem):
+        path = default_model_path()
+    else:
+        raise ModelError(f"the Run names robot {info.name!r} whose model {info.model_path!r} is not here; "
+                         "pass --robot PATH (MJCF or URDF)", path=run.path)  # fmt: skip
+    key = str(path.resolve())
+    if key not in cache:
+        cache[key] = load_robot(path, joint_names=tuple(run.joints))
+    return cache[key]
+
+
+def process(path: Path, args: argparse.Namespace, config: EstimateConfig, cache: dict[str, RobotModel]) -> Path:
+    """Estimate one Run and write it; return the output path."""
+    target = args.out / run_filename(path.stem)
+    if target.exists() and not args.force:
+        raise OutputExists("output exists; pass --force to replace it", path=target)
+    run = read_run(path)
+    robot = robot_for(run, args.robot, cache)
+    estimated = estimate_run(run, robot, config, kalman=args.kalman)
+    result, notes = dynamics_run(estimated, robot, alignment=args.alignment)
+    for note in notes:
+        print(f"warning: {path}: {note}", file=sys.stderr)
+    return write_run(result, target, inputs=[path], overwrite=args.force)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rina-logs estimate``; return the exit code."""
+    config = config_from_args(args)
+    cache: dict[str, RobotModel] = {}
+    failed = 0
+    for path in args.runs:
+        try:
+            out = process(path, args, config, cache)
+        except RinaLogsError as err:
+            failed += 1
+            print(f"error: {err}", file=sys.stderr)
+            continue
+        print(f"{path} -> {out}")
+    if failed == 0:
+        return EXIT_OK
+    return EXIT_BAD_INPUT if failed == len(args.runs) else EXIT_PARTIAL

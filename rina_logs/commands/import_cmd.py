@@ -1,0 +1,133 @@
+"""``rina-logs import``: field logs (ROS 1/2 bags, MCAP, CSV) -> canonical Runs, one Parquet file per log."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from rina_logs.errors import ConfigError, RinaLogsError
+from rina_logs.importers.base import LOG_SUFFIXES, orphan_storage
+from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_log
+from rina_logs.importers.presets import PRESETS, get_preset
+from rina_logs.importers.topicmap import TopicMap, load_topic_map
+from rina_logs.robots.model import load_robot
+from rina_logs.run import RobotInfo, run_filename, write_run
+
+EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``import`` subcommand."""
+    p = sub.add_parser(
+        "import",
+        help="import field logs into canonical Runs (Parquet)",
+        description="Import ROS 1 bags (.bag, plain/bz2/lz4), ROS 2 bags (folders with metadata.yaml, sqlite3 or "
+        "MCAP storage, split), bare .mcap/.db3 files and CSV into canonical Runs, one DIR/<stem>.parquet per log. "
+        "A folder argument imports every log in it. Topics are resampled onto the joint-state clock; gaps longer "
+        "than --max-gap samples are recorded and left as NaN. Exit code 0: all imported; 1: some failed; "
+        "2: all failed or bad usage.",
+    )
+    p.add_argument(
+        "paths", nargs="+", type=Path, metavar="PATH", help="log files, ROS 2 bag folders, or folders of logs"
+    )
+    how = p.add_mutually_exclusive_group()
+    how.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="topic layout preset (default ros2-standard; CSV in Run column names needs none)",
+    )
+    how.add_argument("--map", type=Path, metavar="FILE", help="TOML topic map for any other layout (docs/topic_map.md)")
+    p.add_argument("--robot", type=Path, metavar="PATH", help="robot model (MJCF or URDF); default the bundled Go1")
+    p.add_argument(
+        "--max-gap",
+        type=int,
+        default=DEFAULT_MAX_GAP,
+        metavar="N",
+        help=f"a topic silent for more than N of its samples is a gap (default {DEFAULT_MAX_GAP})",
+    )
+    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=run)
+
+
+def collect_logs(paths: list[Path]) -> tuple[list[Path], list[str]]:
+    """Return the logs named by ``paths`` (folders expanded) and one error line per path that names none."""
+    logs: list[Path] = []
+    errors: list[str] = []
+    for path in paths:
+        if not path.exists():
+            errors.append(f"{path}: no such file or folder")
+        elif path.is_dir() and not (path / "metadata.yaml").is_file():
+            if orphan_storage(path):
+                logs.append(path)  # a bag folder that lost metadata.yaml: the importer reports it
+                continue
+            found = sorted(
+                c
+                for c in path.iterdir()
+                if (c.is_file() and c.suffix.lower() in LOG_SUFFIXES)
+                or (c.is_dir() and (c / "metadata.yaml").is_file())
+            )
+            if not found:
+                errors.append(
+                    f"{path}: folder holds no logs ({', '.join(LOG_SUFFIXES)} files or ROS 2 bag folders "
+                    "with metadata.yaml)"
+                )
+            logs.extend(found)
+        else:
+            logs.append(path)
+    return logs, errors
+
+
+def _out_names(logs: list[Path]) -> list[str]:
+    stems = [log.stem if log.is_file() else log.name for log in logs]
+    clash = {s for s in stems if stems.count(s) > 1}
+    pairs = zip(stems, logs, strict=True)
+    return [run_filename(f"{s}_{log.suffix.lstrip('.') or 'bag'}" if s in clash else s) for s, log in pairs]
+
+
+def _topic_map(args: argparse.Namespace) -> TopicMap:
+    # a CSV is read through a map only if the map has a [csv] table; otherwise it must use Run column names
+    if args.map is not None:
+        return load_topic_map(args.map)
+    return get_preset(args.preset or "ros2-standard")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Import every log; return 0 when all imported, 1 when some failed, 2 when all failed."""
+    if args.max_gap < 0:
+        raise ConfigError(f"--max-gap must be >= 0, got {args.max_gap}")
+    tmap = _topic_map(args)
+    robot: RobotInfo = load_robot(args.robot).info()
+    logs, errors = collect_logs(list(args.paths))
+    for line in errors:
+        print(f"error: {line}", file=sys.stderr)
+    ok = 0
+    for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
+                          disable=None, leave=False):  # fmt: skip
+        try:
+            run_ = import_log(log, tmap, robot=robot, max_gap=args.max_gap)
+            target = write_run(run_, args.out / name, inputs=[log], overwrite=args.force)
+        except RinaLogsError as err:
+            errors.append(str(err))
+            print(f"error: {err}", file=sys.stderr)
+            continue
+        except Exception as err:  # a decoder failing on a damaged file must not stop the other logs
+            errors.append(f"{log}: {type(err).__name__}: {err}")
+            print(
+                f"error: {log}: cannot read ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})",
+                file=sys.stderr,
+            )
+            continue
+        ok += 1
+        m = run_.meta
+        print(
+            f"{target}: {len(run_)} samples, {run_.t[-1]:.3f} s at {m.sample_rate_hz:.1f} Hz, "
+            f"{len(m.gaps)} gap(s), payload {m.payload.label}"
+        )
+    if not errors:
+        return EXIT_OK
+    return EXIT_PARTIAL if ok else EXIT_BAD_INPUT

@@ -1,0 +1,148 @@
+"""``rina-logs replay``: Algorithm 2 (and the MLP, and no compensation) open loop over residual Runs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from rina_logs.errors import OutputExists, RinaLogsError
+from rina_logs.replay.adaptation import LAWS, AdaptationConfig
+from rina_logs.run import JSONValue, read_run, run_filename, write_run
+
+
+def add_adaptation_args(p: argparse.ArgumentParser) -> None:
+    """Add the options of the adaptation law (shared by replay and compare)."""
+    d = AdaptationConfig()
+    g = p.add_argument_group("adaptation (Algorithm 2)")
+    g.add_argument("--K", type=int, default=d.K, help=f"samples per M update; M is re-solved every K steps "
+                   f"(default {d.K}: 100 Hz at 500 Hz)")  # fmt: skip
+    g.add_argument("--beta", type=float, default=d.beta, help=f"blend weight of a new M* in (0, 1] (default {d.beta})")
+    g.add_argument("--gamma", type=float, default=d.gamma, help=f"Frobenius bound on M* (default {d.gamma:g})")
+    g.add_argument(
+        "--ridge",
+        type=float,
+        default=d.ridge,
+        help=f"ridge rho of the M* solve (default {d.ridge:g}); 0 with W < 16 gives minimum-norm LS",
+    )
+    g.add_argument("--window", type=int, default=None, help="rows W >= K in each M* solve (default K, as in the paper)")
+    g.add_argument(
+        "--kalman-q", type=float, default=d.kalman_q, help=f"Kalman law process noise (default {d.kalman_q:g})"
+    )
+    g.add_argument(
+        "--kalman-r", type=float, default=d.kalman_r, help=f"Kalman law measurement noise (default {d.kalman_r:g})"
+    )
+    g.add_argument(
+        "--kalman-p0", type=float, default=d.kalman_p0, help=f"Kalman law initial covariance (default {d.kalman_p0:g})"
+    )
+    g.add_argument(
+        "--kalman-forget",
+        type=float,
+        default=d.kalman_forget,
+        help=f"Kalman law decay of M per step in [0, 1) (default {d.kalman_forget:g})",
+    )
+
+
+def adaptation_from_args(args: argparse.Namespace, law: str = "ls") -> AdaptationConfig:
+    """Return the validated AdaptationConfig the options describe."""
+    return AdaptationConfig(
+        law=law, K=args.K, beta=args.beta, gamma=args.gamma, ridge=args.ridge, window=args.window,
+        kalman_q=args.kalman_q, kalman_r=args.kalman_r, kalman_p0=args.kalman_p0, kalman_forget=args.kalman_forget,
+    )  # fmt: skip
+
+
+def register(sub: Any) -> None:
+    """Add the ``replay`` subcommand."""
+    p = sub.add_parser(
+        "replay",
+        help="replay compensators open loop over residual Runs (RINA Algorithm 2, MLP, none)",
+        description="Replay RINA's on-the-go adaptation (Algorithm 2) causally over whole residual Runs, plus the "
+        "MLP baseline and zero compensation. Writes, per Run and method, a new Run with yhat_* and a_rina_* "
+        "(= tau_cmd - yhat) and metrics.json / metrics.md: residual prediction RMSE per joint and the share of the "
+        "residual the compensation would have removed.",
+    )
+    p.add_argument(
+        "runs", nargs="+", metavar="RUN", type=Path, help="residual Run(s) (Parquet with res_* and tau_cmd_*)"
+    )
+    p.add_argument(
+        "--model",
+        nargs="+",
+        required=True,
+        type=Path,
+        metavar="MODEL",
+        help="trained model folder(s) from `rina-logs train` (rina and/or mlp)",
+    )
+    p.add_argument(
+        "--law",
+        nargs="+",
+        choices=LAWS,
+        default=["ls"],
+        help="adaptation law(s) for RINA models: ls = Algorithm 2 as written, kalman = Neural-Fly KF form",
+    )
+    p.add_argument(
+        "--init-m",
+        choices=("none", "train"),
+        default="none",
+        help="M before the first update: none (no compensation, as Algorithm 2) or the training fit",
+    )
+    add_adaptation_args(p)
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay every model over every Run; return 0, or 1 when some Runs failed."""
+    import sys
+
+    from rina_logs.models import load_model
+    from rina_logs.replay.open_loop import compensated_run, methods_for, replay_run
+    from rina_logs.replay.report import command_line, open_loop_markdown, write_json, write_text
+
+    config = adaptation_from_args(args)
+    for law in args.law:
+        adaptation_from_args(args, law)  # validate every law's parameters before any work
+    models = [(Path(m).name, load_model(m)) for m in args.model]
+    methods = methods_for(models, config, args.law, init_from_training=args.init_m == "train")
+    out: Path = args.out
+    metrics_path, md_path = out / "metrics.json", out / "metrics.md"
+    if not args.force:
+        for pth in (metrics_path, md_path):
+            if pth.exists():
+                raise OutputExists("output exists; pass --force to replace it", path=pth)
+    per_run: dict[str, dict[str, JSONValue]] = {}
+    params: dict[str, JSONValue] = {}
+    failed = 0
+    joints: list[str] = []
+    for path in args.runs:
+        try:
+            r = read_run(path)
+            results = replay_run(r, methods)
+            joints = r.joints
+            entry: dict[str, JSONValue] = {}
+            for res in results:
+                entry[res.method.name] = {**res.metrics, "seconds": res.seconds, "steps": len(r)}
+                params[res.method.name] = res.params
+                if res.method.kind != "zero":
+                    slug = res.method.name.replace(":", "_")
+                    target = out / run_filename(f"{path.stem}.{slug}")
+                    write_run(compensated_run(r, res), target, inputs=args.runs, overwrite=args.force)
+            per_run[path.name] = entry
+            best = min(results, key=lambda x: float(x.metrics["rmse"]))
+            print(
+                f"{path.name}: {len(r)} steps; best {best.method.name} "
+                f"RMSE {float(best.metrics['rmse']):.3f} N*m, removes "
+                f"{100 * float(best.metrics['share_removed']):.1f}% of the residual"
+            )
+        except RinaLogsError as err:
+            failed += 1
+            print(f"error: {err}", file=sys.stderr)
+            if len(args.runs) == 1:
+                raise
+    if not per_run:
+        return 2
+    cmd = command_line("replay", args, ["runs"], skip=["force"])
+    write_json(metrics_path, {"command": cmd, "runs": per_run, "parameters": params}, overwrite=True)
+    write_text(md_path, open_loop_markdown(per_run, joints, cmd, params), overwrite=True)
+    print(f"wrote {md_path}")
+    return 1 if failed else 0

@@ -1,0 +1,63 @@
+"""``rina-logs train rina|mlp DATASET --out MODEL``: train RINA (Algorithm 1) or the MLP baseline."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from rina_logs.datasets import load_dataset
+from rina_logs.errors import ConfigError
+from rina_logs.models.train import KINDS, TrainConfig
+
+_DEFAULTS = TrainConfig()
+
+
+def register(sub: Any) -> None:
+    """Add the ``train`` subcommand."""
+    p = sub.add_parser(
+        "train", help="train RINA (Psi, zeta; Algorithm 1) or the MLP baseline on a dataset",
+        description="Train on a dataset from `rina-logs dataset build`. Writes MODEL/model.safetensors, "
+                    "mixing.safetensors, config.json, loss.csv and loss.png. Uses CUDA when present (--device).",
+    )  # fmt: skip
+    p.add_argument("kind", choices=KINDS, help="rina: basis network + discriminator; mlp: Eq. (1) baseline")
+    p.add_argument("dataset", metavar="DATASET")
+    p.add_argument("--out", required=True, metavar="MODEL", help="output model folder")
+    p.add_argument("--steps", type=int, default=_DEFAULTS.steps, help=f"optimiser steps ({_DEFAULTS.steps})")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    for name, help_text in (("batch", "training batch B_T"), ("adapt_batch", "adaptation batch B_A (rina)"),
+                            ("lr", "Adam learning rate of Psi / the MLP"), ("disc_lr", "Adam learning rate of zeta"),
+                            ("spectral_bound", "per-layer spectral-norm bound kappa"),
+                            ("gamma", "Frobenius bound of M (normalised y units)"),
+                            ("lam", "discriminator weight lambda"), ("disc_prob", "probability delta of a zeta step"),
+                            ("ridge", "ridge rho of the M* solve"), ("eval_every", "steps between loss-curve points")):
+        default = getattr(_DEFAULTS, name)
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=type(default), default=default,
+                       help=f"{help_text} ({default})")
+    p.add_argument("--force", action="store_true", help="replace an existing model folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train, save and print a summary; return the exit code."""
+    import torch
+
+    from rina_logs.models.checkpoint import save_model
+    from rina_logs.models.train import train
+
+    if args.threads < 0:
+        raise ConfigError(f"--threads must be >= 0, got {args.threads}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    keys = ("steps", "seed", "device", "batch", "adapt_batch", "lr", "disc_lr", "spectral_bound", "gamma", "lam",
+            "disc_prob", "ridge", "eval_every")
+    cfg = TrainConfig(kind=args.kind, **{k: getattr(args, k) for k in keys})
+    ds = load_dataset(args.dataset)
+    result = train(ds, cfg)
+    out = save_model(result, ds, args.out, overwrite=args.force)
+    s = result.summary
+    print(f"{args.kind}: {s['steps']} steps in {s['seconds']:.1f} s on {s['device']} "
+          f"({s['samples_per_s']:.0f} samples/s); final train {s['final']['mse']:.4f}, "
+          f"val {s['final']['val_mse']:.4f} (normalised y); wrote {out}")
+    return 0

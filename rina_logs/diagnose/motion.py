@@ -1,0 +1,163 @@
+"""The motion a diagnosis needs from a Run: joint and base state, accelerations, contacts, commanded torque.
+
+A Run that went through ``rina-logs estimate`` carries ``est_*``, ``ddq_*`` and ``contact_*``; a twin log
+carries ground truth ``gt_*`` instead. Whatever is missing is derived here (zero-phase Savitzky–Golay
+derivatives), and :class:`Motion` records which columns each signal came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy.signal import savgol_filter
+
+from rina_logs.errors import MissingField
+from rina_logs.run import LEGS, Run
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class Motion:
+    """Time-aligned state of one Run, in our joint order, ready for Pinocchio (see :meth:`pin_state`)."""
+
+    t: FloatArray  # (N,) s
+    q: FloatArray  # (N, 12)
+    dq: FloatArray
+    ddq: FloatArray
+    base_pos: FloatArray  # (N, 3) world
+    base_quat: FloatArray  # (N, 4) w, x, y, z
+    base_linvel: FloatArray  # (N, 3) base frame
+    base_angvel: FloatArray  # (N, 3) base frame
+    base_linacc: FloatArray  # (N, 3) d/dt of the base-frame linear velocity (Pinocchio's spatial acceleration)
+    base_angacc: FloatArray  # (N, 3) base frame
+    contact: npt.NDArray[np.bool_]  # (N, 4) FR FL RR RL
+    tau_cmd: FloatArray  # (N, 12)
+    valid: npt.NDArray[np.bool_]  # (N,) every signal finite
+    sources: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def dt(self) -> float:
+        """Return the median sample period in seconds."""
+        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
+
+
+def rotation_matrices(quat_wxyz: FloatArray) -> FloatArray:
+    """Return (N, 3, 3) rotation matrices (world from base) of unit quaternions (w, x, y, z)."""
+    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=1,
+    )
+
+
+def derivative(x: FloatArray, dt: float, window_s: float = 0.01, order: int = 3) -> FloatArray:
+    """Return the zero-phase Savitzky–Golay time derivative of ``x`` (N, k) along axis 0."""
+    window = max(order + 2, round(window_s / dt) | 1)
+    if len(x) < window:
+        return np.gradient(x, dt, axis=0)
+    return np.asarray(savgol_filter(x, window, order, deriv=1, delta=dt, axis=0, mode="interp"), dtype=np.float64)
+
+
+def smooth(x: FloatArray, dt: float, window_s: float = 0.01, order: int = 3) -> FloatArray:
+    """Return ``x`` (N, k) through the Savitzky–Golay smoother that :func:`derivative` differentiates with."""
+    window = max(order + 2, round(window_s / dt) | 1)
+    if len(x) < window:
+        return x
+    return np.asarray(savgol_filter(x, window, order, deriv=0, axis=0, mode="interp"), dtype=np.float64)
+
+
+def _pick(run: Run, names: tuple[str, ...]) -> str | None:
+    return next((n for n in names if run.has(n)), None)
+
+
+def near_contact_change(contact: npt.NDArray[np.bool_], dt: float, guard_s: float) -> npt.NDArray[np.bool_]:
+    """Return (N,) flags of samples within ``guard_s`` of a touchdown or lift-off of any foot."""
+    change = np.zeros(len(contact), dtype=bool)
+    change[1:] = np.any(contact[1:] != contact[:-1], axis=1)
+    half = int(np.ceil(guard_s / dt)) if dt > 0 else 0
+    if half == 0:
+        return change
+    return np.convolve(change.astype(np.float64), np.ones(2 * half + 1), mode="same") > 0
+
+
+def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_guard_s: float = 0.01) -> Motion:
+    """Return the Motion of a Run, preferring estimated signals and falling back to ground truth.
+
+    Samples within ``transition_guard_s`` of a contact change are marked invalid: an impact is an impulse
+    that any derivative smears over its window, onto samples whose contact flags no longer hold it.
+    """
+    sources: dict[str, str] = {}
+    for need in ("q", "tau_cmd"):
+        if not run.has(need):
+            raise MissingField(f"diagnosis needs the {need}_* columns (joint {need})", path=run.path)
+    t = run.t
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if len(t) < 20 or dt <= 0:
+        raise MissingField(f"diagnosis needs at least 20 samples, the Run has {len(t)}", path=run.path)
+    q = run.array("q")
+    if run.has("dq"):
+        dq, sources["dq"] = run.array("dq"), "dq"
+    else:
+        dq, sources["dq"] = derivative(q, dt, derivative_window_s), "d/dt q (Savitzky–Golay)"
+    if run.has("ddq"):
+        ddq, sources["ddq"] = run.array("ddq"), "ddq"
+    else:
+        ddq, sources["ddq"] = derivative(dq, dt, derivative_window_s), "d/dt dq (Savitzky–Golay)"
+
+    pos_col = _pick(run, ("est_pos", "gt_pos"))
+    quat_col = _pick(run, ("est_quat", "gt_quat", "imu_quat"))
+    linvel_col = _pick(run, ("est_linvel", "gt_linvel"))
+    angvel_col = _pick(run, ("est_angvel", "gt_angvel", "imu_gyro"))
+    if quat_col is None or linvel_col is None or angvel_col is None:
+        raise MissingField(
+            "diagnosis needs base orientation and velocity: est_quat/est_linvel/est_angvel "
+            "(run `rina-logs estimate` first) or ground truth gt_quat/gt_linvel/gt_angvel",
+            path=run.path,
+        )
+    base_quat = run.array(quat_col)
+    base_pos = run.array(pos_col) if pos_col else np.zeros((len(t), 3))
+    rot = rotation_matrices(np.nan_to_num(base_quat, nan=1.0))
+    vel_world = run.array(linvel_col)
+    base_linvel = np.einsum("nji,nj->ni", rot, vel_world)
+    base_angvel = run.array(angvel_col)
+    if linvel_col == "est_linvel" and run.has("est_linacc"):
+        acc_world, sources["base_linacc"] = run.array("est_linacc"), "est_linacc"
+    else:
+        acc_world, sources["base_linacc"] = derivative(vel_world, dt, derivative_window_s), f"d/dt {linvel_col}"
+    base_linacc = np.einsum("nji,nj->ni", rot, acc_world) - np.cross(base_angvel, base_linvel)
+    if angvel_col == "est_angvel" and run.has("est_angacc"):
+        base_angacc, sources["base_angacc"] = run.array("est_angacc"), "est_angacc"
+    else:
+        base_angacc, sources["base_angacc"] = derivative(base_angvel, dt, derivative_window_s), f"d/dt {angvel_col}"
+    contact_col = _pick(run, ("contact", "gt_contact"))
+    if contact_col is None:
+        raise MissingField("diagnosis needs contact flags: contact_<leg> (estimate) or gt_contact_<leg>", path=run.path)
+    contact_raw = run.array(contact_col)
+    tau_cmd = run.array("tau_cmd")
+    sources.update(base_pos=pos_col or "zeros (no position column)", base_quat=quat_col, base_linvel=linvel_col,
+                   base_angvel=angvel_col, contact=contact_col)
+    sources["tau_cmd"] = "tau_cmd"
+    stacked = np.hstack([q, dq, ddq, base_quat, base_linvel, base_angvel, base_linacc, base_angacc, contact_raw,
+                         tau_cmd])
+    valid = np.all(np.isfinite(stacked), axis=1)
+    contact = np.nan_to_num(contact_raw) > 0.5
+    valid &= ~near_contact_change(contact, dt, transition_guard_s)
+    return Motion(
+        t=t, q=q, dq=dq, ddq=ddq, base_pos=base_pos, base_quat=base_quat, base_linvel=base_linvel,
+        base_angvel=base_angvel, base_linacc=base_linacc, base_angacc=base_angacc,
+        contact=contact, tau_cmd=tau_cmd, valid=valid, sources=sources,
+    )
+
+
+__all__ = ["LEGS", "Motion", "derivative", "motion_from_run", "rotation_matrices"]

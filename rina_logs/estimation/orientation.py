@@ -1,0 +1,73 @@
+"""Base orientation: quaternion hygiene, rotation matrices, and gyro integration when the IMU gives no attitude."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def normalize_quaternions(quat_wxyz: FloatArray) -> FloatArray:
+    """Return unit quaternions (N, 4) with signs made continuous (no flips between neighbours)."""
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    flips = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
+    sign = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)])
+    return np.asarray(q * sign[:, None], dtype=np.float64)
+
+
+def rotation_matrices(quat_wxyz: FloatArray) -> FloatArray:
+    """Return rotation matrices world-from-base (N, 3, 3) from unit quaternions (w, x, y, z)."""
+    w, x, y, z = (quat_wxyz[:, i] for i in range(4))
+    r = np.empty((quat_wxyz.shape[0], 3, 3))
+    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    r[:, 0, 1] = 2 * (x * y - w * z)
+    r[:, 0, 2] = 2 * (x * z + w * y)
+    r[:, 1, 0] = 2 * (x * y + w * z)
+    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    r[:, 1, 2] = 2 * (y * z - w * x)
+    r[:, 2, 0] = 2 * (x * z - w * y)
+    r[:, 2, 1] = 2 * (y * z + w * x)
+    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def tilt_from_gravity(specific_force: FloatArray) -> FloatArray:
+    """Return the quaternion (w, x, y, z) with zero yaw whose roll and pitch put ``specific_force`` (3,) on +z."""
+    f = np.asarray(specific_force, dtype=np.float64)
+    f = f / np.linalg.norm(f)
+    roll = math.atan2(f[1], f[2])
+    pitch = math.atan2(-f[0], math.hypot(f[1], f[2]))
+    cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    return np.array([cr * cp, sr * cp, cr * sp, -sr * sp])
+
+
+def integrate_gyro(gyro: FloatArray, dt: float, q0_wxyz: FloatArray) -> FloatArray:
+    """Return orientations (N, 4) integrating body-frame rates ``gyro`` (N, 3) from ``q0`` (exact per-step rotation).
+
+    A sequential recursion (each step multiplies the last), written with plain floats: about a
+    microsecond per sample. Yaw drifts with gyro bias; roll and pitch are only as good as the start.
+    """
+    n = gyro.shape[0]
+    out = np.empty((n, 4))
+    rates = np.asarray(gyro, dtype=np.float64).tolist()
+    w, x, y, z = (float(v) for v in q0_wxyz)
+    out[0] = (w, x, y, z)
+    for k in range(1, n):
+        (ax, ay, az), (bx, by, bz) = rates[k - 1], rates[k]
+        gx, gy, gz = 0.5 * (ax + bx) * dt, 0.5 * (ay + by) * dt, 0.5 * (az + bz) * dt
+        angle = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if angle > 1e-12:
+            s = math.sin(angle / 2) / angle
+            dw, dx, dy, dz = math.cos(angle / 2), gx * s, gy * s, gz * s
+        else:
+            dw, dx, dy, dz = 1.0, gx / 2, gy / 2, gz / 2
+        w, x, y, z = (w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy,
+                      w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw)  # fmt: skip
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        out[k] = (w, x, y, z)
+    return out

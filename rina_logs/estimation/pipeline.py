@@ -1,0 +1,231 @@
+"""The estimation stage: a raw Run in, the same Run with base state, contacts and accelerations out.
+
+Per segment (the Run is split at non-finite rows and at time gaps; each segment is estimated on
+its own, rows between segments stay NaN and are flagged):
+
+1. orientation from the IMU quaternion, or integrated from the gyro (roll/pitch from the first
+   accelerometer sample, yaw 0) when the log has none;
+2. joint velocities from the log, or Savitzky–Golay derivatives of q; joint accelerations from the
+   log, or Savitzky–Golay derivatives of dq;
+3. leg kinematics; contacts from foot forces, else from force estimated from torques, else from
+   foot heights (hysteresis in each case);
+4. base position and velocity by the Kalman filter and RTS smoother (:mod:`.kalman`);
+5. base linear and angular acceleration by differentiating the smoothed velocity and the gyro.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from rina_logs.dynamics_batch import BatchDynamics
+from rina_logs.errors import ConfigError, MissingField, SchemaError
+from rina_logs.estimation import contacts as ct
+from rina_logs.estimation.config import EstimateConfig
+from rina_logs.estimation.derivatives import differentiate
+from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
+from rina_logs.estimation.kalman_banded import run_banded
+from rina_logs.estimation.kinematics import LegKinematics, leg_kinematics
+from rina_logs.estimation.orientation import integrate_gyro, normalize_quaternions, rotation_matrices, tilt_from_gravity
+from rina_logs.robots.model import RobotModel
+from rina_logs.run import JSONValue, Run, StageInfo, columns
+
+FloatArray = npt.NDArray[np.float64]
+GRAVITY = 9.81
+
+#: The three implementations of the same filter and smoother (equal to 1e-8; tests/estimation/test_units.py):
+#: banded normal equations (default, fastest), parallel prefix scan, and filterpy (the reference).
+KALMAN_IMPLEMENTATIONS: dict[str, Callable[[FilterInputs, KalmanConfig], FilterResult]] = {
+    "banded": run_banded, "scan": run_scan, "filterpy": run_filterpy,
+}  # fmt: skip
+
+#: Groups the estimator writes, (N, k) each.
+OUTPUT_GROUPS = ("est_pos", "est_linvel", "est_linvel_causal", "est_quat", "est_angvel", "est_linacc", "est_angacc",
+                 "contact")  # fmt: skip
+
+
+@dataclass
+class Estimate:
+    """Arrays of the estimated state over the whole Run (NaN outside segments) and what was done."""
+
+    groups: dict[str, FloatArray]
+    segments: list[tuple[int, int]]
+    notes: list[str] = field(default_factory=list)
+    params: dict[str, JSONValue] = field(default_factory=dict)
+
+
+def _nominal_dt(run: Run) -> float:
+    if run.meta.sample_rate_hz > 0:
+        return 1.0 / run.meta.sample_rate_hz
+    steps = np.diff(run.t)
+    if steps.size == 0:
+        raise SchemaError("the Run has a single sample; nothing to estimate", path=run.path)
+    return float(np.median(steps))
+
+
+def segments(run: Run, required: list[str], dt: float, gap_factor: float, min_len: int) -> list[tuple[int, int]]:
+    """Return [start, stop) row ranges with finite required columns and no time step over ``gap_factor · dt``."""
+    ok = np.isfinite(run.table[required].to_numpy(dtype=np.float64)).all(axis=1)
+    t = run.t
+    breaks = np.zeros(len(t), dtype=bool)
+    breaks[1:] = np.diff(t) > gap_factor * dt
+    t_ns = run.t_ns
+    for gap in run.meta.gaps:  # importer-declared gaps: nothing inside is used, the next row starts afresh
+        ok &= ~((t_ns > gap.start_t_ns) & (t_ns < gap.end_t_ns))
+        after = np.flatnonzero(t_ns >= gap.end_t_ns)
+        if after.size:
+            breaks[after[0]] = True
+    out: list[tuple[int, int]] = []
+    start: int | None = None
+    for i in np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])) != 0):
+        if start is None:
+            start = int(i)
+        else:
+            out.extend(_split(start, int(i), breaks))
+            start = None
+    return [(a, b) for a, b in out if b - a >= min_len]
+
+
+def _split(start: int, stop: int, breaks: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    cuts = [start, *(int(i) for i in np.flatnonzero(breaks[start + 1:stop]) + start + 1), stop]
+    return list(itertools.pairwise(cuts))
+
+
+def contact_points(kin: LegKinematics, rot: FloatArray, foot_radius: float) -> LegKinematics:
+    """Return the kinematics of the ground-contact points: ``foot_radius`` below each foot centre, world-vertically."""
+    if foot_radius == 0:
+        return kin
+    down = -foot_radius * rot[:, 2, :]  # −r Rᵀ e_z in the base frame
+    return kin.shifted(np.broadcast_to(down[:, None, :], kin.foot_pos.shape))
+
+
+class Estimator:
+    """Runs the estimation stage on Runs of one robot with one configuration."""
+
+    def __init__(self, robot: RobotModel, config: EstimateConfig | None = None, *, kalman: str = "banded") -> None:
+        self.robot = robot
+        self.config = config or EstimateConfig()
+        self.dynamics = BatchDynamics(robot)
+        if kalman not in KALMAN_IMPLEMENTATIONS:
+            raise ConfigError(f"kalman implementation {kalman!r} unknown; use one of {sorted(KALMAN_IMPLEMENTATIONS)}")
+        self.kalman = kalman
+
+    def estimate(self, run: Run) -> Estimate:
+        """Return the estimated state of every segment of ``run``."""
+        cfg = self.config
+        for group in ("q", "imu_gyro", "imu_acc"):
+            if not run.has(group):
+                raise MissingField(f"the Run has no {group} columns ({columns(group)[0]}…); the estimator needs them",
+                                   path=run.path)  # fmt: skip
+        dt = _nominal_dt(run)
+        rate = 1.0 / dt
+        notes: list[str] = []
+        has = {g: run.has(g) for g in ("imu_quat", "dq", "ddq", "foot_force", "tau_cmd", "tau_meas")}
+        required = [c for g in ("q", "imu_gyro", "imu_acc") for c in columns(g)]
+        required += [c for g in ("imu_quat", "dq") if has[g] for c in columns(g)]
+        min_len = max(cfg.window(cfg.sg_window_s, rate), cfg.window(cfg.acc_window_s, rate), 8)
+        segs = segments(run, required, dt, cfg.gap_factor, min_len)
+        if not segs:
+            raise SchemaError(f"no stretch of at least {min_len} finite samples to estimate", path=run.path)
+        if len(segs) > 1 or segs[0] != (0, len(run)):
+            covered = sum(b - a for a, b in segs)
+            notes.append(f"estimated {len(segs)} segment(s) separately; {len(run) - covered} row(s) left NaN")
+        if not has["imu_quat"]:
+            notes.append("no IMU orientation: integrated the gyro from a gravity-levelled start (yaw 0, drifts)")
+        if not has["dq"]:
+            notes.append("no joint velocities: differentiated q (Savitzky-Golay)")
+        source = "foot_force" if has["foot_force"] else "torque" if has["tau_cmd"] or has["tau_meas"] else "kinematics"
+        if source == "kinematics":
+            notes.append("no foot forces nor torques: contacts from foot heights (weak on rough ground)")
+        groups = {g: np.full((len(run), 4 if g in ("est_quat", "contact") else 3), np.nan) for g in OUTPUT_GROUPS}
+        if not has["dq"]:
+            groups["dq"] = np.full((len(run), 12), np.nan)
+        if not has["ddq"]:
+            groups["ddq"] = np.full((len(run), 12), np.nan)
+        for a, b in segs:
+            self._segment(run, a, b, dt, has, source, groups)
+        params: dict[str, JSONValue] = {**self.config.params(), "contact_source": source, "kalman_impl": self.kalman,
+                                     "dt_s": dt, "segments": [[a, b] for a, b in segs],
+                                     "orientation": "imu_quat" if has["imu_quat"] else "gyro_integration",
+                                     "dq": "log" if has["dq"] else "savgol(q)",
+                                     "ddq": "log" if has["ddq"] else "savgol(dq)"}  # fmt: skip
+        return Estimate(groups=groups, segments=segs, notes=notes, params=params)
+
+    def _segment(self, run: Run, a: int, b: int, dt: float, has: dict[str, bool], source: str,
+                 groups: dict[str, FloatArray]) -> None:  # fmt: skip
+        cfg = self.config
+        rate = 1.0 / dt
+        sl = slice(a, b)
+        q = run.array("q")[sl]
+        gyro = run.array("imu_gyro")[sl]
+        f_imu = run.array("imu_acc")[sl]
+        win = cfg.window(cfg.sg_window_s, rate)
+        if has["imu_quat"]:
+            quat = normalize_quaternions(run.array("imu_quat")[sl])
+        else:
+            quat = integrate_gyro(gyro, dt, tilt_from_gravity(np.mean(f_imu[: min(len(f_imu), 25)], axis=0)))
+        rot = rotation_matrices(quat)
+        dq = run.array("dq")[sl] if has["dq"] else differentiate(q, dt, win, cfg.sg_order)
+        ddq = run.array("ddq")[sl] if has["ddq"] else differentiate(dq, dt, win, cfg.sg_order)
+        kin = contact_points(leg_kinematics(self.robot, q), rot, cfg.foot_radius_m)
+        contact = self._contacts(run, sl, source, rot, q, kin)
+        foot_rel = np.einsum("nij,nlj->nli", rot, kin.foot_pos)
+        leg_vel = np.einsum("nlij,nlj->nli", kin.leg_jac, dq[:, self._leg_joint_columns(kin)])
+        foot_vel = -np.einsum("nij,nlj->nli", rot, np.cross(gyro[:, None, :], kin.foot_pos) + leg_vel)
+        acc = np.einsum("nij,nj->ni", rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
+        trust = contact_trust(contact, dt, cfg.kalman.trust_ramp_s)
+        inputs = FilterInputs(dt=dt, acc=acc, foot_rel=foot_rel, foot_vel=foot_vel, trust=trust)
+        result = KALMAN_IMPLEMENTATIONS[self.kalman](inputs, cfg.kalman)
+        best = result.filtered if cfg.causal_only else result.smoothed
+        awin = cfg.window(cfg.acc_window_s, rate)
+        groups["est_pos"][sl] = best[:, :3]
+        groups["est_linvel"][sl] = best[:, 3:6]
+        groups["est_linvel_causal"][sl] = result.filtered[:, 3:6]
+        groups["est_quat"][sl] = quat
+        groups["est_angvel"][sl] = gyro
+        groups["est_linacc"][sl] = differentiate(best[:, 3:6], dt, awin, cfg.sg_order)
+        groups["est_angacc"][sl] = differentiate(gyro, dt, awin, cfg.sg_order)
+        groups["contact"][sl] = contact
+        if "dq" in groups:
+            groups["dq"][sl] = dq
+        if "ddq" in groups:
+            groups["ddq"][sl] = ddq
+
+    def _leg_joint_columns(self, kin: LegKinematics) -> npt.NDArray[np.int64]:
+        """Return our joint column (4, 3) of each leg-Jacobian column (Pinocchio v index)."""
+        ours = {int(v): i for i, v in enumerate(self.robot.v_index)}
+        return np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols], dtype=np.int64)
+
+    def _contacts(self, run: Run, sl: slice, source: str, rot: FloatArray, q: FloatArray,
+                  kin: LegKinematics) -> npt.NDArray[np.bool_]:  # fmt: skip
+        cfg = self.config
+        if source == "foot_force":
+            force = np.nan_to_num(run.array("foot_force")[sl])
+            return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
+        if source == "torque":
+            tau = run.array("tau_cmd" if run.has("tau_cmd") else "tau_meas")[sl]
+            tau = np.nan_to_num(tau)
+            tau_g = self.dynamics.gravity_torques(rot, q)
+            force = ct.force_from_torque(tau.reshape(-1, 4, 3), tau_g.reshape(-1, 4, 3), kin.leg_jac, rot)
+            return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
+        height = ct.height_signal(np.einsum("nij,nlj->nli", rot, kin.foot_pos))
+        return ~ct.hysteresis(height, cfg.height_off_m, cfg.height_on_m, start=False)
+
+
+def estimate_run(run: Run, robot: RobotModel, config: EstimateConfig | None = None, *, kalman: str = "banded") -> Run:
+    """Return a new Run with the estimated columns (est_*, contact_*, and dq/ddq where the log lacks them)."""
+    est = Estimator(robot, config, kalman=kalman).estimate(run)
+    out = run
+    values: dict[str, FloatArray] = {}
+    for group, arr in est.groups.items():
+        for i, col in enumerate(columns(group, run.joints)):
+            values[col] = arr[:, i]
+    out = out.with_columns(values, stage=StageInfo("estimate", est.params))
+    out.meta.notes.extend(f"estimate: {n}" for n in est.notes)
+    return out.flag_nonfinite()
+
+

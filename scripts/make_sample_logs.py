@@ -1,0 +1,114 @@
+"""Regenerate sample_logs/: short twin logs in every supported format, plus MANIFEST.json describing them.
+
+    .venv/bin/python scripts/make_sample_logs.py            # rewrite every sample and the manifest
+    .venv/bin/python scripts/make_sample_logs.py --check    # re-simulate the first second of each, compare
+
+Each sample is 4 s of the closed loop (WBIC controller, MuJoCo plant) with the joint/IMU topics at 166.7 Hz
+(every third control step) so a log stays under 2 MB. The check re-runs the first second of a sample and
+compares it with the committed file read back through the importer: it fails when the controller, the plant
+or the writers changed since the logs were made (then run this script again and commit the result).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rina_logs.importers.pipeline import import_log
+from rina_logs.importers.presets import get_preset
+from rina_logs.replay.twin.effects import parse_effect
+from rina_logs.replay.twin.scenarios import Scenario, get_scenario
+from rina_logs.replay.twin.sim import simulate
+from rina_logs.run import atomic_write_bytes, sha256_file
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE_DIR = ROOT / "sample_logs"
+DURATION_S = 4.0
+RATE_HZ = 500.0 / 3  # every third control step
+MAX_BYTES = 2_000_000
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sample log: file name, base scenario, overrides and effects given as CLI-style specs."""
+
+    file: str
+    scenario: str
+    profile: str
+    effects: tuple[str, ...] = ()
+    undeclared: bool = False
+
+    def build(self) -> Scenario:
+        """Return the scenario this sample runs."""
+        effects = tuple(parse_effect(e, declared=not self.undeclared) for e in self.effects)
+        return get_scenario(self.scenario).with_overrides(profile=self.profile, effects=effects)
+
+    def spec(self) -> dict[str, object]:
+        """Return the generator inputs of this sample (recorded in the manifest)."""
+        return {"scenario": self.scenario, "profile": self.profile, "effects": list(self.effects),
+                "undeclared": self.undeclared, "duration_s": DURATION_S, "rate_hz": RATE_HZ}
+
+
+SAMPLES: tuple[Sample, ...] = (
+    Sample("mount_forward.mcap", "mount", "forward"),
+    Sample("10lb_centred_yaw.db3", "10lb", "yaw"),
+    Sample("7.5lb-F_lateral.bag", "7.5lb-F", "lateral"),
+    Sample("mount_undeclared_friction.csv", "mount", "forward",
+           ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",), undeclared=True),
+)
+
+
+def make(sample: Sample, folder: Path) -> dict[str, object]:
+    """Simulate and write one sample; return its manifest entry."""
+    log = simulate(sample.build(), duration=DURATION_S)
+    path = log.write(folder / sample.file, overwrite=True, rate_hz=RATE_HZ)
+    size = path.stat().st_size
+    if size > MAX_BYTES:
+        raise SystemExit(f"{path}: {size} bytes is over the {MAX_BYTES} byte budget for a sample log")
+    rmse = log.tracking_rmse()
+    return {"file": sample.file, **sample.spec(), "sha256": sha256_file(path), "bytes": size, "fell": log.fell,
+            "tracking_rmse": {"linear": round(rmse.linear, 4), "angular": round(rmse.angular, 4)}}
+
+
+def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[str, float]:
+    """Return the largest difference per signal between a fresh ``seconds`` of ``sample`` and the committed log."""
+    committed = import_log(folder / sample.file, get_preset("ros2-standard"))
+    fresh = simulate(sample.build(), duration=seconds).streams(RATE_HZ)
+    n = len(fresh.joint_t_ns)
+    diffs = {}
+    for prefix, values in (("q", fresh.q), ("dq", fresh.dq), ("tau_cmd", fresh.tau_cmd),
+                           ("tau_meas", fresh.tau_meas), ("gt_pos", fresh.odom_pos)):
+        diffs[prefix] = float(np.max(np.abs(committed.array(prefix)[:n] - values)))
+    return diffs
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write (or with --check, verify) the sample logs; return the exit code."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--check", action="store_true", help="compare a fresh first second with each sample")
+    parser.add_argument("--out", type=Path, default=SAMPLE_DIR, help="folder (default sample_logs/)")
+    args = parser.parse_args(argv)
+    if args.check:
+        worst = 0.0
+        for s in SAMPLES:
+            diffs = compare_prefix(s, args.out)
+            worst = max(worst, *diffs.values())
+            print(f"{s.file}: " + ", ".join(f"{k} {v:.2e}" for k, v in diffs.items()))
+        return 0 if worst < 1e-6 else 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for s in SAMPLES:
+        entries.append(make(s, args.out))
+        print(f"wrote {args.out / s.file} ({entries[-1]['bytes']} bytes)", file=sys.stderr)
+    manifest = {"generator": "scripts/make_sample_logs.py", "samples": entries}
+    atomic_write_bytes(args.out / "MANIFEST.json", (json.dumps(manifest, indent=2) + "\n").encode()).chmod(0o644)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

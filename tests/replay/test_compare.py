@@ -1,0 +1,85 @@
+"""Comparison tables, radar plots, recovery time and the compare CLI (open loop and a tiny closed loop)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rina_logs.cli import main
+from rina_logs.errors import ConfigError
+from rina_logs.replay.compare import MethodSpec, TrialResult, plan_trials
+from rina_logs.replay.metrics import recovery_time
+from rina_logs.replay.plots import radar_png
+from rina_logs.replay.tables import table_data, table_markdown
+
+
+def _result(cond: str, label: str, lin: float, ang: float, *, fell: bool = False, seed: int = 0) -> TrialResult:
+    spec = {"WBIC": "none", "RINA": "rina:m", "MLP": "mlp:m"}[label]
+    return TrialResult(cond, "concrete", spec, label, seed, lin, ang, [lin, lin / 2, 0.01], [0.1, 0.1, ang], fell,
+                       1.0 if fell else None, 10.0, 1.0)  # fmt: skip
+
+
+def test_table_averages_improvement_and_failure_marks() -> None:
+    res = [_result("5lb", "WBIC", 0.10, 0.40), _result("5lb", "RINA", 0.08, 0.38),
+           _result("5lb-F", "WBIC", 0.12, 0.50), _result("5lb-F", "RINA", 0.09, 0.45, fell=True),
+           _result("5lb-F", "RINA", 0.11, 0.47, seed=1), _result("5lb-F", "MLP", math.nan, math.nan, fell=True)]  # fmt: skip
+    data = table_data(res, ["5lb", "5lb-F"], ["WBIC", "RINA", "MLP"])
+    ood = data["averages"]["ood"]  # type: ignore[index]
+    assert ood["RINA"]["linear"] == pytest.approx(0.10)  # mean over seeds  # type: ignore[index]
+    assert ood["RINA"]["linear_improvement_pct"] == pytest.approx(100 * (0.12 - 0.10) / 0.12)  # type: ignore[index]
+    everything = data["averages"]["all"]  # type: ignore[index]
+    assert everything["RINA"]["linear"] == pytest.approx((0.08 + 0.10) / 2)  # type: ignore[index]
+    md = table_markdown(res, ["5lb", "5lb-F"], ["WBIC", "RINA", "MLP"])
+    assert "| 5lb-F | 0.120 | 0.100† | ✗ (fell < 1 s) |" in md
+    assert "% Im. (OOD avg.)" in md and "16.67%" in md
+
+
+def test_radar_png_is_an_image() -> None:
+    res = [_result("5lb", "WBIC", 0.10, 0.40), _result("5lb", "RINA", 0.08, 0.38)]
+    png = radar_png(res, ["WBIC", "RINA"], [None], "test")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_recovery_time_of_an_exponential_decay() -> None:
+    t = np.arange(0, 12, 0.002)
+    level = np.where(t < 4.0, 1.0, 0.5 + 4.0 * np.exp(-(t - 4.0) / 0.5))
+    err = level[:, None] * np.sign(np.sin(2 * np.pi * 50 * t))[:, None] * np.ones((1, 12))
+    out = recovery_time(t, err, 4.0, window_s=0.1, tol=0.2, steady_s=2.0)
+    # 4 e^(−τ/0.5) = 0.2 · 0.5 at τ = 0.5 ln 40 ≈ 1.84 s; the trailing 0.1 s window adds up to 0.1 s
+    assert out["steady_rmse"] == pytest.approx(0.5, rel=0.02)
+    assert 1.8 < float(out["recovery_s"]) < 1.97  # type: ignore[arg-type]
+
+
+def test_plan_rejects_unknown_conditions() -> None:
+    with pytest.raises(ConfigError, match="unknown payload '3lb'"):
+        plan_trials(["3lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor")
+
+
+def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "cmp"
+    argv = ["compare", "--open-loop", str(replay_files["run"]), "--model", str(replay_files["rina"]),
+            str(replay_files["mlp"]), "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    report = (out / "report.md").read_text()
+    assert "Regenerate: `rina-logs compare" in report and "% Im. over zero" in report
+    res = json.loads((out / "results.json").read_text())
+    runs = res["runs"]
+    (only,) = runs.values()
+    assert set(only) == {"zero", "rina:rina_tiny", "rina-kalman:rina_tiny", "mlp:mlp_tiny"}
+    assert only["rina:rina_tiny"]["rmse"] < only["zero"]["rmse"]
+
+
+def test_compare_closed_loop_cli_tiny(replay_files: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "cl"
+    argv = ["compare", "--conditions", "5lb-F", "--seeds", "0", "--duration", "1.3", "--model",
+            str(replay_files["rina"]), "--law", "ls", "--gamma", "1", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert [t["label"] for t in res["trials"]] == ["WBIC", "RINA"]
+    assert all(math.isfinite(t["linear"]) and t["sim_seconds"] == pytest.approx(1.3) for t in res["trials"])
+    assert "WBIC lin (m/s)" in (out / "report.md").read_text() and (out / "radar.png").stat().st_size > 10_000
+    assert main(argv) == 2  # the report exists: refuses without --force

@@ -1,0 +1,59 @@
+"""sample_logs/ is current: files match the manifest and the generator, and a fresh re-run reproduces them."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from rina_logs.importers.pipeline import import_log
+from rina_logs.importers.presets import get_preset
+from rina_logs.run import sha256_file
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _generator() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("make_sample_logs", ROOT / "scripts" / "make_sample_logs.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up here
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def gen() -> ModuleType:
+    return _generator()
+
+
+def test_manifest_matches_the_generator_and_the_files(gen: ModuleType) -> None:
+    manifest = json.loads((gen.SAMPLE_DIR / "MANIFEST.json").read_text())
+    entries = {e["file"]: e for e in manifest["samples"]}
+    assert set(entries) == {s.file for s in gen.SAMPLES}, "run scripts/make_sample_logs.py"
+    assert {Path(f).suffix for f in entries} == {".mcap", ".db3", ".bag", ".csv"}
+    for s in gen.SAMPLES:
+        entry = entries[s.file]
+        assert {k: entry[k] for k in s.spec()} == s.spec(), f"{s.file}: generator inputs changed; regenerate"
+        path = gen.SAMPLE_DIR / s.file
+        assert path.stat().st_size <= 2_000_000
+        assert sha256_file(path) == entry["sha256"], f"{s.file} differs from the manifest"
+        assert not entry["fell"]
+
+
+@pytest.mark.parametrize("index", [0, 3])  # the bare MCAP and the CSV with an undeclared effect
+def test_a_fresh_run_reproduces_the_committed_log(gen: ModuleType, index: int) -> None:
+    sample = gen.SAMPLES[index]
+    diffs = gen.compare_prefix(sample, gen.SAMPLE_DIR, seconds=1.0)
+    assert max(diffs.values()) < 1e-6, f"{sample.file} is stale ({diffs}); run scripts/make_sample_logs.py"
+
+
+def test_undeclared_effect_is_ground_truth_only(gen: ModuleType) -> None:
+    run = import_log(gen.SAMPLE_DIR / "mount_undeclared_friction.csv", get_preset("ros2-standard"))
+    assert run.meta.payload.label == "mount"
+    friction = [e for e in run.meta.effects if e.name == "friction"]
+    assert friction and friction[0].params["declared"] is False and friction[0].params["coulomb"] == 0.3

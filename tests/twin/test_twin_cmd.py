@@ -1,0 +1,101 @@
+"""`rina-logs twin list` and `rina-logs twin run` through the CLI entry point (the real WBIC controller)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rina_logs.cli import main
+from rina_logs.importers.pipeline import import_log
+from rina_logs.importers.presets import get_preset
+
+
+def test_list_shows_every_building_block(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["twin", "list"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("7.5lb-FL", "10lb-drop", "outdoor-gravel", "gravel", "indoor", "63.0 s", "realistic",
+                   "friction", "motor_scale", "delay", "link_mass"):
+        assert needle in out
+    assert "none" in out.split("compensators: ")[1].split(", ")
+
+
+def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "walk.db3"
+    code = main(["twin", "run", "--scenario", "7.5lb-F", "--profile", "forward", "--duration", "3",
+                 "--effect", "friction:joints=FR_*,coulomb=0.2", "--undeclared", "--undeclared-payload",
+                 "--no-progress", "--out", str(out)])
+    assert code == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("7.5lb-F: 3.00 s simulated, no fall, tracking RMSE linear") and "wrote" in line
+    run = import_log(out, get_preset("ros2-standard"))
+    assert not run.meta.payload.declared
+    assert [(e.name, e.params["declared"]) for e in run.meta.effects] == [("payload", False), ("friction", False)]
+    vx = run.table["gt_linvel_x"].to_numpy()
+    assert np.mean(vx[run.t > 2.0]) > 0.3  # it walks forward at about the commanded 0.5 m/s
+    assert main(["twin", "run", "--scenario", "mount", "--duration", "1", "--out", str(out)]) == 2
+    assert "output exists; pass --force" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--scenario", "nope"], "unknown scenario 'nope'; known: mount"),
+    (["--scenario", "mount", "--effect", "warp:x=1"], "unknown effect 'warp'"),
+    (["--scenario", "mount", "--compensator", "magic:x"], "unknown compensator 'magic'; known: "),
+    (["--scenario", "mount", "--terrain", "lava"], "unknown terrain 'lava'"),
+    (["--scenario", "mount", "--duration", "0"], "--duration 0.0 must be in (0, 3600]"),
+    (["--scenario", "mount", "--rate", "0"], "--rate 0.0 must be in (0, 500] Hz"),
+    (["--scenario", "mount", "--seed", "-3"], "seed=-3 must be a non-negative integer"),
+])  # fmt: skip
+def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+                               message: str) -> None:
+    assert main(["twin", "run", *args, "--out", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and err.count("\n") == 1
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_bad_extension_through_a_subprocess(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount",
+                           "--out", str(tmp_path / "x.txt")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("error: ") and ".txt" in proc.stderr and "Traceback" not in proc.stderr
+
+
+class _Constant:
+    name = "constant"
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, obs: object, a_ex: np.ndarray, y_prev: np.ndarray | None) -> np.ndarray:
+        return np.full(12, self.value)
+
+
+def test_registry_toml_and_plant_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rina_logs.replay.twin.compensator import COMPENSATORS, register_compensator
+    from rina_logs.robots.model import default_model_path
+
+    register_compensator("constant", lambda arg: _Constant(float(arg or 0.0)))
+    try:
+        toml = tmp_path / "s.toml"
+        toml.write_text('[scenario.mine]\npayload = "5lb-L"\nprofile = "stand"\n')
+        plant = tmp_path / "heavy.xml"
+        plant.write_text(default_model_path().read_text().replace('mass="5.204"', 'mass="6.204"'))
+        out = tmp_path / "c.csv"
+        assert main(["twin", "run", "--scenarios", str(toml), "--scenario", "mine", "--compensator", "constant:0.25",
+                     "--plant", str(plant), "--duration", "0.6", "--no-progress", "--out", str(out)]) == 0
+        assert capsys.readouterr().out.startswith("mine: 0.60 s simulated, no fall")
+        run = import_log(out, get_preset("ros2-standard"))
+        assert run.meta.payload.label == "5lb-L"
+        notes = " ".join(run.meta.notes)
+        assert "'plant': 'heavy.xml'" in notes and "'compensator': 'constant'" in notes
+        weight = run.array("foot_force").sum(axis=1)[run.t > 0.4].mean()
+        assert weight == pytest.approx((12.743448 + 1.0 + 1.5 + 5 * 0.45359237) * 9.81, rel=0.05)  # the heavy plant
+    finally:
+        COMPENSATORS.pop("constant", None)
