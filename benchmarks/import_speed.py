@@ -15,6 +15,8 @@ Usage: ``python benchmarks/import_speed.py [--seconds 60] [--rate 500] [--format
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import subprocess
@@ -91,13 +93,15 @@ def best_of(repeats: int, fn: Any) -> float:
 
 
 _MEMORY_PROBE = """
-import json, resource, sys
-from rina_logs.cli import main
-import rina_logs.importers.rosbag, rina_logs.importers.mcap_reader, rina_logs.importers.csv_reader  # noqa: F401
+import argparse, json, resource, sys
+from rina_logs.commands import import_cmd  # only the import command: other commands' imports are not its memory
 from rina_logs.robots.model import load_robot
 load_robot()
+parser = argparse.ArgumentParser()
+import_cmd.register(parser.add_subparsers())
+args = parser.parse_args(["import", sys.argv[1], "--out", sys.argv[2], "--force"])
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-code = main(["import", sys.argv[1], "--out", sys.argv[2], "--force"])
+code = args.func(args)
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 print(json.dumps({"exit": code, "rss_before_kib": base, "rss_peak_kib": peak}))
 """
@@ -137,14 +141,19 @@ def main() -> None:
         write_s = time.perf_counter() - t0
         mb = size_bytes(bag) / 1e6
         n_msgs = bare_anyreader(bag, topics)
-        t_bare = best_of(args.repeats, lambda: bare_anyreader(bag, topics))
         out = root / "out"
 
         def do_import() -> None:
-            if cli_main(["import", str(bag), "--out", str(out), "--force"]) != 0:
+            with contextlib.redirect_stdout(io.StringIO()):  # keep stdout for the JSON
+                code = cli_main(["import", str(bag), "--out", str(out), "--force"])
+            if code != 0:
                 raise SystemExit("import failed")
 
-        t_import = best_of(args.repeats, do_import)
+        # interleaved, best of N: on a shared machine both see the same load
+        t_bare, t_import = float("inf"), float("inf")
+        for _ in range(args.repeats):
+            t_bare = min(t_bare, best_of(1, lambda: bare_anyreader(bag, topics)))
+            t_import = min(t_import, best_of(1, do_import))
         mem_short = memory(bag, root / "mem_short")
         long_bag = args.long_bag or write_log(
             root / f"long{suffix}", generate(args.seconds * args.long_factor, args.rate), fmt=args.format

@@ -16,6 +16,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"  # one core, before numpy loads BLAS
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
@@ -39,7 +40,9 @@ def _best(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
 
 def _psi(d: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
     sizes = [d, 96, 128, 96, 15]
-    return [(rng.standard_normal((a, b)) / np.sqrt(a), 0.1 * rng.standard_normal(b)) for a, b in zip(sizes, sizes[1:])]
+    return [
+        (rng.standard_normal((a, b)) / np.sqrt(a), 0.1 * rng.standard_normal(b)) for a, b in itertools.pairwise(sizes)
+    ]
 
 
 def _basis(x: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -91,8 +94,13 @@ def main() -> None:
         "end_to_end_steps_per_s": n / (t_psi + t_batch),
         "goal_adaptation_steps_per_s": 2_000_000,
         "timing": "CPU seconds of this single-threaded process (time.process_time), best of --repeat",
-        "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpu_count": os.cpu_count(),
-                    "loadavg_1min": os.getloadavg()[0], "threads": 1},  # fmt: skip
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "cpu_count": os.cpu_count(),
+            "loadavg_1min": os.getloadavg()[0],
+            "threads": 1,
+        },
     }
     print(json.dumps(out, indent=2))
 

@@ -119,23 +119,28 @@ class TopicExtractor:
         self.perm_ids: list[int] = []
         self.perms: list[np.ndarray] = []
         self.perm_cache: dict[tuple[str, ...], int] = {}
-        self.plan: list[tuple[Getter, list[Any]]] | None = None
+        self.plan: list[tuple[Getter, Callable[[Any], None]]] | None = None
+        self.chunk = chunk_rows()
         self.names: Getter | None = None
         self.stamp_getter: Getter | None = None
-        self.count = 0
 
     def _compile(self, msg: Any) -> None:
         dicts = isinstance(msg, dict)
         self.plan = []
         for g, path in self.spec.fields.items():
             get = compile_paths(path, dicts=dicts) if isinstance(path, list) else compile_path(path, dicts=dicts)
-            self.plan.append((get, self.columns[g].rows))
+            self.plan.append((get, self.columns[g].rows.append))
         self.names = compile_path(self.spec.names, dicts=dicts) if self.spec.names else None
         if self.spec.stamp == "header" and _header_stamp(msg) is not None:
             self.stamp_getter = _header_stamp
             if not dicts and hasattr(getattr(msg.header, "stamp", None), "nanosec"):
                 sec_nsec = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec")
-                self.stamp_getter = lambda m: (lambda sn: sn[0] * 1_000_000_000 + sn[1])(sec_nsec(m))
+
+                def stamp(m: Any) -> int:
+                    sec, nsec = sec_nsec(m)
+                    return int(sec * 1_000_000_000 + nsec)
+
+                self.stamp_getter = stamp
 
     def _perm_id(self, names: Iterable[str]) -> int:
         key = tuple(names)
@@ -152,21 +157,23 @@ class TopicExtractor:
         return len(self.perms) - 1
 
     def add(self, log_t: int, msg: Any) -> None:
-        """Append one message's stamp and rows."""
-        if self.plan is None:
+        """Append one message's stamp and rows (the hot loop: keep it lean)."""
+        plan = self.plan
+        if plan is None:
             self._compile(msg)
-        assert self.plan is not None
+            plan = self.plan
+            assert plan is not None
         try:
             if self.names is not None:
                 self.perm_ids.append(self._perm_id(self.names(msg)))
-            for get, rows in self.plan:
-                rows.append(get(msg))
+            for get, append in plan:
+                append(get(msg))
         except (AttributeError, KeyError, TypeError, IndexError) as err:
             raise MissingField(f"topic {self.spec.topic!r}: cannot read the fields the map names ({err}); "
                                f"the message has fields {field_names(msg)}") from err  # fmt: skip
-        self.stamps.append(log_t if self.stamp_getter is None else self.stamp_getter(msg) or log_t)
-        self.count += 1
-        if len(self.stamps) >= chunk_rows():
+        stamps = self.stamps
+        stamps.append(log_t if self.stamp_getter is None else self.stamp_getter(msg) or log_t)
+        if len(stamps) >= self.chunk:
             self._pack()
 
     def _pack(self) -> None:
@@ -174,7 +181,7 @@ class TopicExtractor:
             col.pack()
         if self.stamps:
             self.stamp_blocks.append(np.array(self.stamps, dtype=np.int64))
-            self.stamps = []
+            self.stamps.clear()
 
     def _joint_block(self, g: str, arr: np.ndarray) -> np.ndarray:
         """Return a joint group in Unitree order: by the per-message names, else by the map's positional order."""

@@ -45,16 +45,9 @@ def _open(path: Path) -> AnyReader:
     check_magic(path)
     ros1 = path.suffix.lower() == ".bag"
     try:
-        reader = AnyReader([path], default_typestore=default_typestore(ros1=ros1))
+        files = _bag_folder_files(path) if path.is_dir() else [path]
+        reader = AnyReader(files, default_typestore=default_typestore(ros1=ros1))
         reader.open()
-        if path.is_dir() and not getattr(reader.readers[0], "compression_mode", None):
-            # Read the storage files themselves: rosbags pairs metadata.yaml topics with storage topics by QoS
-            # too, and bags whose metadata.yaml QoS differs from the storage's (rosbag2's own test bags) would
-            # otherwise yield no messages at all. metadata.yaml has been validated by the open above.
-            files = _storage_files(path)
-            reader.close()
-            reader = AnyReader(files, default_typestore=default_typestore(ros1=False))
-            reader.open()
     except RinaLogsError:
         raise
     except _READ_ERRORS as err:
@@ -63,19 +56,49 @@ def _open(path: Path) -> AnyReader:
     if bad:
         reader.close()
         fmts = sorted({_serialization(c) for c in bad})
-        raise UnsupportedFormat(
-            f"topic(s) {sorted({c.topic for c in bad})} use serialization format(s) {fmts}; "
-            "rina-logs reads 'cdr' (ROS 2) and ROS 1",
-            path=path,
-        )
+        raise UnsupportedFormat(f"topic(s) {sorted({c.topic for c in bad})} use serialization format(s) {fmts}; "
+                                "rina-logs reads 'cdr' (ROS 2) and ROS 1", path=path)  # fmt: skip
     return reader
+
+
+def _bag_folder_files(folder: Path) -> list[Path]:
+    """Return what to open for a ROS 2 bag folder: its storage files, or the folder when it is compressed.
+
+    The storage files are read directly: rosbags pairs metadata.yaml topics with storage topics by QoS
+    too, and bags whose metadata.yaml QoS differs from the storage's (rosbag2's own test bags) would
+    otherwise yield no messages at all. metadata.yaml is checked here as rosbags would check it.
+    """
+    try:
+        info = YAML(typ="safe").load((folder / "metadata.yaml").read_text(encoding="utf-8"))
+        info = info["rosbag2_bagfile_information"]
+        version, storage = int(info["version"]), str(info["storage_identifier"])
+        names = [str(n) for n in info["relative_file_paths"]]
+        topics = [t["topic_metadata"] for t in info.get("topics_with_message_count") or []]
+    except (KeyError, TypeError, ValueError) as err:
+        raise CorruptLog(f"metadata.yaml lacks or mangles key {err}", path=folder) from err
+    if version > 9:
+        raise UnsupportedFormat(f"metadata.yaml: rosbag2 version {version} is newer than rina-logs reads (9)",
+                                path=folder)  # fmt: skip
+    if storage not in ("sqlite3", "mcap"):
+        raise UnsupportedFormat(f"metadata.yaml: storage_identifier {storage!r}; rina-logs reads sqlite3 and mcap",
+                                path=folder)  # fmt: skip
+    formats = {str(t.get("serialization_format")) for t in topics} - {"cdr"}
+    if formats:
+        wrong = sorted(str(t.get("name")) for t in topics if t.get("serialization_format") != "cdr")
+        raise UnsupportedFormat(f"topic(s) {wrong} use serialization format(s) {sorted(formats)}; "
+                                "rina-logs reads 'cdr' (ROS 2) and ROS 1", path=folder)  # fmt: skip
+    files = [folder / PurePath(n).name for n in names]
+    missing = [f.name for f in files if not f.exists()]
+    if missing:
+        raise CorruptLog(f"storage file(s) {missing} listed in metadata.yaml are missing", path=folder)
+    if str(info.get("compression_mode", "") or "").lower() not in ("", "none"):
+        return [folder]  # compressed bags need rosbags' folder reader to decompress
+    return files
 
 
 def _storage_files(folder: Path) -> list[Path]:
     """Return the storage files metadata.yaml lists, in its order."""
-    meta = YAML(typ="safe").load((folder / "metadata.yaml").read_text(encoding="utf-8"))
-    names = meta["rosbag2_bagfile_information"]["relative_file_paths"]
-    return [folder / PurePath(str(n)).name for n in names]
+    return _bag_folder_files(folder)
 
 
 class _Deserializer:
@@ -83,26 +106,30 @@ class _Deserializer:
 
     Some recorders embed stub definitions (rosbag2's test bags carry ``uint8 level`` for rcl_interfaces/Log);
     a message that does not fit them is retried with the ROS standard (or bundled) type of the same name.
+    Calls the typestore directly: AnyReader.deserialize only adds two wrapper calls per message.
     """
 
     def __init__(self, reader: AnyReader, ros1: bool) -> None:
-        self.reader = reader
         self.ros1 = ros1
+        store = reader.typestore
+        self.decode = store.deserialize_ros1 if ros1 else store.deserialize_cdr
         self.fallback: Typestore | None = None
         self.used_fallback: set[str] = set()
 
     def __call__(self, raw: bytes, msgtype: str) -> Any:
         try:
-            return self.reader.deserialize(raw, msgtype)
-        except AnyReaderError:
+            return self.decode(raw, msgtype)
+        except SerdeError:
             if self.fallback is None:
                 self.fallback = default_typestore(ros1=self.ros1)
             if msgtype not in self.fallback.fielddefs:
                 raise
-            self.used_fallback.add(msgtype)
             if self.ros1:
-                return self.fallback.deserialize_ros1(raw, msgtype)
-            return self.fallback.deserialize_cdr(raw, msgtype)
+                msg = self.fallback.deserialize_ros1(raw, msgtype)
+            else:
+                msg = self.fallback.deserialize_cdr(raw, msgtype)
+            self.used_fallback.add(msgtype)
+            return msg
 
 
 def _why(err: BaseException) -> str:

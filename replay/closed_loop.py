@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
 
 if TYPE_CHECKING:
+    from rina_logs.replay.twin.compensator import Compensator
     from rina_logs.replay.twin.controller import ControllerObs
 
 CLOSED_LOOP_FEATURES: tuple[str, ...] = ("paper", "qdq_tau")
@@ -116,7 +117,7 @@ class RinaCompensator(_ModelCompensator):
 class RecordingCompensator:
     """Wraps a compensator (or none) and records what the loop saw: obs, a_ex, ŷ and the residual y."""
 
-    inner: object | None = None
+    inner: Compensator | None = None
     name: str = "record"
     rows: list[tuple[float, FloatArray]] = field(default_factory=list)
     _prev_yhat: FloatArray = field(default_factory=lambda: np.zeros(12))
@@ -126,11 +127,11 @@ class RecordingCompensator:
         self.rows = []
         self._prev_yhat = np.zeros(12)
         if self.inner is not None:
-            self.inner.reset()  # type: ignore[attr-defined]
+            self.inner.reset()
 
     def update(self, obs: ControllerObs, a_ex: FloatArray, y_prev: FloatArray | None) -> FloatArray:
         """Record this step and return the wrapped compensator's ŷ (zeros without one)."""
-        yhat = np.zeros(12) if self.inner is None else self.inner.update(obs, a_ex, y_prev)  # type: ignore[attr-defined]
+        yhat = np.zeros(12) if self.inner is None else self.inner.update(obs, a_ex, y_prev)
         y_left = np.full(12, np.nan) if y_prev is None else y_prev + self._prev_yhat
         rec = np.concatenate([obs.base_pos, obs.base_quat_wxyz, obs.base_linvel_world, obs.base_angvel_body,
                               obs.q, obs.dq, a_ex, yhat, y_left])  # fmt: skip
@@ -149,8 +150,17 @@ class RecordingCompensator:
         res = y_left[1:]  # y(t) arrives with step t+1
         n = len(res)
         values: dict[str, FloatArray] = {}
-        for prefix, arr in (("q", q), ("dq", dq), ("tau_cmd", a_ex), ("yhat", yhat), ("res", res),
-                            ("est_pos", pos), ("est_quat", quat), ("est_linvel", vel), ("est_angvel", ang)):
+        for prefix, arr in (
+            ("q", q),
+            ("dq", dq),
+            ("tau_cmd", a_ex),
+            ("yhat", yhat),
+            ("res", res),
+            ("est_pos", pos),
+            ("est_quat", quat),
+            ("est_linvel", vel),
+            ("est_angvel", ang),
+        ):
             values.update({c: arr[:n, i] for i, c in enumerate(columns(prefix))})
         meta = meta or RunMeta()
         meta.stages.append(StageInfo("twin-record", {"note": "features and residual as the closed loop saw them"}))
@@ -164,11 +174,14 @@ def run_meta_from_twin(metadata: dict[str, JSONValue]) -> RunMeta:
     from rina_logs.run import PayloadInfo
 
     meta = RunMeta(robot=load_robot().info())
-    pay = metadata.get("payload")
+    pay: Any = metadata.get("payload")
     if isinstance(pay, dict):
         offset = pay.get("offset_m")
-        meta.payload = PayloadInfo(str(pay.get("label")), float(pay.get("mass_kg", 0.0)),  # type: ignore[arg-type]
-                                   [float(v) for v in offset] if isinstance(offset, list) else None)  # type: ignore[arg-type]
+        meta.payload = PayloadInfo(
+            str(pay.get("label")),
+            float(pay.get("mass_kg", 0.0)),
+            [float(v) for v in offset] if isinstance(offset, list) else None,
+        )
     terrain = metadata.get("terrain")
     meta.terrain = str(terrain) if terrain is not None else None
     return meta

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,9 +22,21 @@ from rina_logs.errors import ConfigError
 from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
 from rina_logs.run import JSONValue
 
+if TYPE_CHECKING:
+    from rina_logs.replay.closed_loop import RecordingCompensator
+    from rina_logs.replay.twin.compensator import Compensator
+
 INDOOR_CONDITIONS: tuple[str, ...] = (
-    "0lb", "5lb", "10lb", "5lb-F", "7.5lb-F", "5lb-L", "7.5lb-L", "5lb-FL", "7.5lb-FL",
-)  # fmt: skip
+    "0lb",
+    "5lb",
+    "10lb",
+    "5lb-F",
+    "7.5lb-F",
+    "5lb-L",
+    "7.5lb-L",
+    "5lb-FL",
+    "7.5lb-FL",
+)
 # Table II also has 7.5 lb centred; the twin's payload list has no such condition, so it is left out.
 OUTDOOR_CONDITIONS: tuple[str, ...] = ("5lb", "5lb-F", "7.5lb-F", "5lb-L", "7.5lb-L")
 OUTDOOR_TERRAINS: tuple[str, ...] = ("dirt", "gravel", "grass")
@@ -51,7 +64,7 @@ class MethodSpec:
         """Return the column label (WBIC, MLP, RINA, RINA-Kalman, or the spec)."""
         return LABELS.get(self.kind, self.spec)
 
-    def build(self, config: AdaptationConfig) -> object | None:
+    def build(self, config: AdaptationConfig) -> Compensator | None:
         """Return a fresh compensator (None for the uncompensated controller)."""
         from rina_logs.replay.compensators import KINDS, build_compensator
         from rina_logs.replay.twin.compensator import make_compensator
@@ -98,7 +111,9 @@ class TrialResult:
     extra: dict[str, JSONValue] = field(default_factory=dict)
 
 
-def axis_rmse(t: FloatArray, b_ex: FloatArray, v_body: FloatArray, w_body: FloatArray) -> tuple[list[float], list[float]]:
+def axis_rmse(
+    t: FloatArray, b_ex: FloatArray, v_body: FloatArray, w_body: FloatArray
+) -> tuple[list[float], list[float]]:
     """Return per-axis RMSE of base-frame linear (x, y, z) and angular (roll, pitch, yaw) velocity vs b_ex."""
     keep = t >= SKIP_S
     if not keep.any():
@@ -115,8 +130,14 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
     from rina_logs.replay.twin.sim import simulate
 
     start = time.perf_counter()
-    scenario = Scenario(f"{trial.condition}@{trial.terrain}", payload=trial.condition, terrain=trial.terrain,
-                        profile=trial.profile, realism=trial.realism, seed=trial.seed)  # fmt: skip
+    scenario = Scenario(
+        f"{trial.condition}@{trial.terrain}",
+        payload=trial.condition,
+        terrain=trial.terrain,
+        profile=trial.profile,
+        realism=trial.realism,
+        seed=trial.seed,
+    )
     rec = RecordingCompensator(inner=trial.method.build(config), name=trial.method.spec)
     log = simulate(scenario, duration=trial.duration, compensator=rec, seed=trial.seed)
     rmse = log.tracking_rmse(skip_s=SKIP_S)
@@ -125,13 +146,25 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
     keep = np.array([r[0] for r in rec.rows[1:]]) >= SKIP_S
     residual = float(np.sqrt(np.nanmean((y[keep] - _yhat(rec)[keep]) ** 2))) if keep.any() else None
     return TrialResult(
-        trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, rmse.linear, rmse.angular,
-        lin_axes, ang_axes, bool(log.fell), log.fell_at, float(log.duration), time.perf_counter() - start, residual,
-    )  # fmt: skip
+        trial.condition,
+        trial.terrain,
+        trial.method.spec,
+        trial.method.label,
+        trial.seed,
+        rmse.linear,
+        rmse.angular,
+        lin_axes,
+        ang_axes,
+        bool(log.fell),
+        log.fell_at,
+        float(log.duration),
+        time.perf_counter() - start,
+        residual,
+    )
 
 
-def _yhat(rec: object) -> FloatArray:
-    rows = rec.rows  # type: ignore[attr-defined]
+def _yhat(rec: RecordingCompensator) -> FloatArray:
+    rows = rec.rows
     return np.array([r[1][-24:-12] for r in rows[:-1]])
 
 
@@ -139,14 +172,32 @@ def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
     trial, config = args
     try:
         return run_trial(trial, config)
-    except Exception as err:  # noqa: BLE001 - one failed trial must not lose the others; reported in the table
+    except Exception as err:
         nan = math.nan
-        return TrialResult(trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, nan, nan,
-                           [nan] * 3, [nan] * 3, False, None, 0.0, 0.0, None, f"{type(err).__name__}: {err}")  # fmt: skip
+        return TrialResult(
+            trial.condition,
+            trial.terrain,
+            trial.method.spec,
+            trial.method.label,
+            trial.seed,
+            nan,
+            nan,
+            [nan] * 3,
+            [nan] * 3,
+            False,
+            None,
+            0.0,
+            0.0,
+            None,
+            f"{type(err).__name__}: {err}",
+        )
 
 
 def run_trials(
-    trials: Sequence[Trial], config: AdaptationConfig, *, jobs: int = 1,
+    trials: Sequence[Trial],
+    config: AdaptationConfig,
+    *,
+    jobs: int = 1,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[TrialResult]:
     """Return the results of all trials, in order, using ``jobs`` worker processes."""
@@ -169,8 +220,14 @@ def run_trials(
 
 
 def plan_trials(
-    conditions: Sequence[str], terrains: Sequence[str], methods: Sequence[MethodSpec], seeds: Sequence[int],
-    *, profile: str, realism: str = "ideal", duration: float | None = None,
+    conditions: Sequence[str],
+    terrains: Sequence[str],
+    methods: Sequence[MethodSpec],
+    seeds: Sequence[int],
+    *,
+    profile: str,
+    realism: str = "ideal",
+    duration: float | None = None,
 ) -> list[Trial]:
     """Return every (condition, terrain, method, seed) trial, validating names before any simulation."""
     from rina_logs.replay.twin.scenarios import Scenario
@@ -180,17 +237,30 @@ def plan_trials(
             Scenario("check", payload=c, terrain=terr, profile=profile, realism=realism)
     if not methods or not seeds:
         raise ConfigError("compare needs at least one method and one seed")
-    return [Trial(c, terr, m, s, profile, realism, duration)
-            for terr in terrains for c in conditions for m in methods for s in seeds]  # fmt: skip
+    return [
+        Trial(c, terr, m, s, profile, realism, duration)
+        for terr in terrains
+        for c in conditions
+        for m in methods
+        for s in seeds
+    ]
 
 
 def results_json(results: Sequence[TrialResult]) -> list[JSONValue]:
     """Return the results as JSON-ready dicts."""
-    return [asdict(r) for r in results]  # type: ignore[misc]
+    return [asdict(r) for r in results]
 
 
-def run_drop_trial(method: MethodSpec, config: AdaptationConfig, *, t_drop: float, duration: float,
-                   seed: int = 0, payload: str = "10lb", profile: str = "indoor") -> dict[str, JSONValue]:  # fmt: skip
+def run_drop_trial(
+    method: MethodSpec,
+    config: AdaptationConfig,
+    *,
+    t_drop: float,
+    duration: float,
+    seed: int = 0,
+    payload: str = "10lb",
+    profile: str = "indoor",
+) -> dict[str, JSONValue]:
     """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
 
     The error is the loop's residual after compensation, e_t = y_t − ŷ_t (N·m, rms over joints, trailing 0.1 s);
@@ -203,8 +273,13 @@ def run_drop_trial(method: MethodSpec, config: AdaptationConfig, *, t_drop: floa
 
     if not 0 < t_drop < duration - 2.5:
         raise ConfigError(f"--drop-at {t_drop} must leave > 2.5 s of the {duration} s run after the drop")
-    scenario = Scenario(f"{payload}-drop@{t_drop:g}", payload=payload, profile=profile, seed=seed,
-                        payload_events=(PayloadEvent(t_drop, "drop"),))  # fmt: skip
+    scenario = Scenario(
+        f"{payload}-drop@{t_drop:g}",
+        payload=payload,
+        profile=profile,
+        seed=seed,
+        payload_events=(PayloadEvent(t_drop, "drop"),),
+    )
     rec = RecordingCompensator(inner=method.build(config), name=method.spec)
     log = simulate(scenario, duration=duration, compensator=rec, seed=seed)
     if log.fell:
@@ -212,8 +287,15 @@ def run_drop_trial(method: MethodSpec, config: AdaptationConfig, *, t_drop: floa
     run = rec.to_run()
     t = run.t + float(rec.rows[0][0])
     err = run.array("res") - run.array("yhat")
-    out = recovery_time(t, err, t_drop, window_s=0.1, tol=0.2, steady_s=2.0)
+    out: dict[str, Any] = recovery_time(t, err, t_drop, window_s=0.1, tol=0.2, steady_s=2.0)
     before = (t > t_drop - 2.0) & (t < t_drop)
-    out.update(method=method.spec, label=method.label, t_drop=t_drop, duration=duration, seed=seed,
-               rmse_before_drop=float(np.sqrt(np.mean(err[before] ** 2))))  # fmt: skip
-    return out
+    out.update(
+        method=method.spec,
+        label=method.label,
+        t_drop=t_drop,
+        duration=duration,
+        seed=seed,
+        rmse_before_drop=float(np.sqrt(np.mean(err[before] ** 2))),
+    )
+    result: dict[str, JSONValue] = out
+    return result

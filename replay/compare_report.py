@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from rina_logs.replay.compare import TABLES, MethodSpec, plan_trials, results_js
 from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
-from rina_logs.run import JSONValue, atomic_write_bytes
+from rina_logs.run import atomic_write_bytes
 
 
 def _labels(methods: list[MethodSpec]) -> list[str]:
@@ -37,8 +38,9 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     methods = [MethodSpec(s) for s in specs]
     for m in methods:  # build once now so a bad spec or model fails before any simulation
         m.build(config)
-    trials = plan_trials(conditions, terrains, methods, args.seeds, profile=profile, realism=args.realism,
-                         duration=args.duration)  # fmt: skip
+    trials = plan_trials(
+        conditions, terrains, methods, args.seeds, profile=profile, realism=args.realism, duration=args.duration
+    )
     bar = tqdm(total=len(trials), unit="run", desc=f"compare {args.table}")
 
     def progress(done: int, total: int) -> None:
@@ -51,40 +53,79 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     md_table = table_markdown(results, conditions, labels)
     groups: list[str | None] = [None] if len(terrains) == 1 else list(terrains)
     fig = "Fig. 3" if args.table == "indoor" else "Fig. 5"
-    radar = atomic_write_bytes(out / "radar.png", radar_png(results, labels, groups, f"{fig} analogue: per-axis RMSE"),
-                               overwrite=True)  # fmt: skip
-    drops: list[JSONValue] = []
+    radar = atomic_write_bytes(
+        out / "radar.png", radar_png(results, labels, groups, f"{fig} analogue: per-axis RMSE"), overwrite=True
+    )
+    drops: list[dict[str, Any]] = []
     if args.drop_at is not None:
         for m in methods:
             if m.kind in ("rina", "rina-kalman"):
                 drops.append(run_drop_trial(m, config, t_drop=args.drop_at, duration=args.drop_duration))
     cmd = command_line("compare", args, [], skip=["force"])
-    params: dict[str, JSONValue] = {
+    params: dict[str, Any] = {
         "adaptation": {law: AdaptationConfig(**{**config.__dict__, "law": law}).describe(16) for law in args.law},
-        "table": args.table, "conditions": list(conditions), "terrains": list(terrains), "profile": profile,
-        "seeds": list(args.seeds), "duration_s": args.duration, "realism": args.realism, "methods": specs,
-    }  # fmt: skip
-    write_json(out / "results.json", {"command": cmd, "parameters": params, "table": table,
-                                      "trials": results_json(results), "payload_drop": drops}, overwrite=True)  # fmt: skip
+        "table": args.table,
+        "conditions": list(conditions),
+        "terrains": list(terrains),
+        "profile": profile,
+        "seeds": list(args.seeds),
+        "duration_s": args.duration,
+        "realism": args.realism,
+        "methods": specs,
+    }
+    write_json(
+        out / "results.json",
+        {"command": cmd, "parameters": params, "table": table, "trials": results_json(results), "payload_drop": drops},
+        overwrite=True,
+    )
     errors = [r for r in results if r.error]
-    lines = [f"# Compensator comparison in the twin ({args.table}, analogue of Table {'I' if args.table == 'indoor' else 'II'})",
-             "", f"Regenerate: `{cmd}`", "",
-             f"Tracking RMSE between b_ex and the true base velocity after the first {1.0:g} s: linear over (vx, vy) "
-             "in m/s, angular on the yaw rate in rad/s; each cell is the mean over seeds"
-             + (" and terrains" if len(terrains) > 1 else "") + f". {FELL}: at least one run fell (RMSE up to the fall).",
-             "% Im. is the improvement over the uncompensated controller (WBIC). OOD = off-centre payloads (F, L, FL).",
-             "", md_table, "", f"![radar]({radar.name})", ""]  # fmt: skip
+    roman = "I" if args.table == "indoor" else "II"
+    lines = [
+        f"# Compensator comparison in the twin ({args.table}, analogue of Table {roman})",
+        "",
+        f"Regenerate: `{cmd}`",
+        "",
+        f"Tracking RMSE between b_ex and the true base velocity after the first {1.0:g} s: linear over (vx, vy) "
+        "in m/s, angular on the yaw rate in rad/s; each cell is the mean over seeds"
+        + (" and terrains" if len(terrains) > 1 else "")
+        + f". {FELL}: at least one run fell (RMSE up to the fall).",
+        "% Im. is the improvement over the uncompensated controller (WBIC). OOD = off-centre payloads (F, L, FL).",
+        "",
+        md_table,
+        "",
+        f"![radar]({radar.name})",
+        "",
+    ]
     if drops:
-        rows = [[str(d["label"]), fmt(d.get("recovery_s")), fmt(d.get("steady_rmse")), fmt(d.get("peak_rmse")),  # type: ignore[union-attr]
-                 fmt(d.get("rmse_before_drop"))] for d in drops]  # type: ignore[union-attr]
-        lines += ["## Payload dropped mid-run", "",
-                  f"10 lb centred, dropped at t = {args.drop_at:g} s of a {args.drop_duration:g} s indoor run. Recovery: "
-                  "time until the residual prediction error (rms over joints, trailing 0.1 s) stays within 20 % of its "
-                  "steady state (mean over the last 2 s).", "",
-                  markdown_table(["method", "recovery (s)", "steady error (N·m)", "peak error (N·m)",
-                                  "error before drop (N·m)"], rows), ""]  # fmt: skip
+        rows = [
+            [
+                str(d["label"]),
+                fmt(d.get("recovery_s")),
+                fmt(d.get("steady_rmse")),
+                fmt(d.get("peak_rmse")),
+                fmt(d.get("rmse_before_drop")),
+            ]
+            for d in drops
+        ]
+        lines += [
+            "## Payload dropped mid-run",
+            "",
+            f"10 lb centred, dropped at t = {args.drop_at:g} s of a {args.drop_duration:g} s indoor run. Recovery: "
+            "time until the residual prediction error (rms over joints, trailing 0.1 s) stays within 20 % of its "
+            "steady state (mean over the last 2 s).",
+            "",
+            markdown_table(
+                ["method", "recovery (s)", "steady error (N·m)", "peak error (N·m)", "error before drop (N·m)"], rows
+            ),
+            "",
+        ]
     if errors:
-        lines += ["## Failed runs", "", *(f"- {r.condition}@{r.terrain} {r.label} seed {r.seed}: {r.error}" for r in errors), ""]
+        lines += [
+            "## Failed runs",
+            "",
+            *(f"- {r.condition}@{r.terrain} {r.label} seed {r.seed}: {r.error}" for r in errors),
+            "",
+        ]
     lines += ["## Parameters", "", "```json", json.dumps(params, indent=2), "```", ""]
     write_text(out / "report.md", "\n".join(lines), overwrite=True)
     print(md_table)
@@ -104,7 +145,7 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
     models = [(Path(m).name, load_model(m)) for m in args.model]
     methods = methods_for(models, config, args.law)
     names = [m.name for m in methods]
-    per_run: dict[str, dict[str, JSONValue]] = {}
+    per_run: dict[str, dict[str, Any]] = {}
     failed = 0
     for path in args.open_loop:
         try:
@@ -117,19 +158,38 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
     if not per_run:
         return 2
     header = ["Run", *(f"{n} RMSE (N·m)" for n in names), *(f"{n} removed" for n in names)]
-    rows = [[run, *(fmt(m[n]["rmse"]) for n in names),  # type: ignore[index]
-             *(f"{100 * float(m[n]['share_removed']):.1f}%" for n in names)] for run, m in per_run.items()]  # type: ignore[index]
-    avg = {n: float(np.mean([float(m[n]["rmse"]) for m in per_run.values()])) for n in names}  # type: ignore[index]
+    rows = [
+        [
+            run,
+            *(fmt(m[n]["rmse"]) for n in names),
+            *(f"{100 * float(m[n]['share_removed']):.1f}%" for n in names),
+        ]
+        for run, m in per_run.items()
+    ]
+    avg = {n: float(np.mean([float(m[n]["rmse"]) for m in per_run.values()])) for n in names}
     base = avg.get("zero", math.nan)
     rows.append(["Avg.", *(fmt(avg[n]) for n in names), *("" for _ in names)])
-    rows.append(["% Im. over zero", *(f"{100 * (base - avg[n]) / base:.2f}%" if base > 0 else "–" for n in names),
-                 *("" for _ in names)])  # fmt: skip
+    rows.append(
+        [
+            "% Im. over zero",
+            *(f"{100 * (base - avg[n]) / base:.2f}%" if base > 0 else "–" for n in names),
+            *("" for _ in names),
+        ]
+    )
     cmd = command_line("compare", args, [], skip=["force"])
     md = markdown_table(header, rows)
-    lines = ["# Compensator comparison over logs (open loop, residual prediction)", "", f"Regenerate: `{cmd}`", "",
-             "RMSE of y − ŷ over all joints and samples (N·m); removed = 1 − RMSE(y − ŷ)/RMSE(y); causal replay "
-             "(M at step t uses only samples before t).", "", md, ""]  # fmt: skip
-    write_json(out / "results.json", {"command": cmd, "runs": per_run, "average_rmse": avg}, overwrite=True)  # type: ignore[dict-item]
+    lines = [
+        "# Compensator comparison over logs (open loop, residual prediction)",
+        "",
+        f"Regenerate: `{cmd}`",
+        "",
+        "RMSE of y − ŷ over all joints and samples (N·m); removed = 1 − RMSE(y − ŷ)/RMSE(y); causal replay "
+        "(M at step t uses only samples before t).",
+        "",
+        md,
+        "",
+    ]
+    write_json(out / "results.json", {"command": cmd, "runs": per_run, "average_rmse": avg}, overwrite=True)
     write_text(out / "report.md", "\n".join(lines), overwrite=True)
     print(md)
     print(f"wrote {out / 'report.md'}")

@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+
+from rina_logs.errors import ConfigError, MissingField
 from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
 from rina_logs.replay.adaptation_batch import adapt_batch
 from rina_logs.replay.metrics import residual_metrics
-
-from rina_logs.errors import ConfigError, MissingField
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo
 
 METHOD_KINDS: tuple[str, ...] = ("zero", "mlp", "rina", "rina-kalman")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -72,12 +73,11 @@ def table_data(results: Sequence[TrialResult], conditions: Sequence[str], labels
                 avg[lab] = {"linear": float(np.mean([v.linear for v in vals])),
                             "angular": float(np.mean([v.angular for v in vals])), "conditions": len(vals)}  # fmt: skip
         if baseline in avg:
-            base = avg[baseline]
-            assert isinstance(base, dict)
-            for lab, v in avg.items():
-                assert isinstance(v, dict)
-                v["linear_improvement_pct"] = improvement(float(v["linear"]), float(base["linear"]))  # type: ignore[arg-type]
-                v["angular_improvement_pct"] = improvement(float(v["angular"]), float(base["angular"]))  # type: ignore[arg-type]
+            base: Any = avg[baseline]
+            v: Any
+            for v in avg.values():
+                v["linear_improvement_pct"] = improvement(float(v["linear"]), float(base["linear"]))
+                v["angular_improvement_pct"] = improvement(float(v["angular"]), float(base["angular"]))
         averages[name] = avg
     return {"rows": rows, "averages": averages, "baseline": baseline}
 
@@ -101,15 +101,19 @@ def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], la
                 else:
                     row.append(f"{getattr(cell, key):.3f}{cell.mark()}")
         rows.append(row)
-    averages = data["averages"]
-    assert isinstance(averages, dict)
+    averages: Any = data["averages"]
     for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
-        avg = averages.get(name)
-        if not isinstance(avg, dict) or not avg:
+        avg: dict[str, Any] = averages.get(name) or {}
+        if not avg:
             continue
-        rows.append([title] + [f"{avg[lab][key]:.3f}" if lab in avg else "–"  # type: ignore[index]
-                               for key in ("linear", "angular") for lab in labels])  # fmt: skip
-        rows.append([f"% Im. ({title})"] + [
-            "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{key}_improvement_pct']:.2f}%"  # type: ignore[index]
-            for key in ("linear", "angular") for lab in labels])  # fmt: skip
-    return markdown_table(header, rows)
+        keys = ("linear", "angular")
+        rows.append([title] + [f"{avg[lab][k]:.3f}" if lab in avg else "–" for k in keys for lab in labels])
+        rows.append(
+            [f"% Im. ({title})"]
+            + [
+                "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{k}_improvement_pct']:.2f}%"
+                for k in keys
+                for lab in labels
+            ]
+        )
+    return str(markdown_table(header, rows))

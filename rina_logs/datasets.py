@@ -33,7 +33,7 @@ __all__ = ["Dataset", "DatasetMeta", "DatasetOptions", "build_dataset", "build_f
 
 DATASET_FORMAT = 1
 SPLITS: tuple[str, ...] = ("train", "val")
-STD_FLOOR = 1e-6
+STD_FLOOR = 1e-3  # a near-constant feature (e.g. gravity z) must not blow up off-distribution inputs
 
 
 @dataclass(frozen=True)
@@ -105,8 +105,11 @@ class Dataset:
     def arrays(self, split: str = "train") -> tuple[FloatArray, FloatArray, np.ndarray]:
         """Return (X raw (N, d), Y (N, 12), condition index (N,)) of a split."""
         df = self.rows(split)
-        return (df[self.x_columns].to_numpy(np.float64), df[self.y_columns].to_numpy(np.float64),
-                df["condition"].to_numpy(np.int64))
+        return (
+            df[self.x_columns].to_numpy(np.float64),
+            df[self.y_columns].to_numpy(np.float64),
+            df["condition"].to_numpy(np.int64),
+        )
 
 
 def split_mask(t: FloatArray, options: DatasetOptions, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -136,8 +139,11 @@ def _run_rows(run: Run, index: int, cond: int, options: DatasetOptions) -> dict[
         i = int(np.flatnonzero(~np.isfinite(y).all(axis=1))[0])
         raise MissingField(f"residual res_* is not finite at row {i}", path=run.path)
     names = feature_spec(options.features).names(run.joints)
-    cols: dict[str, Any] = {"run": np.full(len(run), index, np.int32), "t": run.t,
-                            "condition": np.full(len(run), cond, np.int16)}
+    cols: dict[str, Any] = {
+        "run": np.full(len(run), index, np.int32),
+        "t": run.t,
+        "condition": np.full(len(run), cond, np.int16),
+    }
     cols.update({f"x_{n}": x[:, i] for i, n in enumerate(names)})
     cols.update({f"y_{j}": y[:, i] for i, j in enumerate(run.joints)})
     frame = pd.DataFrame(cols)
@@ -151,7 +157,8 @@ def _check_runs(runs: Sequence[Run]) -> dict[str, Any]:
         if not run.meta.payload.declared:
             raise ConfigError(
                 "payload is undeclared: a training condition needs a payload label (declare it at import, "
-                "e.g. `rina-logs import --payload 5lb_C`)", path=run.path,
+                "e.g. `rina-logs import --payload 5lb_C`)",
+                path=run.path,
             )
         if run.joints != first.joints:
             raise SchemaError(f"joint names {run.joints} differ from {first.joints} of {first.path}", path=run.path)
@@ -159,7 +166,8 @@ def _check_runs(runs: Sequence[Run]) -> dict[str, Any]:
         if (a.name, a.model_sha256) != (b.name, b.model_sha256):
             raise ConfigError(
                 f"robot {a.name!r} (sha256 {a.model_sha256[:12]}) differs from {b.name!r} "
-                f"(sha256 {b.model_sha256[:12]}) of {first.path}", path=run.path,
+                f"(sha256 {b.model_sha256[:12]}) of {first.path}",
+                path=run.path,
             )
     rob = first.meta.robot
     return {"name": rob.name, "model_sha256": rob.model_sha256, "joint_names": list(rob.joint_names)}
@@ -196,8 +204,17 @@ def build_dataset(
             "condition": label, "samples": len(run), "seconds": float(run.t[-1]),
             "train": len(rows["train"]), "val": len(rows["val"]), "sources": feature_sources(run, options.features),
         })  # fmt: skip
-        info = cond_info.setdefault(label, {"mass_kg": run.meta.payload.mass_kg, "offset_m": run.meta.payload.offset_m,
-                                            "runs": 0, "train": 0, "val": 0, "seconds": 0.0})
+        info = cond_info.setdefault(
+            label,
+            {
+                "mass_kg": run.meta.payload.mass_kg,
+                "offset_m": run.meta.payload.offset_m,
+                "runs": 0,
+                "train": 0,
+                "val": 0,
+                "seconds": 0.0,
+            },
+        )
         info["runs"] += 1
         info["train"] += len(rows["train"])
         info["val"] += len(rows["val"])
@@ -208,14 +225,25 @@ def build_dataset(
         raise ConfigError(f"the train split has {len(tables['train'])} samples; give longer Runs or a smaller block_s")
     x = tables["train"][[f"x_{n}" for n in names]].to_numpy(np.float64)
     y = tables["train"][[f"y_{j}" for j in runs[0].joints]].to_numpy(np.float64)
-    norm = {"x_mean": x.mean(0).tolist(), "x_std": np.maximum(x.std(0), STD_FLOOR).tolist(),
-            "y_mean": y.mean(0).tolist(), "y_std": np.maximum(y.std(0), STD_FLOOR).tolist()}
+    norm = {
+        "x_mean": x.mean(0).tolist(),
+        "x_std": np.maximum(x.std(0), STD_FLOOR).tolist(),
+        "y_mean": y.mean(0).tolist(),
+        "y_std": np.maximum(y.std(0), STD_FLOOR).tolist(),
+    }
     blobs = {f"{s}.parquet": _parquet_bytes(tables[s]) for s in SPLITS}
     files = {name: hashlib.sha256(b).hexdigest() for name, b in blobs.items()}
     meta = DatasetMeta(
-        features=options.features, feature_names=names, joints=list(runs[0].joints), conditions=conditions,
-        condition_info=cond_info, runs=run_info, robot=robot, normalisation=norm,
-        split=dataclasses.asdict(options), files=files,
+        features=options.features,
+        feature_names=names,
+        joints=list(runs[0].joints),
+        conditions=conditions,
+        condition_info=cond_info,
+        runs=run_info,
+        robot=robot,
+        normalisation=norm,
+        split=dataclasses.asdict(options),
+        files=files,
         dataset_hash=hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest(),
     )
     inputs = [r.path for r in runs if r.path is not None]
@@ -244,7 +272,9 @@ def load_dataset(path: str | Path) -> Dataset:
     except (json.JSONDecodeError, TypeError) as err:
         raise SchemaError(f"dataset.json is not a valid dataset description: {err}", path=meta_path) from err
     if meta.format > DATASET_FORMAT:
-        raise SchemaError(f"dataset format {meta.format} is newer than this rina-logs ({DATASET_FORMAT})", path=meta_path)
+        raise SchemaError(
+            f"dataset format {meta.format} is newer than this rina-logs ({DATASET_FORMAT})", path=meta_path
+        )
     tables: dict[str, pd.DataFrame] = {}
     for s in SPLITS:
         file = root / f"{s}.parquet"

@@ -235,10 +235,19 @@ def set_body_inertia(m: mujoco.MjModel, body: int, mass: float, ipos: np.ndarray
     m.body_inertia[body] = np.maximum(evals, 0.0)
 
 
+FRICTION_SOLREF = (0.002, 1.0)  # the stiffest MuJoCo allows at a 1 ms step (time constant >= 2 steps)
+FRICTION_SOLIMP = (0.99, 0.999, 0.001)
+
+
 def _friction(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
     dofs = index.dofadr[match_joints(str(e.params["joints"]))]
     m.dof_frictionloss[dofs] += e.number("coulomb")
-    m.dof_damping[dofs] += e.number("viscous")
+    m.dof_damping[dofs] += e.number("viscous")  # integrated implicitly by MuJoCo's Euler step
+    # MuJoCo's frictionloss is a soft constraint; with the default softness (solref 0.02 s, solimp 0.9) a moving
+    # joint feels only ~1/3 of the Coulomb torque. Stiffen it so the torque is close to the declared value while
+    # the joint slides (a fit of tau_meas - nominal ID on swing legs gives ~0.27 for coulomb=0.3, see tests).
+    m.dof_solref[dofs] = FRICTION_SOLREF
+    m.dof_solimp[dofs, :3] = FRICTION_SOLIMP
 
 
 def _spring(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:

@@ -27,7 +27,6 @@ from rina_logs.replay.twin.plant import Plant, build_plant
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
-from rina_logs.run import LEGS
 
 FALL_HEIGHT = 0.15  # m, trunk height below which the robot has fallen
 FALL_TILT = 1.0  # rad, |roll| or |pitch| above which the robot has fallen
@@ -62,24 +61,28 @@ def _noisy_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     return out
 
 
-def _foot_normal_forces(m: mujoco.MjModel, d: mujoco.MjData, foot_of_geom: np.ndarray, out: np.ndarray) -> None:
+def _foot_normal_forces(m: mujoco.MjModel, d: mujoco.MjData, foot_of_geom: list[int], elliptic: bool,
+                        out: np.ndarray) -> None:
     """Write the summed normal contact force on each foot (FR FL RR RL) into ``out``."""
     out[:] = 0.0
     if d.ncon == 0:
         return
     contact = d.contact
-    geoms = contact.geom
-    legs = np.maximum(foot_of_geom[geoms[:, 0]], foot_of_geom[geoms[:, 1]])
-    if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
-        # elliptic cones: the first constraint row of a contact is its normal force (what mj_contactForce reads)
-        adr = contact.efc_address
-        sel = (legs >= 0) & (adr >= 0)
-        out += np.bincount(legs[sel], weights=d.efc_force[adr[sel]], minlength=len(out))
+    if elliptic:
+        # elliptic cones: a contact's first constraint row is its normal force (what mj_contactForce reads);
+        # a plain loop over the few contacts is ~5x faster than numpy masks at this size
+        efc = d.efc_force
+        for (g0, g1), adr in zip(contact.geom.tolist(), contact.efc_address.tolist(), strict=True):
+            leg = foot_of_geom[g0] if foot_of_geom[g0] >= 0 else foot_of_geom[g1]
+            if leg >= 0 and adr >= 0:
+                out[leg] += efc[adr]
         return
     f6 = np.empty(6)
-    for i in np.flatnonzero(legs >= 0):
-        mujoco.mj_contactForce(m, d, int(i), f6)
-        out[legs[i]] += f6[0]
+    for i, (g0, g1) in enumerate(contact.geom.tolist()):
+        leg = foot_of_geom[g0] if foot_of_geom[g0] >= 0 else foot_of_geom[g1]
+        if leg >= 0:
+            mujoco.mj_contactForce(m, d, i, f6)
+            out[leg] += f6[0]
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -146,8 +149,10 @@ def simulate(
     motor = MotorModel(scenario.all_effects())
     events = sorted(scenario.payload_events, key=lambda e: e.t)
     acc_adr = int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "imu_acc")])
-    foot_of_geom = -np.ones(m.ngeom, dtype=np.int64)
-    foot_of_geom[idx.foot_geom] = np.arange(len(LEGS))
+    foot_of_geom = [-1] * m.ngeom
+    for leg, geom in enumerate(idx.foot_geom):
+        foot_of_geom[int(geom)] = leg
+    elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     probe = None
     if compensator is not None:
         compensator.reset()
@@ -181,7 +186,7 @@ def simulate(
         obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel,
                             base_angvel_body=gyro, q=q_meas, dq=dq_meas)
         log.record_state(k, obs, quat, angvel, acc)
-        _foot_normal_forces(m, d, foot_of_geom, log.foot_force[k])
+        _foot_normal_forces(m, d, foot_of_geom, elliptic, log.foot_force[k])
         t1 = time.perf_counter()
         if k == 0:
             controller.reset(obs)

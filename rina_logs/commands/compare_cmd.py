@@ -28,19 +28,35 @@ def register(sub: Any) -> None:
                    "an mlp model adds MLP")  # fmt: skip
     p.add_argument("--law", nargs="+", choices=("ls", "kalman"), default=["ls", "kalman"],
                    help="adaptation laws for rina models (default both)")  # fmt: skip
-    p.add_argument("--methods", nargs="*", default=[], metavar="SPEC",
-                   help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json)")
+    p.add_argument(
+        "--methods",
+        nargs="*",
+        default=[],
+        metavar="SPEC",
+        help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json)",
+    )
     p.add_argument("--conditions", nargs="+", default=None, help="payload conditions (default: the table's)")
     p.add_argument("--terrains", nargs="+", default=None, help="terrains (default: the table's)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the whole profile)")
     p.add_argument("--realism", default="ideal", help="twin realism preset (default ideal)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes for independent runs (default 1)")
-    p.add_argument("--drop-at", type=float, default=None, metavar="S",
-                   help="also drop a 10 lb payload at S seconds and time the recovery of each RINA method")
+    p.add_argument(
+        "--drop-at",
+        type=float,
+        default=None,
+        metavar="S",
+        help="also drop a 10 lb payload at S seconds and time the recovery of each RINA method",
+    )
     p.add_argument("--drop-duration", type=float, default=16.0, help="length of the payload-drop run (default 16 s)")
-    p.add_argument("--open-loop", nargs="+", default=None, type=Path, metavar="RUN",
-                   help="instead of the twin: residual prediction over these residual Runs")
+    p.add_argument(
+        "--open-loop",
+        nargs="+",
+        default=None,
+        type=Path,
+        metavar="RUN",
+        help="instead of the twin: residual prediction over these residual Runs",
+    )
     add_adaptation_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
@@ -72,9 +88,9 @@ def run(args: argparse.Namespace) -> int:
     if args.open_loop is not None:
         from rina_logs.replay.compare_report import open_loop_compare
 
-        return open_loop_compare(args, config)
+        return int(open_loop_compare(args, config))
     from rina_logs.replay.compare_report import closed_loop_compare
 
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
-    return closed_loop_compare(args, config, _method_specs(args))
+    return int(closed_loop_compare(args, config, _method_specs(args)))

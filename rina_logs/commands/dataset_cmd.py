@@ -25,25 +25,37 @@ def register(sub: Any) -> None:
     )  # fmt: skip
     build.add_argument("runs", nargs="+", metavar="RUN", help="residual Run Parquet files")
     build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
-    build.add_argument("--features", default="paper", choices=sorted(FEATURES),
-                       help="feature set: " + "; ".join(f"{k}: {v.description}" for k, v in FEATURES.items()))
+    build.add_argument(
+        "--features",
+        default="paper",
+        choices=sorted(FEATURES),
+        help="feature set: " + "; ".join(f"{k}: {v.description}" for k, v in FEATURES.items()),
+    )
     build.add_argument("--val-fraction", type=float, default=0.2, help="share of time blocks for validation (0.2)")
     build.add_argument("--block-s", type=float, default=2.0, help="split block length in seconds (2.0)")
-    build.add_argument("--gap-s", type=float, default=0.1,
-                       help="samples this close (s) to a train/validation boundary are dropped (0.1)")
+    build.add_argument(
+        "--gap-s",
+        type=float,
+        default=0.1,
+        help="samples this close (s) to a train/validation boundary are dropped (0.1)",
+    )
     build.add_argument("--seed", type=int, default=0, help="seed of the block assignment (0)")
     build.add_argument("--force", action="store_true", help="replace an existing dataset folder")
     build.set_defaults(func=run_build)
-    info = actions.add_parser("info", help="print a dataset's description (JSON)",
-                              description="Print conditions, sample counts, features and split of a dataset.")
+    info = actions.add_parser(
+        "info",
+        help="print a dataset's description (JSON)",
+        description="Print conditions, sample counts, features and split of a dataset.",
+    )
     info.add_argument("dataset", metavar="DATASET")
     info.set_defaults(func=run_info)
 
 
 def run_build(args: argparse.Namespace) -> int:
     """Build the dataset and print one line per condition; return the exit code."""
-    options = DatasetOptions(features=args.features, val_fraction=args.val_fraction, block_s=args.block_s,
-                             gap_s=args.gap_s, seed=args.seed)
+    options = DatasetOptions(
+        features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
+    )
     ds = build_dataset_from_paths(args.runs, args.out, options, overwrite=args.force)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")
@@ -54,6 +66,17 @@ def run_build(args: argparse.Namespace) -> int:
 def run_info(args: argparse.Namespace) -> int:
     """Print the dataset description; return the exit code."""
     meta = load_dataset(args.dataset).meta
-    print(json.dumps({"features": meta.features, "d": len(meta.feature_names), "conditions": meta.condition_info,
-                      "split": meta.split, "robot": meta.robot, "dataset_hash": meta.dataset_hash}, indent=1))
+    print(
+        json.dumps(
+            {
+                "features": meta.features,
+                "d": len(meta.feature_names),
+                "conditions": meta.condition_info,
+                "split": meta.split,
+                "robot": meta.robot,
+                "dataset_hash": meta.dataset_hash,
+            },
+            indent=1,
+        )
+    )
     return 0

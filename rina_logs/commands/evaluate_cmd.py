@@ -12,13 +12,14 @@ from rina_logs.errors import OutputExists
 def register(sub: Any) -> None:
     """Add the ``evaluate`` subcommand."""
     p = sub.add_parser(
-        "evaluate", help="residual prediction RMSE: zero, MLP, RINA adapted, RINA oracle; ID vs OOD",
+        "evaluate", usage="rina-logs evaluate MODEL [MODEL ...] DATASET --out DIR [--adapt-s S] [--force]",
+        help="residual prediction RMSE: zero, MLP, RINA adapted, RINA oracle; ID vs OOD",
         description="Score models on a dataset. Per Run, the first --adapt-s seconds adapt RINA's M (ridge, "
                     "clip gamma); all methods are scored on later samples only. The oracle fits M on the scored "
                     "samples (hindsight floor). Writes OUT/evaluation.md, evaluation.csv (per joint) and "
                     "summary.csv.",
     )  # fmt: skip
-    p.add_argument("paths", nargs="+", metavar="MODEL... DATASET", help="model folders, then the dataset folder")
+    p.add_argument("paths", nargs="+", metavar="PATH", help="model folders (rina or mlp), then the dataset folder")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder for the tables")
     p.add_argument("--adapt-s", type=float, default=1.0, help="adaptation window per Run in seconds (1.0)")
     p.add_argument("--force", action="store_true", help="replace existing tables in DIR")
@@ -43,9 +44,11 @@ def run(args: argparse.Namespace) -> int:
         raise OutputExists("evaluation tables exist; pass --force to replace them", path=out)
     result = evaluate(models, ds, adapt_s=args.adapt_s)
     table = summary_table(result)
-    note = (f"Residual prediction RMSE (N·m, all joints) on `{ds.path}`; RINA M adapted on the first "
-            f"{args.adapt_s:g} s of each Run, every method scored on later samples only; oracle = M fitted on "
-            "the scored samples (floor). Per-joint figures: evaluation.csv.")
+    note = (
+        f"Residual prediction RMSE (N·m, all joints) on `{ds.path}`; RINA M adapted on the first "
+        f"{args.adapt_s:g} s of each Run, every method scored on later samples only; oracle = M fitted on "
+        "the scored samples (floor). Per-joint figures: evaluation.csv."
+    )
     md = to_markdown(table, title="Residual prediction", note=note)
     atomic_write_bytes(out / "evaluation.md", md.encode())
     atomic_write_bytes(out / "evaluation.csv", result.to_csv(index=False).encode())

@@ -86,7 +86,13 @@ def _out_names(logs: list[Path]) -> list[str]:
     stems = [log.stem if log.is_file() else log.name for log in logs]
     clash = {s for s in stems if stems.count(s) > 1}
     pairs = zip(stems, logs, strict=True)
-    return [run_filename(f"{s}_{log.suffix.lstrip('.') or 'bag'}" if s in clash else s) for s, log in pairs]
+    names = [run_filename(f"{s}_{log.suffix.lstrip('.') or 'bag'}" if s in clash else s) for s, log in pairs]
+    seen: dict[str, int] = {}
+    unique = []
+    for name in names:  # the same stem and format from two folders: number the later ones
+        seen[name] = seen.get(name, 0) + 1
+        unique.append(name if seen[name] == 1 else name.replace(".parquet", f"_{seen[name]}.parquet"))
+    return unique
 
 
 def _topic_map(args: argparse.Namespace) -> TopicMap:

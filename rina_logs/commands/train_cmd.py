@@ -26,15 +26,26 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
-    for name, help_text in (("batch", "training batch B_T"), ("adapt_batch", "adaptation batch B_A (rina)"),
-                            ("lr", "Adam learning rate of Psi / the MLP"), ("disc_lr", "Adam learning rate of zeta"),
-                            ("spectral_bound", "per-layer spectral-norm bound kappa"),
-                            ("gamma", "Frobenius bound of M (normalised y units)"),
-                            ("lam", "discriminator weight lambda"), ("disc_prob", "probability delta of a zeta step"),
-                            ("ridge", "ridge rho of the M* solve"), ("eval_every", "steps between loss-curve points")):
+    for name, help_text in (
+        ("batch", "training batch B_T"),
+        ("adapt_batch", "adaptation batch B_A (rina)"),
+        ("lr", "Adam learning rate of Psi / the MLP"),
+        ("disc_lr", "Adam learning rate of zeta"),
+        ("spectral_bound", "per-layer spectral-norm bound kappa"),
+        ("gamma", "Frobenius bound of M (normalised y units)"),
+        ("lam", "discriminator weight lambda"),
+        ("disc_prob", "probability delta of a zeta step"),
+        ("ridge", "ridge rho of the M* solve"),
+        ("eval_every", "steps between loss-curve points"),
+    ):
         default = getattr(_DEFAULTS, name)
-        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=type(default), default=default,
-                       help=f"{help_text} ({default})")
+        p.add_argument(
+            f"--{name.replace('_', '-')}",
+            dest=name,
+            type=type(default),
+            default=default,
+            help=f"{help_text} ({default})",
+        )
     p.add_argument("--force", action="store_true", help="replace an existing model folder")
     p.set_defaults(func=run)
 
@@ -50,14 +61,29 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--threads must be >= 0, got {args.threads}")
     if args.threads:
         torch.set_num_threads(args.threads)
-    keys = ("steps", "seed", "device", "batch", "adapt_batch", "lr", "disc_lr", "spectral_bound", "gamma", "lam",
-            "disc_prob", "ridge", "eval_every")
+    keys = (
+        "steps",
+        "seed",
+        "device",
+        "batch",
+        "adapt_batch",
+        "lr",
+        "disc_lr",
+        "spectral_bound",
+        "gamma",
+        "lam",
+        "disc_prob",
+        "ridge",
+        "eval_every",
+    )
     cfg = TrainConfig(kind=args.kind, **{k: getattr(args, k) for k in keys})
     ds = load_dataset(args.dataset)
     result = train(ds, cfg)
     out = save_model(result, ds, args.out, overwrite=args.force)
     s = result.summary
-    print(f"{args.kind}: {s['steps']} steps in {s['seconds']:.1f} s on {s['device']} "
-          f"({s['samples_per_s']:.0f} samples/s); final train {s['final']['mse']:.4f}, "
-          f"val {s['final']['val_mse']:.4f} (normalised y); wrote {out}")
+    print(
+        f"{args.kind}: {s['steps']} steps in {s['seconds']:.1f} s on {s['device']} "
+        f"({s['samples_per_s']:.0f} samples/s); final train {s['final']['mse']:.4f}, "
+        f"val {s['final']['val_mse']:.4f} (normalised y); wrote {out}"
+    )
     return 0

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg import blas
 
 from rina_logs.diagnose.effects import EFFECTS, Candidate
 from rina_logs.diagnose.regressors import DynamicsTerms
@@ -47,7 +48,7 @@ class Design:
     cross: FloatArray  # (B, P)
     energy: FloatArray  # (B,)
     weights: FloatArray  # (nv,)
-    gram_joints: FloatArray  # (B, P, P) unweighted, joint rows only: predicted joint torques in N*m
+    gram_joints: FloatArray  # (B, P, P) unweighted, joint rows only, within each candidate's own columns
     block_of_sample: IntArray  # (N,)
     train_blocks: IntArray
     test_blocks: IntArray
@@ -105,6 +106,12 @@ def row_weights(residual: FloatArray, train_rows: npt.NDArray[np.bool_]) -> Floa
     return np.asarray(1.0 / np.maximum(ms, floor), dtype=np.float64)
 
 
+def _gram(a: FloatArray) -> FloatArray:
+    """Return aᵀ a through BLAS syrk (half the work of a general product)."""
+    upper = blas.dsyrk(1.0, np.asfortranarray(a), trans=1)
+    return np.asarray(np.triu(upper) + np.triu(upper, 1).T, dtype=np.float64)
+
+
 def build_design(terms: DynamicsTerms, candidates: Sequence[Candidate], split: SplitConfig) -> Design:
     """Return the Design of these candidates on these terms (one block of samples in memory at a time)."""
     n = len(terms)
@@ -128,11 +135,12 @@ def build_design(terms: DynamicsTerms, candidates: Sequence[Candidate], split: S
         cols = np.empty((rows.size, terms.residual.shape[1], n_cols))
         for cand, sl in zip(candidates, slices, strict=True):
             cols[:, :, sl] = sub.project(EFFECTS[cand.effect].regressor(sub, cand))
-        aj = cols[:, joint_rows, :].reshape(-1, n_cols)
-        gram_joints[b] = aj.T @ aj
+        for sl in slices:  # only each candidate's own block is needed (its predicted joint torque)
+            aj = cols[:, joint_rows, sl].reshape(-1, sl.stop - sl.start)
+            gram_joints[b, sl, sl] = aj.T @ aj
         a = (cols * sqrt_w[None, :, None]).reshape(-1, n_cols)
         r = (sub.residual * sqrt_w[None, :]).reshape(-1)
-        gram[b] = a.T @ a
+        gram[b] = _gram(a)
         cross[b] = a.T @ r
         energy[b] = r @ r
     return Design(

@@ -83,40 +83,48 @@ class Diagnosis:
         return bool(self.found)
 
 
-def _sums(design: Design, weights: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-    """Return (Σ w_b G_b, Σ w_b g_b, Σ w_b E_b), cached per design and block weighting."""
-    key = weights.tobytes()
-    cache = design.cache
-    if key not in cache:
-        if len(cache) > 512:
-            cache.clear()
-        cache[key] = (np.tensordot(weights, design.gram, axes=1), np.tensordot(weights, design.cross, axes=1),
-                      float(weights @ design.energy))
-    return cache[key]
+def _sums(design: Design, weights: FloatArray, cols: npt.NDArray[np.int64]) -> tuple[FloatArray, FloatArray, float]:
+    """Return (Σ w_b G_b, Σ w_b g_b) restricted to ``cols`` and Σ w_b E_b.
+
+    Sums over all columns are cached for 0/1 block weightings (folds, training, held-out: each serves many
+    candidate sets); a bootstrap weighting serves one set, so only its columns are summed.
+    """
+    if float(weights.max(initial=0.0)) <= 1.0:
+        key = weights.tobytes()
+        cache = design.cache
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            cache[key] = (np.tensordot(weights, design.gram, axes=1), np.tensordot(weights, design.cross, axes=1),
+                          float(weights @ design.energy))
+        gram, rhs, energy = cache[key]
+        return gram[np.ix_(cols, cols)], rhs[cols], energy
+    used = np.flatnonzero(weights)
+    w = weights[used]
+    gram = np.tensordot(w, design.gram[used][:, cols][:, :, cols], axes=1)
+    return gram, np.tensordot(w, design.cross[used][:, cols], axes=1), float(w @ design.energy[used])
 
 
 def _solve(design: Design, weights: FloatArray, cols: npt.NDArray[np.int64], ridge: float) -> FloatArray:
     """Return the least-squares coefficients of ``cols``; columns with a fixed coefficient keep it."""
-    full_gram, full_rhs, _ = _sums(design, weights)
+    gram_all, rhs_all, _ = _sums(design, weights, cols)
     fixed = design.fixed[cols]
     free = np.isnan(fixed)
     theta = np.where(free, 0.0, fixed)
     if not free.any():
         return theta
-    fc, xc = cols[free], cols[~free]
-    gram = full_gram[np.ix_(fc, fc)]
-    rhs = full_rhs[fc] - full_gram[np.ix_(fc, xc)] @ theta[~free]
+    fi, xi = np.flatnonzero(free), np.flatnonzero(~free)
+    gram = gram_all[np.ix_(fi, fi)]
+    rhs = rhs_all[fi] - gram_all[np.ix_(fi, xi)] @ theta[xi]
     scale = float(np.mean(np.diag(gram)))
-    theta[free] = np.linalg.solve(gram + ridge * max(scale, 1e-300) * np.eye(fc.size), rhs)
+    theta[fi] = np.linalg.solve(gram + ridge * max(scale, 1e-300) * np.eye(fi.size), rhs)
     return theta
 
 
 def _sse(design: Design, weights: FloatArray, cols: npt.NDArray[np.int64], theta: FloatArray) -> float:
-    full_gram, full_rhs, energy = _sums(design, weights)
+    gram, rhs, energy = _sums(design, weights, cols)
     if not cols.size:
         return energy
-    gram = full_gram[np.ix_(cols, cols)]
-    rhs = full_rhs[cols]
     return energy - 2.0 * float(theta @ rhs) + float(theta @ gram @ theta)
 
 

@@ -110,7 +110,10 @@ def run_section(rep: RunReport) -> str:
     if rep.edits:
         lines += ["### Augmented model", "", f"MJCF: `{rep.files.get('augmented_model', '')}`, parameters: "
                   f"`{rep.files.get('params', '')}` (also a feed-forward compensator: `--compensator "
-                  f"physics:{rep.files.get('params', '')}`).", ""] + [f"- {e}" for e in rep.edits] + [""]
+                  f"physics:{rep.files.get('params', '')}`). Estimation and dynamics with it: `rina-logs estimate "
+                  f"{rep.source} --robot {rep.files.get('augmented_model', '')} --out DIR` (inertial effects, friction "
+                  "and springs are in the MJCF; bias and delay only in the JSON).", ""]
+        lines += [f"- {e}" for e in rep.edits] + [""]
     if d.rejected:
         lines += ["<details><summary>Candidates rejected as implausible or too small</summary>", ""]
         lines += [f"- {r['reason']}" for r in d.rejected[:10]] + ["", "</details>", ""]

@@ -119,6 +119,11 @@ class TrainedModel:
         return float(self.config["hyperparameters"]["gamma"])
 
     @property
+    def y_scale(self) -> FloatArray:
+        """Return σ_y per joint of the training data; training bounds ‖M / σ_y‖_F (column-wise) by γ."""
+        return np.asarray(self.config["normalisation"]["y_std"], dtype=np.float64)
+
+    @property
     def ridge(self) -> float:
         """Return the ridge ρ of the M* solve used in training."""
         return float(self.config["hyperparameters"]["ridge"])
@@ -184,15 +189,21 @@ class TrainedModel:
             other = other.meta
         if isinstance(other, DatasetMeta):
             if other.features != self.features or other.feature_names != self.feature_names:
-                raise ModelError(f"model uses features {self.features!r} ({len(self.feature_names)}), the dataset "
-                                 f"has {other.features!r} ({len(other.feature_names)})", path=self.path)
+                raise ModelError(
+                    f"model uses features {self.features!r} ({len(self.feature_names)}), the dataset "
+                    f"has {other.features!r} ({len(other.feature_names)})",
+                    path=self.path,
+                )
             name, sha, joints = other.robot["name"], other.robot["model_sha256"], list(other.joints)
         else:
             meta = other.meta if isinstance(other, Run) else other
             name, sha, joints = meta.robot.name, meta.robot.model_sha256, list(meta.robot.joint_names)
         if name != self.robot_name or (sha and self.robot_sha256 and sha != self.robot_sha256):
-            raise ModelError(f"model was trained for robot {self.robot_name!r} (model sha256 {self.robot_sha256[:12]}); "
-                             f"the data is for {name!r} (sha256 {sha[:12]})", path=self.path)
+            raise ModelError(
+                f"model was trained for robot {self.robot_name!r} (model sha256 {self.robot_sha256[:12]}); "
+                f"the data is for {name!r} (sha256 {sha[:12]})",
+                path=self.path,
+            )
         if joints != self.joints:
             raise ModelError(f"model joints {self.joints} differ from the data's {joints}", path=self.path)
 
@@ -218,12 +229,16 @@ def load_model(path: str | Path) -> TrainedModel:
         kind = cfg["kind"]
         if kind not in _NET:
             raise ModelError(f"unknown model kind {kind!r}; known: {sorted(_NET)}", path=cfg_path)
+        layers = _layers(tensors, _NET[kind], root / WEIGHTS)
+        if kind == "mlp":  # trained on y/σ_y: fold σ_y into the output layer so predict() is in N·m
+            y_std = np.asarray(cfg["normalisation"]["y_std"], dtype=np.float64)
+            layers[-1] = (layers[-1][0] * y_std, layers[-1][1] * y_std)
         return TrainedModel(
             kind=kind, features=cfg["features"], feature_names=list(cfg["feature_names"]), joints=list(cfg["joints"]),
             conditions=list(cfg["conditions"]), robot_name=cfg["robot"]["name"],
             robot_sha256=cfg["robot"]["model_sha256"], dataset_hash=cfg["dataset_hash"], config=cfg,
             x_mean=extra["x_mean"].astype(np.float64), x_std=extra["x_std"].astype(np.float64),
-            layers=_layers(tensors, _NET[kind], root / WEIGHTS),
+            layers=layers,
             mixing={k: v.astype(np.float64) for k, v in extra.items() if k.startswith("M_")}, path=root,
         )  # fmt: skip
     except (json.JSONDecodeError, KeyError, OSError, ValueError, TypeError, SafetensorError) as err:

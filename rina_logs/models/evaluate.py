@@ -61,10 +61,11 @@ def _predict(method: Method, x: FloatArray, y: FloatArray, adapt: np.ndarray, sc
     if method.kind == "mlp":
         return model.predict(x[score])
     z = model.basis(x)
-    y_scale = np.asarray(model.config["normalisation"]["y_std"])
+    y_scale = model.y_scale
     rows = adapt if method.kind == "rina" else score
     gamma = model.gamma if method.kind == "rina" else None
-    return z[score] @ fit_mixing(z[rows], y[rows], model.ridge, gamma, y_scale)
+    out: FloatArray = z[score] @ fit_mixing(z[rows], y[rows], model.ridge, gamma, y_scale)
+    return out
 
 
 def evaluate(models: Sequence[TrainedModel], ds: Dataset, *, adapt_s: float = 1.0) -> pd.DataFrame:
@@ -93,15 +94,29 @@ def evaluate(models: Sequence[TrainedModel], ds: Dataset, *, adapt_s: float = 1.
         adapt = t < first + adapt_s
         score = ~adapt
         if adapt.sum() < 2 or score.sum() < 1:
-            raise ConfigError(f"condition {label!r} ({split} split) has {int(adapt.sum())} adaptation and "
-                              f"{int(score.sum())} scored samples; use longer Runs or a shorter --adapt-s")
+            raise ConfigError(
+                f"condition {label!r} ({split} split) has {int(adapt.sum())} adaptation and "
+                f"{int(score.sum())} scored samples; use longer Runs or a shorter --adapt-s"
+            )
         per_run = [(np.flatnonzero(adapt & (run == r)), np.flatnonzero(score & (run == r))) for r in np.unique(run)]
         for method in methods:
-            err = np.vstack([y[s_idx] - _predict(method, x, y, a_idx, s_idx) for a_idx, s_idx in per_run
-                             if len(a_idx) >= 2 and len(s_idx)])
+            err = np.vstack(
+                [
+                    y[s_idx] - _predict(method, x, y, a_idx, s_idx)
+                    for a_idx, s_idx in per_run
+                    if len(a_idx) >= 2 and len(s_idx)
+                ]
+            )
             rmse = np.sqrt((err**2).mean(axis=0))
-            base = {"condition": label, "group": group, "split": split, "method": method.name, "kind": method.kind,
-                    "n_adapt": int(adapt.sum()), "n_scored": int(score.sum())}
+            base = {
+                "condition": label,
+                "group": group,
+                "split": split,
+                "method": method.name,
+                "kind": method.kind,
+                "n_adapt": int(adapt.sum()),
+                "n_scored": int(score.sum()),
+            }
             records += [{**base, "joint": j, "rmse": float(v)} for j, v in zip(joints, rmse, strict=True)]
             records.append({**base, "joint": "all", "rmse": float(np.sqrt((err**2).mean()))})
     return pd.DataFrame.from_records(records)
@@ -123,8 +138,14 @@ def summary_table(result: pd.DataFrame) -> pd.DataFrame:
 def to_markdown(table: pd.DataFrame, *, title: str, note: str) -> str:
     """Return the summary table as Markdown (RMSE in N·m)."""
     cols = list(table.columns)
-    lines = [f"# {title}", "", note, "", "| group | condition | " + " | ".join(cols) + " |",
-             "|" + "---|" * (len(cols) + 2)]
+    lines = [
+        f"# {title}",
+        "",
+        note,
+        "",
+        "| group | condition | " + " | ".join(cols) + " |",
+        "|" + "---|" * (len(cols) + 2),
+    ]
     for (group, cond), row in table.iterrows():
         cells = [("" if pd.isna(row[c]) else str(int(row[c]))) if c == "n_scored" else f"{row[c]:.3f}" for c in cols]
         lines.append(f"| {group} | {cond} | " + " | ".join(cells) + " |")

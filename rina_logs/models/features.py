@@ -55,7 +55,7 @@ def _first_present(run: Run, sources: Sequence[str], what: str) -> str:
 def _linvel_body(run: Run) -> FloatArray:
     rot = quat_to_matrix(run.array(_first_present(run, QUAT_SOURCES, "base orientation")))
     v_world = run.array(_first_present(run, LINVEL_SOURCES, "base linear velocity"))
-    return np.einsum("nji,nj->ni", rot, v_world)
+    return np.asarray(np.einsum("nji,nj->ni", rot, v_world))
 
 
 def _gravity_body(run: Run) -> FloatArray:
@@ -150,8 +150,12 @@ def build_features(run: Run, spec: str) -> FloatArray:
 
 
 def paper_features_one(
-    linvel_body: FloatArray, gravity_body: FloatArray, angvel_body: FloatArray,
-    q: FloatArray, dq: FloatArray, tau_cmd_prev: FloatArray,
+    linvel_body: FloatArray,
+    gravity_body: FloatArray,
+    angvel_body: FloatArray,
+    q: FloatArray,
+    dq: FloatArray,
+    tau_cmd_prev: FloatArray,
 ) -> FloatArray:
     """Return one ``paper`` feature vector (45,) from its parts (for closed-loop use at control rate)."""
     return np.concatenate([linvel_body, gravity_body, angvel_body, q, dq, tau_cmd_prev])  # fmt: skip

@@ -99,4 +99,5 @@ def ridge_mixing(z: torch.Tensor, y: torch.Tensor, ridge: float, gamma: float | 
         norm = torch.linalg.matrix_norm(m)
         if norm > gamma:
             m = m * (gamma / norm)
-    return m
+    out: torch.Tensor = m
+    return out

@@ -22,7 +22,15 @@ from rina_logs.errors import ConfigError
 from rina_logs.models.features import quat_to_matrix
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import (
-    JOINT_NAMES, LEGS, FloatArray, PayloadInfo, Run, RunMeta, StageInfo, columns, make_run,
+    JOINT_NAMES,
+    LEGS,
+    FloatArray,
+    PayloadInfo,
+    Run,
+    RunMeta,
+    StageInfo,
+    columns,
+    make_run,
 )  # fmt: skip
 
 LB_KG = 0.45359237
@@ -77,10 +85,23 @@ def _commands(n: int, dt: float, rng: np.random.Generator) -> FloatArray:
 
 
 def _rpy_to_quat(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> FloatArray:
-    cr, sr, cp, sp, cy, sy = (np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2),
-                              np.cos(yaw / 2), np.sin(yaw / 2))
-    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=1)
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll / 2),
+        np.sin(roll / 2),
+        np.cos(pitch / 2),
+        np.sin(pitch / 2),
+        np.cos(yaw / 2),
+        np.sin(yaw / 2),
+    )
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=1,
+    )
 
 
 def _leg_kinematics(robot: RobotModel, q: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -121,7 +142,7 @@ def stance_torques(
         a[:, 3:, 3 * k : 3 * k + 3] = _skew(pos[:, k]) * on
     wrench = np.concatenate([-force_b, -np.cross(point_b, force_b)], axis=1)
     f = np.einsum("nij,nj->ni", np.linalg.pinv(a), wrench).reshape(n, 4, 3)
-    return -np.einsum("nkji,nkj->nki", jac, f).reshape(n, 12)
+    return np.asarray(-np.einsum("nkji,nkj->nki", jac, f).reshape(n, 12))
 
 
 def synthetic_residual_run(
@@ -151,7 +172,7 @@ def synthetic_residual_run(
     q[:, 1::3] = 0.75 + sag + (0.15 + 0.25 * speed[:, None]) * np.cos(phase) * 0.5 + 0.25 * lift
     q[:, 2::3] = -1.45 - 1.5 * sag - 0.45 * lift
     q += rng.normal(0.0, 0.002, q.shape)
-    dq = np.gradient(q, dt, axis=0)
+    dq: FloatArray = np.asarray(np.gradient(q, dt, axis=0))
     roll = 0.015 * np.sin(4 * np.pi * opts.gait_hz * t) - 0.4 * m * r[1] / 15.0
     pitch = 0.01 * np.cos(4 * np.pi * opts.gait_hz * t) + 0.4 * m * r[0] / 15.0
     yaw = np.cumsum(cmd[:, 2]) * dt
@@ -161,7 +182,7 @@ def synthetic_residual_run(
     v_body += rng.normal(0.0, 0.01, v_body.shape)
     v_world = np.einsum("nij,nj->ni", rot, v_body)
     w_body = np.column_stack([np.gradient(roll, dt), np.gradient(pitch, dt), cmd[:, 2]])
-    acc_world = np.gradient(v_world, dt, axis=0)
+    acc_world: FloatArray = np.asarray(np.gradient(v_world, dt, axis=0))
     pos, jac = _leg_kinematics(robot, q)
     g_world = np.array([0.0, 0.0, -GRAVITY])
     rot_t = np.transpose(rot, (0, 2, 1))
@@ -175,14 +196,34 @@ def synthetic_residual_run(
     gyro = w_body + rng.normal(0.0, 0.005, w_body.shape)
     spec_force = np.einsum("nij,nj->ni", rot_t, acc_world - g_world)
     values: dict[str, FloatArray] = {}
-    for prefix, arr in (("q", q), ("dq", dq), ("tau_cmd", tau_cmd), ("a_act", tau_cmd + y), ("res", y),
-                        ("est_linvel", v_world), ("est_quat", quat), ("est_angvel", w_body), ("imu_quat", quat),
-                        ("imu_gyro", gyro), ("imu_acc", spec_force), ("cmd", np.column_stack(
-                            [cmd[:, 0], cmd[:, 1], np.zeros(n), np.zeros(n), np.zeros(n), cmd[:, 2]]))):
+    for prefix, arr in (
+        ("q", q),
+        ("dq", dq),
+        ("tau_cmd", tau_cmd),
+        ("a_act", tau_cmd + y),
+        ("res", y),
+        ("est_linvel", v_world),
+        ("est_quat", quat),
+        ("est_angvel", w_body),
+        ("imu_quat", quat),
+        ("imu_gyro", gyro),
+        ("imu_acc", spec_force),
+        ("cmd", np.column_stack([cmd[:, 0], cmd[:, 1], np.zeros(n), np.zeros(n), np.zeros(n), cmd[:, 2]])),
+    ):
         values.update({c: arr[:, i] for i, c in enumerate(columns(prefix, JOINT_NAMES))})
     values.update({f"contact_{leg}": contact[:, k] for k, leg in enumerate(LEGS)})
     meta = RunMeta(robot=robot.info(), payload=pay, sample_rate_hz=opts.rate_hz, terrain="flat (synthetic)")
-    meta.stages.append(StageInfo("synthetic", {"duration_s": opts.duration_s, "rate_hz": opts.rate_hz,
-                                               "gait_hz": opts.gait_hz, "noise_nm": opts.noise_nm, "seed": opts.seed}))
+    meta.stages.append(
+        StageInfo(
+            "synthetic",
+            {
+                "duration_s": opts.duration_s,
+                "rate_hz": opts.rate_hz,
+                "gait_hz": opts.gait_hz,
+                "noise_nm": opts.noise_nm,
+                "seed": opts.seed,
+            },
+        )
+    )
     meta.notes.append("synthetic residual: payload weight/inertia carried by stance feet + joint friction + noise")
     return make_run(np.round(t * 1e9).astype(np.int64), values, meta)

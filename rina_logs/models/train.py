@@ -21,7 +21,12 @@ from tqdm import tqdm
 from rina_logs.datasets import Dataset
 from rina_logs.errors import ConfigError
 from rina_logs.models.networks import (
-    BasisNet, Discriminator, ResidualMLP, bound_spectral_norm, init_unit_scale, ridge_mixing,
+    BasisNet,
+    Discriminator,
+    ResidualMLP,
+    bound_spectral_norm,
+    init_unit_scale,
+    ridge_mixing,
 )  # fmt: skip
 
 KINDS: tuple[str, ...] = ("rina", "mlp")
@@ -51,8 +56,9 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         checks: list[tuple[str, bool]] = [
-            ("kind", self.kind in KINDS), ("steps", self.steps >= 1), ("hidden", len(self.hidden) >= 1
-             and all(h >= 1 for h in self.hidden)), ("n_basis", self.n_basis >= 2), ("disc_hidden", self.disc_hidden >= 1),
+            ("kind", self.kind in KINDS), ("steps", self.steps >= 1),
+            ("hidden", len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden)),
+            ("n_basis", self.n_basis >= 2), ("disc_hidden", self.disc_hidden >= 1),
             ("adapt_batch", self.adapt_batch >= 1), ("batch", self.batch >= 1), ("lr", self.lr > 0),
             ("disc_lr", self.disc_lr > 0), ("spectral_bound", self.spectral_bound > 0), ("gamma", self.gamma > 0),
             ("lam", self.lam >= 0), ("disc_prob", 0.0 <= self.disc_prob <= 1.0), ("ridge", self.ridge > 0),
@@ -108,12 +114,15 @@ def _sample(idx: torch.Tensor, n_a: int, n_t: int, gen: torch.Generator) -> tupl
 def _check_data(ds: Dataset, cfg: TrainConfig) -> None:
     if cfg.kind == "rina":
         if len(ds.meta.conditions) < 2:
-            raise ConfigError(f"RINA needs >= 2 payload conditions to train its discriminator; got {ds.meta.conditions}",
-                              path=ds.path)
+            raise ConfigError(
+                f"RINA needs >= 2 payload conditions to train its discriminator; got {ds.meta.conditions}", path=ds.path
+            )
         for label, info in ds.meta.condition_info.items():
             if info["train"] < cfg.adapt_batch + 1:
-                raise ConfigError(f"condition {label!r} has {info['train']} train samples; need > adapt_batch "
-                                  f"({cfg.adapt_batch})", path=ds.path)
+                raise ConfigError(
+                    f"condition {label!r} has {info['train']} train samples; need > adapt_batch ({cfg.adapt_batch})",
+                    path=ds.path,
+                )
 
 
 def _val_rina(psi: BasisNet, data: _Data, cfg: TrainConfig, gen: torch.Generator) -> float:
@@ -132,7 +141,7 @@ def _val_rina(psi: BasisNet, data: _Data, cfg: TrainConfig, gen: torch.Generator
 
 
 def _train_rina(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device, bar: Any) -> TrainResult:
-    d_in, n_out, n_cond = len(ds.meta.feature_names), len(ds.meta.joints), len(ds.meta.conditions)
+    d_in, n_cond = len(ds.meta.feature_names), len(ds.meta.conditions)
     psi = BasisNet(d_in, cfg.hidden, cfg.n_basis).to(device)
     zeta = Discriminator(cfg.n_basis, cfg.disc_hidden, n_cond).to(device)
     x, y, idx = data.split["train"]
@@ -166,8 +175,11 @@ def _train_rina(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device
             acc[k] += v
         bar.update(1)
         if step % cfg.eval_every == 0 or step == cfg.steps:
-            row = {"step": float(step), **{k: acc[k] / acc["n"] for k in ("loss", "mse", "ce")},
-                   "val_mse": _val_rina(psi, data, cfg, val_gen)}
+            row = {
+                "step": float(step),
+                **{k: acc[k] / acc["n"] for k in ("loss", "mse", "ce")},
+                "val_mse": _val_rina(psi, data, cfg, val_gen),
+            }
             curves.append(row)
             bar.set_postfix(mse=f"{row['mse']:.3f}", val=f"{row['val_mse']:.3f}")
             acc = dict.fromkeys(acc, 0.0)
@@ -176,14 +188,15 @@ def _train_rina(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device
 
 
 def _fit_mixing(psi: BasisNet, data: _Data, n_cond: int, cfg: TrainConfig) -> dict[str, np.ndarray]:
-    """Return each training condition's M (fitted on all its train samples) and one M over all of them."""
+    """Return each training condition's M (fitted on all its train samples) and one M over all, in N·m units."""
     x, y, idx = data.split["train"]
     x, y, idx = x.cpu(), y.cpu(), [i.cpu() for i in idx]
     with torch.no_grad():
         z = psi(x)
         per = [ridge_mixing(z[i], y[i], cfg.ridge, None).numpy() for i in idx]
         both = ridge_mixing(z, y, cfg.ridge, None).numpy()
-    return {"M_train": np.stack(per).astype(np.float64), "M_all": both.astype(np.float64)}
+    scale = data.y_scale  # the fits ran on y/σ_y; M maps Ψ(x) to y itself
+    return {"M_train": np.stack(per).astype(np.float64) * scale, "M_all": both.astype(np.float64) * scale}
 
 
 def _train_mlp(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device, bar: Any) -> TrainResult:
@@ -206,7 +219,9 @@ def _train_mlp(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device,
         if step % cfg.eval_every == 0 or step == cfg.steps:
             with torch.no_grad():
                 val = float(((yv - net(xv)) ** 2).sum(dim=1).mean()) if len(xv) else float("nan")
-            curves.append({"step": float(step), "loss": total / n, "mse": total / n, "ce": float("nan"), "val_mse": val})
+            curves.append(
+                {"step": float(step), "loss": total / n, "mse": total / n, "ce": float("nan"), "val_mse": val}
+            )
             bar.set_postfix(mse=f"{total / n:.3f}", val=f"{val:.3f}")
             total, n = 0.0, 0
     return TrainResult(cfg, {"mlp": net.cpu().eval()}, curves)

@@ -25,8 +25,8 @@ def _effects() -> list[ModelEffect]:
     return [
         ModelEffect(Candidate("payload", "trunk", ()), {"mass": 2.0, "com_x": 0.06, "com_y": 0.0, "com_z": 0.09},
                     {}, []),
-        ModelEffect(Candidate("joint_friction", "FR leg", fr, 0.02), {"viscous": 0.05, "coulomb": 0.3, "coulomb_velocity": 0.02},
-                    {}, []),
+        ModelEffect(Candidate("joint_friction", "FR leg", fr, 0.02),
+                    {"viscous": 0.05, "coulomb": 0.3, "coulomb_velocity": 0.02}, {}, []),
         ModelEffect(Candidate("motor_scale", "RL_thigh", (10,)), {"scale": 0.8}, {}, []),
         ModelEffect(Candidate("torque_bias", "FL_calf", (5,)), {"bias": 0.4}, {}, []),
     ]
@@ -102,9 +102,9 @@ def test_cli_list_effects(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_cli_writes_report_and_refuses_to_overwrite(
-    tmp_path: Path, diagnose_twin: Callable[..., tuple[Run, RunDiagnosis]], capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, diagnose_twin: Callable[[str], tuple[Run, RunDiagnosis]], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    run, _ = diagnose_twin("motor_RL_thigh", ["motor_scale:joints=RL_thigh,scale=0.8"])
+    run, _ = diagnose_twin("motor_RL_thigh")
     src = write_run(run, tmp_path / "weak_motor.parquet")
     before = src.read_bytes()
     out = tmp_path / "diag"
@@ -144,3 +144,38 @@ def test_cli_missing_run_is_a_one_line_error(tmp_path: Path, capsys: pytest.Capt
     assert main(["diagnose", str(tmp_path / "missing.parquet"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "missing.parquet: no such Run file" in err and len(err.strip().splitlines()) == 1
+
+
+def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
+    from rina_logs.replay.twin.compensator import make_compensator
+    from rina_logs.replay.twin.scenarios import get_scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    _, params, _ = write_augmented(tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001,
+                                   payload=PayloadInfo())
+    log = simulate(get_scenario("mount").with_overrides(profile="forward"), duration=1.5,
+                   compensator=make_compensator(f"physics:{params}"))
+    assert not log.fell and np.all(np.isfinite(log.yhat))
+    walking = log.t > 0.6
+    # motor scale 0.8 on RL_thigh: ŷ = a_ex (1 - 1/0.8) there, so |ŷ| tracks |a_ex| at a quarter of it
+    rl = JOINT_NAMES.index("RL_thigh")
+    ratio = log.yhat[walking, rl] / np.where(np.abs(log.a_ex[walking, rl]) > 0.5, log.a_ex[walking, rl], np.nan)
+    assert np.nanmedian(ratio) < -0.15
+    # the 2 kg payload asks the stance legs for more support torque than the nominal controller gives
+    assert np.mean(np.abs(log.yhat[walking][:, [2, 5, 8, 11]])) > 0.2
+
+
+def test_cli_run_without_commanded_torque_or_base_state(tmp_path: Path, robot: RobotModel,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from rina_logs.diagnose.synthetic import synthetic_run
+
+    run = synthetic_run(duration=0.5, robot=robot)
+    no_tau = write_run(run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("tau_cmd")]),
+                                     run.meta), tmp_path / "no_tau.parquet")
+    no_base = write_run(run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("est_linvel")]),
+                                      run.meta), tmp_path / "no_base.parquet")
+    assert main(["diagnose", str(no_tau), "--out", str(tmp_path / "a")]) == 2
+    assert "needs the tau_cmd_* columns" in capsys.readouterr().err
+    assert main(["diagnose", str(no_base), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "run `rina-logs estimate` first" in err and len(err.strip().splitlines()) == 1

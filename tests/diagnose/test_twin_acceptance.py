@@ -16,7 +16,7 @@ from rina_logs.diagnose.augment import augmented_residual, model_effects, write_
 from rina_logs.diagnose.pipeline import RunDiagnosis
 from rina_logs.run import JOINT_NAMES, Run
 
-Maker = Callable[..., tuple[Run, RunDiagnosis]]
+Maker = Callable[[str], tuple[Run, RunDiagnosis]]
 
 
 def joint_rmse(rd: RunDiagnosis, after: bool) -> float:
@@ -38,10 +38,8 @@ def only_effect(rd: RunDiagnosis, effect: str) -> dict[str, float]:
     return found[0].params
 
 
-def test_offcentre_payload(diagnose_twin: Maker, twin_folder: Path, tmp_path: Path,
-                           make_payload_plant: Callable[..., Path]) -> None:
-    plant = make_payload_plant(twin_folder, 2.0, (0.06, 0.0, 0.09))
-    run, rd = diagnose_twin("payload", plant=plant)
+def test_offcentre_payload(diagnose_twin: Maker, tmp_path: Path) -> None:
+    run, rd = diagnose_twin("payload")
     assert not run.meta.payload.declared or run.meta.payload.mass_kg == pytest.approx(1.5)  # only the mount
     p = only_effect(rd, "payload")
     assert within(p["mass"], 2.0) and within(p["com_x"], 0.06), p
@@ -58,7 +56,7 @@ def test_offcentre_payload(diagnose_twin: Maker, twin_folder: Path, tmp_path: Pa
 
 
 def test_friction_on_one_leg(diagnose_twin: Maker) -> None:
-    _, rd = diagnose_twin("friction_FR", ["friction:joints=FR_*,coulomb=0.3,viscous=0.05"])
+    _, rd = diagnose_twin("friction_FR")
     p = only_effect(rd, "joint_friction")
     assert set(rd.diagnosis.found[0].candidate.joints) == {0, 1, 2}, rd.diagnosis.found[0].label
     assert within(p["coulomb"], 0.3) and within(p["viscous"], 0.05), p
@@ -66,7 +64,7 @@ def test_friction_on_one_leg(diagnose_twin: Maker) -> None:
 
 
 def test_weak_motor(diagnose_twin: Maker) -> None:
-    _, rd = diagnose_twin("motor_RL_thigh", ["motor_scale:joints=RL_thigh,scale=0.8"])
+    _, rd = diagnose_twin("motor_RL_thigh")
     p = only_effect(rd, "motor_scale")
     assert rd.diagnosis.found[0].candidate.joints == (JOINT_NAMES.index("RL_thigh"),)
     assert within(p["scale"], 0.8), p
@@ -74,7 +72,7 @@ def test_weak_motor(diagnose_twin: Maker) -> None:
 
 
 def test_command_delay(diagnose_twin: Maker) -> None:
-    _, rd = diagnose_twin("delay_4ms", ["delay:steps=2"])
+    _, rd = diagnose_twin("delay_4ms")
     p = only_effect(rd, "command_delay")
     assert within(p["delay_ms"], 4.0), p
     assert rd.diagnosis.found[0].stderr["delay_ms"] < 0.6

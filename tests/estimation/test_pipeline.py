@@ -177,3 +177,12 @@ def test_config_file_sets_every_parameter_and_rejects_unknown_keys(tmp_path: Pat
     bad.write_text("sg_order = 0\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: estimate\.sg_order must be an integer in 1\.\.5, got 0"):
         EstimateConfig.from_toml(bad)
+
+
+def test_a_run_too_short_to_differentiate_is_a_clear_error(twin_run: TwinRun, robot: RobotModel) -> None:
+    from rina_logs.errors import SchemaError
+
+    run = twin_run("mount")
+    short = Run(table=run.table.iloc[:10].copy(), meta=copy.deepcopy(run.meta))
+    with pytest.raises(SchemaError, match="no stretch of at least 15 finite samples to estimate"):
+        estimate_run(short, robot)

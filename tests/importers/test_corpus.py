@@ -83,16 +83,16 @@ def test_cdr_test_bags_every_primitive(corpus: Path, capsys) -> None:
     assert {"bool_value", "float64_value", "int64_value", "uint64_value"} <= set(basic.columns)
 
 
-def test_wrong_rmw_is_refused(corpus: Path, capsys) -> None:
+def test_wrong_rmw_is_refused(corpus: Path, capsys, tmp_path: Path) -> None:
     bag = corpus / "ros2" / "rosbag2_tests_resources_mcap_wrong_rmw_test"
-    for argv in (["inspect", str(bag)], ["import", str(bag), "--out", "/nonexistent/never-written"]):
+    for argv in (["inspect", str(bag)], ["import", str(bag), "--out", str(tmp_path / "out")]):
         expect_error(capsys, argv, r"[Ss]erialization format.*wrong_format")
 
 
-def test_empty_bag_is_a_clear_error(corpus: Path, capsys) -> None:
+def test_empty_bag_is_a_clear_error(corpus: Path, capsys, tmp_path: Path) -> None:
     bag = corpus / "ros2" / "ros2bag_test_resources_empty_bag"
     expect_error(capsys, ["inspect", str(bag)], r"empty_bag: log holds no messages")
-    expect_error(capsys, ["import", str(bag), "--out", "/nonexistent/never-written"],
+    expect_error(capsys, ["import", str(bag), "--out", str(tmp_path / "out")],
                  r"empty_bag: topic '/joint_states'|empty_bag: log has no topic '/joint_states'")  # fmt: skip
 
 
@@ -107,8 +107,8 @@ def test_mcap_conformance_unknown_encoding_reported(corpus: Path, capsys, name: 
     assert d["notes"] == ["channel 'example' skipped: message encoding 'a' with schema encoding 'c' is not supported"]
 
 
-def test_corpus_logs_without_joint_states_fail_naming_the_topic(corpus: Path, capsys) -> None:
+def test_corpus_logs_without_joint_states_fail_naming_the_topic(corpus: Path, capsys, tmp_path: Path) -> None:
     bag = corpus / "ros1" / "example.bag"
-    line = expect_error(capsys, ["import", str(bag), "--out", "/nonexistent/never-written"],
+    line = expect_error(capsys, ["import", str(bag), "--out", str(tmp_path / "out")],
                         r"log has no topic '/joint_states'")  # fmt: skip
     assert "/turtle1/pose (turtlesim/msg/Pose)" in line

@@ -281,3 +281,27 @@ def test_custom_type_from_log_through_topic_map(tmp_path: Path) -> None:
     assert run.meta.topic_map["name"] == "legs"
     with pytest.raises(MissingTopic, match=r"log has no topic '/joint_states'.*the log has: /legs \(rina_test_msgs"):
         import_log(path, get_preset("ros2-standard"))
+
+
+def test_missing_field_names_what_the_message_has(tmp_path: Path, make_streams) -> None:
+    log = write_log(tmp_path / "x.bag", make_streams(extras=False))
+    tmap = parse_topic_map({"clock": "j", "topics": {"j": {"topic": "/joint_states", "names": "name",
+                                                           "q": "positions"}}})  # fmt: skip
+    with pytest.raises(MissingField, match=r"'/joint_states': cannot read .*has fields \['header', 'name', 'position'"):
+        import_log(log, tmap)
+
+
+def test_write_log_checks_shapes_and_never_overwrites_silently(tmp_path: Path, make_streams) -> None:
+    from rina_logs.errors import ConfigError, OutputExists
+
+    s = make_streams(extras=False)
+    with pytest.raises(ConfigError, match=r"LogStreams.tau_cmd must have shape \(100, 12\) to match cmd_t_ns"):
+        LogStreams(**{**s.__dict__, "tau_cmd": s.tau_cmd[:, :6]})
+    with pytest.raises(ConfigError, match=r"cannot tell the log format from extension '\.txt'"):
+        write_log(tmp_path / "x.txt", s)
+    bag = write_log(tmp_path / "folder", s, fmt="ros2-mcap")
+    with pytest.raises(OutputExists, match="output exists"):
+        write_log(bag, s, fmt="ros2-mcap")
+    assert write_log(bag, s, fmt="ros2-mcap", overwrite=True) == bag
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]  # no temporary left behind
+    assert sorted(p.name for p in bag.iterdir()) == ["folder.mcap", "metadata.yaml"]

@@ -61,8 +61,11 @@ def dataset(train_runs: list[Run], tmp_path_factory: pytest.TempPathFactory) -> 
 @pytest.fixture(scope="session")
 def ood_dataset(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Dataset:
     """Return a dataset of the 7.5 lb FL Run (all rows in train, none in validation)."""
-    return build_dataset([read_run(run_dir / "7.5lb_FL.parquet")], tmp_path_factory.mktemp("ds") / "ood",
-                         DatasetOptions(val_fraction=0.0))
+    return build_dataset(
+        [read_run(run_dir / "7.5lb_FL.parquet")],
+        tmp_path_factory.mktemp("ds") / "ood",
+        DatasetOptions(val_fraction=0.0),
+    )
 
 
 def _trained(kind: str, ds: Dataset, root: Path, steps: int) -> TrainedModel:

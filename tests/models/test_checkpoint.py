@@ -24,7 +24,8 @@ def test_folder_contents_and_config(models: dict[str, TrainedModel]) -> None:
     root = models["rina"].path
     assert root is not None
     assert {"model.safetensors", "mixing.safetensors", "config.json", "loss.csv", "loss.png"} <= {
-        p.name for p in root.iterdir()}
+        p.name for p in root.iterdir()
+    }
     cfg = json.loads((root / "config.json").read_text())
     assert cfg["kind"] == "rina" and cfg["features"] == "paper" and len(cfg["robot"]["model_sha256"]) == 64
     assert cfg["hyperparameters"]["lam"] == pytest.approx(0.048) and cfg["hyperparameters"]["gamma"] == 10.0
@@ -40,8 +41,11 @@ def test_numpy_inference_matches_torch(models: dict[str, TrainedModel], dataset:
     from safetensors.torch import load_file
 
     assert model.path is not None
-    state = {k.removeprefix("psi."): v for k, v in load_file(model.path / "model.safetensors").items()
-             if k.startswith("psi.")}
+    state = {
+        k.removeprefix("psi."): v
+        for k, v in load_file(model.path / "model.safetensors").items()
+        if k.startswith("psi.")
+    }
     net.load_state_dict(state)
     with torch.no_grad():
         expected = net(torch.tensor((x - model.x_mean) / model.x_std, dtype=torch.float32)).numpy()
@@ -69,7 +73,9 @@ def test_compatibility_is_checked(models: dict[str, TrainedModel], dataset: Data
     model = models["rina"]
     model.check_compatible(dataset)
     model.check_compatible(train_runs[0])
-    other_features = dataclasses.replace(dataset.meta, features="qdq_tau", feature_names=dataset.meta.feature_names[:36])
+    other_features = dataclasses.replace(
+        dataset.meta, features="qdq_tau", feature_names=dataset.meta.feature_names[:36]
+    )
     with pytest.raises(ModelError, match=r"model uses features 'paper' \(45\), the dataset has 'qdq_tau' \(36\)"):
         model.check_compatible(other_features)
     meta = dataclasses.replace(train_runs[0].meta, robot=RobotInfo(name="a1", model_sha256="ab" * 32))
@@ -90,3 +96,30 @@ def test_bad_folders_are_model_errors(tmp_path: Path, models: dict[str, TrainedM
     result = train(dataset, TrainConfig(kind="mlp", steps=1, hidden=(8,), batch=16), progress=False)
     with pytest.raises(OutputExists, match="pass --force"):
         save_model(result, dataset, src)
+
+
+def test_predictions_are_in_newton_metres(models: dict[str, TrainedModel], dataset: Dataset) -> None:
+    # both kinds train on y/σ_y; their predictions must come back in N·m (best-fit gain of ŷ on y near 1)
+    x, y, _ = dataset.arrays("train")
+    for kind, model in models.items():
+        pred = model.predict(x)
+        gain = float((pred * y).sum() / (pred * pred).sum())
+        assert 0.8 < gain < 1.25, kind
+        assert np.sqrt(((y - pred) ** 2).mean()) < np.sqrt((y**2).mean()), kind
+    mlp = models["mlp"]
+    net_state = {k.removeprefix("mlp."): v for k, v in _weights(mlp).items()}
+    from rina_logs.models.networks import ResidualMLP
+
+    net = ResidualMLP(45, tuple(mlp.config["hyperparameters"]["hidden"]), 12)
+    net.load_state_dict(net_state)
+    with torch.no_grad():
+        raw = net(torch.tensor((x[:20] - mlp.x_mean) / mlp.x_std, dtype=torch.float32)).numpy()
+    y_std = np.asarray(dataset.meta.normalisation["y_std"])
+    np.testing.assert_allclose(mlp.predict(x[:20]), raw * y_std, rtol=1e-4, atol=1e-4)
+
+
+def _weights(model: TrainedModel) -> dict[str, torch.Tensor]:
+    from safetensors.torch import load_file
+
+    assert model.path is not None
+    return load_file(model.path / "model.safetensors")

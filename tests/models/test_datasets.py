@@ -32,6 +32,7 @@ def test_load_round_trip(dataset: Dataset) -> None:
         x, y, c = again.arrays(split)
         x0, y0, c0 = dataset.arrays(split)
         np.testing.assert_array_equal(x, x0)
+        np.testing.assert_array_equal(y, y0)
         np.testing.assert_array_equal(c, c0)
 
 
@@ -48,7 +49,7 @@ def test_normalisation_is_train_statistics(dataset: Dataset) -> None:
     x, y, _ = dataset.arrays("train")
     np.testing.assert_allclose(dataset.meta.normalisation["x_mean"], x.mean(0), rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(dataset.meta.normalisation["y_std"], y.std(0), rtol=1e-10)
-    assert min(dataset.meta.normalisation["x_std"]) >= 1e-6  # the constant-ish columns are floored
+    assert min(dataset.meta.normalisation["x_std"]) >= 1e-3  # near-constant columns are floored
 
 
 def test_split_uses_whole_blocks_with_a_gap() -> None:
@@ -73,8 +74,11 @@ def test_undeclared_payload_is_refused_naming_the_file(run_dir: Path, tmp_path: 
 
 
 def test_run_without_residual_is_refused(train_runs: list[Run], tmp_path: Path) -> None:
-    bare = Run(table=train_runs[0].table.drop(columns=[c for c in train_runs[0].table if c.startswith("res_")]),
-               meta=train_runs[0].meta, path=Path("bare.parquet"))
+    bare = Run(
+        table=train_runs[0].table.drop(columns=[c for c in train_runs[0].table if c.startswith("res_")]),
+        meta=train_runs[0].meta,
+        path=Path("bare.parquet"),
+    )
     with pytest.raises(MissingField, match=r"bare\.parquet: Run has no residual columns res_\*"):
         build_dataset([bare], tmp_path / "ds")
 
@@ -91,14 +95,18 @@ def test_existing_output_and_tampering(dataset: Dataset, train_runs: list[Run], 
     (copy / "val.parquet").write_bytes(bytes(data))
     with pytest.raises(SchemaError, match=r"val\.parquet: sha256 .* does not match dataset\.json"):
         load_dataset(copy)
-    with pytest.raises(SchemaError, match="dataset.json is missing"):
+    with pytest.raises(SchemaError, match=r"dataset\.json is missing"):
         load_dataset(tmp_path)
 
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
-    [({"val_fraction": 1.0}, r"val_fraction must be in \[0, 1\), got 1.0"), ({"block_s": 0.0}, "block_s must be > 0"),
-     ({"gap_s": 1.5}, r"gap_s must be in \[0, block_s/2\)"), ({"features": "xyz"}, "unknown feature set 'xyz'")],
+    [
+        ({"val_fraction": 1.0}, r"val_fraction must be in \[0, 1\), got 1.0"),
+        ({"block_s": 0.0}, "block_s must be > 0"),
+        ({"gap_s": 1.5}, r"gap_s must be in \[0, block_s/2\)"),
+        ({"features": "xyz"}, "unknown feature set 'xyz'"),
+    ],
 )
 def test_options_are_validated(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ConfigError, match=message):

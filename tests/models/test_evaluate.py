@@ -61,8 +61,9 @@ def test_too_long_adaptation_window_is_refused(models: dict[str, TrainedModel], 
         evaluate([models["rina"]], ood_dataset, adapt_s=100.0)
 
 
-def test_cli_writes_tables(models: dict[str, TrainedModel], ood_dataset: Dataset, tmp_path: Path,
-                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_writes_tables(
+    models: dict[str, TrainedModel], ood_dataset: Dataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     paths = [str(m.path) for m in models.values()]
     assert main(["evaluate", *paths, str(ood_dataset.path), "--out", str(tmp_path / "ev")]) == 0
     out = capsys.readouterr().out

@@ -75,9 +75,14 @@ def test_training_learns_the_residual(models: dict[str, object], dataset: Datase
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
-    [({"kind": "gp"}, "kind = 'gp' is invalid"), ({"steps": 0}, "steps = 0 is invalid"),
-     ({"disc_prob": 1.5}, "disc_prob = 1.5 is invalid"), ({"ridge": 0.0}, "ridge = 0.0 is invalid"),
-     ({"gamma": -1.0}, "gamma = -1.0 is invalid"), ({"device": "tpu"}, "device = 'tpu' is invalid")],
+    [
+        ({"kind": "gp"}, "kind = 'gp' is invalid"),
+        ({"steps": 0}, "steps = 0 is invalid"),
+        ({"disc_prob": 1.5}, "disc_prob = 1.5 is invalid"),
+        ({"ridge": 0.0}, "ridge = 0.0 is invalid"),
+        ({"gamma": -1.0}, "gamma = -1.0 is invalid"),
+        ({"device": "tpu"}, "device = 'tpu' is invalid"),
+    ],
 )
 def test_config_is_validated(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ConfigError, match=message):

@@ -48,14 +48,14 @@ def test_closed_loop_features_equal_build_features_on_the_recording(replay_files
     obs = _obs_stream(40)
     a_ex = rng.normal(size=(40, 12))
     for k, o in enumerate(obs):
-        rec.update(o, a_ex[k], None if k == 0 else rng.normal(size=12))  # type: ignore[arg-type]
+        rec.update(o, a_ex[k], None if k == 0 else rng.normal(size=12))
     run = rec.to_run()
     X = build_features(run, "paper")
     for k in range(len(run)):
         prev = a_ex[max(k - 1, 0)]
-        np.testing.assert_allclose(features_from_obs("paper", obs[k], a_ex[k], prev), X[k], atol=1e-12)  # type: ignore[arg-type]
+        np.testing.assert_allclose(features_from_obs("paper", obs[k], a_ex[k], prev), X[k], atol=1e-12)
     Xq = build_features(run, "qdq_tau")
-    np.testing.assert_allclose(features_from_obs("qdq_tau", obs[3], a_ex[3], a_ex[2]), Xq[3], atol=1e-12)  # type: ignore[arg-type]
+    np.testing.assert_allclose(features_from_obs("qdq_tau", obs[3], a_ex[3], a_ex[2]), Xq[3], atol=1e-12)
 
 
 def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_files: dict[str, Path]) -> None:
@@ -68,7 +68,7 @@ def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_file
     for k, o in enumerate(_obs_stream(400)):
         # what the loop reports: a_act − a_ex with a_act = (a_ex − ŷ) + c, i.e. y_prev = c − ŷ(t−1)
         y_prev = None if k == 0 else c - yhat
-        yhat = comp.update(o, a_ex, y_prev)  # type: ignore[arg-type]
+        yhat = comp.update(o, a_ex, y_prev)
     assert np.abs(yhat - c).max() < 0.1 * np.abs(c).max()
     assert comp.adapter.updates == 399 // 5
 

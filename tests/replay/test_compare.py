@@ -24,15 +24,20 @@ def _result(cond: str, label: str, lin: float, ang: float, *, fell: bool = False
 
 
 def test_table_averages_improvement_and_failure_marks() -> None:
-    res = [_result("5lb", "WBIC", 0.10, 0.40), _result("5lb", "RINA", 0.08, 0.38),
-           _result("5lb-F", "WBIC", 0.12, 0.50), _result("5lb-F", "RINA", 0.09, 0.45, fell=True),
-           _result("5lb-F", "RINA", 0.11, 0.47, seed=1), _result("5lb-F", "MLP", math.nan, math.nan, fell=True)]  # fmt: skip
+    res = [
+        _result("5lb", "WBIC", 0.10, 0.40),
+        _result("5lb", "RINA", 0.08, 0.38),
+        _result("5lb-F", "WBIC", 0.12, 0.50),
+        _result("5lb-F", "RINA", 0.09, 0.45, fell=True),
+        _result("5lb-F", "RINA", 0.11, 0.47, seed=1),
+        _result("5lb-F", "MLP", math.nan, math.nan, fell=True),
+    ]
     data = table_data(res, ["5lb", "5lb-F"], ["WBIC", "RINA", "MLP"])
-    ood = data["averages"]["ood"]  # type: ignore[index]
-    assert ood["RINA"]["linear"] == pytest.approx(0.10)  # mean over seeds  # type: ignore[index]
-    assert ood["RINA"]["linear_improvement_pct"] == pytest.approx(100 * (0.12 - 0.10) / 0.12)  # type: ignore[index]
-    everything = data["averages"]["all"]  # type: ignore[index]
-    assert everything["RINA"]["linear"] == pytest.approx((0.08 + 0.10) / 2)  # type: ignore[index]
+    ood = data["averages"]["ood"]
+    assert ood["RINA"]["linear"] == pytest.approx(0.10)  # mean over seeds
+    assert ood["RINA"]["linear_improvement_pct"] == pytest.approx(100 * (0.12 - 0.10) / 0.12)
+    everything = data["averages"]["all"]
+    assert everything["RINA"]["linear"] == pytest.approx((0.08 + 0.10) / 2)
     md = table_markdown(res, ["5lb", "5lb-F"], ["WBIC", "RINA", "MLP"])
     assert "| 5lb-F | 0.120 | 0.100† | ✗ (fell < 1 s) |" in md
     assert "% Im. (OOD avg.)" in md and "16.67%" in md
@@ -51,7 +56,7 @@ def test_recovery_time_of_an_exponential_decay() -> None:
     out = recovery_time(t, err, 4.0, window_s=0.1, tol=0.2, steady_s=2.0)
     # 4 e^(−τ/0.5) = 0.2 · 0.5 at τ = 0.5 ln 40 ≈ 1.84 s; the trailing 0.1 s window adds up to 0.1 s
     assert out["steady_rmse"] == pytest.approx(0.5, rel=0.02)
-    assert 1.8 < float(out["recovery_s"]) < 1.97  # type: ignore[arg-type]
+    assert 1.8 < float(out["recovery_s"]) < 1.97
 
 
 def test_plan_rejects_unknown_conditions() -> None:

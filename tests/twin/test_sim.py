@@ -156,10 +156,12 @@ def test_foot_forces_match_mujoco_contact_force(standing_pd: StandingPD) -> None
     for _ in range(300):
         d.ctrl[idx.actuator] = 60.0 * (q0 - d.qpos[idx.qadr]) - 2.0 * d.qvel[idx.dofadr]
         mujoco.mj_step(m, d)
-    foot_of_geom = -np.ones(m.ngeom, dtype=np.int64)
-    foot_of_geom[idx.foot_geom] = np.arange(4)
-    fast = np.zeros(4)
-    _foot_normal_forces(m, d, foot_of_geom, fast)
+    foot_of_geom = [-1] * m.ngeom
+    for leg, geom in enumerate(idx.foot_geom):
+        foot_of_geom[int(geom)] = leg
+    fast, generic = np.zeros(4), np.zeros(4)
+    _foot_normal_forces(m, d, foot_of_geom, True, fast)
+    _foot_normal_forces(m, d, foot_of_geom, False, generic)  # the mj_contactForce path of pyramidal cones
     slow, f6 = np.zeros(4), np.zeros(6)
     for i in range(d.ncon):
         for leg, g in enumerate(idx.foot_geom):
@@ -168,3 +170,4 @@ def test_foot_forces_match_mujoco_contact_force(standing_pd: StandingPD) -> None
                 slow[leg] += f6[0]
     assert slow.sum() > 50.0
     np.testing.assert_allclose(fast, slow, atol=1e-9)
+    np.testing.assert_allclose(generic, slow, atol=1e-9)

@@ -3,7 +3,7 @@
      The same file is the nominal model for Pinocchio (buildModelFromMJCF + free flyer)
      and the simulated plant of the MuJoCo twin. Keep it free of passive effects
      (damping, frictionloss, armature, springs): the nominal model has none, and the
-     twin adds such effects only through a --plant variant. -->
+     twin adds such effects only through a plant variant (the twin option "plant"). -->
 <mujoco model="go1">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" cone="elliptic" impratio="10"/>

@@ -1,0 +1,65 @@
+"""Print JSON: issue 7 §5 figures of `rina-logs diagnose` on twin logs with undeclared effects.
+
+For each case of rina_logs.diagnose.cases (default: the five §5 cases; --all adds two-effect combinations and
+other magnitudes/joints): the effects found, each parameter next to the truth with its relative error, and the
+held-out joint RMSE of r before and after (through the written augmented MJCF).
+Run: .venv/bin/python benchmarks/diagnose_acceptance.py [--all]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
+from rina_logs.diagnose.cases import ACCEPTANCE, CASES, case_run
+from rina_logs.diagnose.pipeline import diagnose_run
+from rina_logs.robots.model import load_robot
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--all", action="store_true", help="also the combinations and other magnitudes")
+    args = parser.parse_args()
+    robot = load_robot()
+    names = list(CASES) if args.all else list(ACCEPTANCE)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for name in names:
+            case = CASES[name]
+            run = case_run(case, folder)
+            t0 = time.perf_counter()
+            rd = diagnose_run(run, robot)
+            seconds = time.perf_counter() - t0
+            effects = model_effects(rd.diagnosis.found)
+            xml, _, _ = write_augmented(folder / name, effects, base_model=robot.path,
+                                        command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload)
+            after, _ = augmented_residual(xml, rd.motion, effects, payload=run.meta.payload, zero_order_hold=True,
+                                          joint_names=run.joints)
+            v = rd.robot.v_index
+            before_rmse = float(np.sqrt(np.mean(rd.terms.residual[rd.heldout][:, v] ** 2)))
+            after_rmse = float(np.sqrt(np.mean(after.residual[rd.heldout][:, v] ** 2)))
+            found = {f.label: {"params": {k: round(x, 5) for k, x in f.params.items()},
+                               "stderr": {k: round(x, 5) for k, x in f.stderr.items()},
+                               "heldout_share": round(f.heldout_share, 4)} for f in rd.diagnosis.found}
+            errors = {label: {k: round(abs(found[label]["params"][k] - t) / abs(t), 4) if label in found else None
+                              for k, t in truth.items()} for label, truth in case.truth.items()}
+            out.append({
+                "case": name,
+                "effects_injected": list(case.effects) + ([f"payload {case.payload}"] if case.payload else []),
+                "found": found or "no significant effect", "named_correctly": sorted(found) == sorted(case.truth),
+                "relative_errors": errors, "heldout_joint_rmse_before": round(before_rmse, 5),
+                "heldout_joint_rmse_after": round(after_rmse, 5), "rmse_cut": round(1 - after_rmse / before_rmse, 4),
+                "diagnose_seconds": round(seconds, 2),
+            })  # fmt: skip
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
