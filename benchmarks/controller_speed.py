@@ -1,6 +1,6 @@
 """Closed-loop check of the nominal controller Φ in a minimal MuJoCo loop: speed per part and tracking table.
 
-    .venv/bin/python benchmarks/controller_speed.py                # timing JSON (10 s forward walk)
+    .venv/bin/python benchmarks/controller_speed.py                # timing JSON (10 s operator-style mix)
     .venv/bin/python benchmarks/controller_speed.py --table        # 60 s tracking table, every payload x profile
 
 The loop is deliberately self-contained (the twin harness lives in replay/twin/sim.py): it loads the bundled

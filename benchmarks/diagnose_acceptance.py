@@ -22,9 +22,29 @@ from rina_logs.diagnose.pipeline import diagnose_run
 from rina_logs.robots.model import load_robot
 
 
+def closed_loop(folder: Path, payload: tuple[float, tuple[float, float, float]], params: Path) -> dict[str, object]:
+    """Return tracking RMSE and trunk height of 12 s indoor driving, uncompensated vs physics compensator."""
+    from rina_logs.diagnose.cases import payload_plant
+    from rina_logs.replay.twin.compensator import make_compensator
+    from rina_logs.replay.twin.scenarios import get_scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    plant = payload_plant(folder, *payload)
+    scenario = get_scenario("mount").with_overrides(profile="indoor")
+    rows: dict[str, object] = {"closed_loop_payload": payload}
+    for label, spec in (("none", None), ("physics", f"physics:{params}")):
+        log = simulate(scenario, duration=12.0, plant=plant, compensator=make_compensator(spec))
+        rmse = log.tracking_rmse()
+        rows[label] = {"linear_rmse": round(rmse.linear, 4), "angular_rmse": round(rmse.angular, 4),
+                       "trunk_height_mean": round(float(log.gt_pos[log.t > 1.0, 2].mean()), 4), "fell": log.fell}
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--all", action="store_true", help="also the combinations and other magnitudes")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="also run the payload case's plant in the twin without and with the physics compensator")
     args = parser.parse_args()
     robot = load_robot()
     names = list(CASES) if args.all else list(ACCEPTANCE)
@@ -50,6 +70,8 @@ def main() -> None:
                                "heldout_share": round(f.heldout_share, 4)} for f in rd.diagnosis.found}
             errors = {label: {k: round(abs(found[label]["params"][k] - t) / abs(t), 4) if label in found else None
                               for k, t in truth.items()} for label, truth in case.truth.items()}
+            if args.closed_loop and case.payload:
+                out.append(closed_loop(folder, case.payload, folder / name / "params.json"))
             out.append({
                 "case": name,
                 "effects_injected": list(case.effects) + ([f"payload {case.payload}"] if case.payload else []),

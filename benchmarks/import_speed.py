@@ -5,7 +5,8 @@ ground-truth odometry, like the twin's logs) with ``write_log`` into a temporary
 
 - times ``rina-logs import`` on it (in this process: read, align, write the Parquet Run),
 - times a bare AnyReader loop that only deserialises the same topics' messages,
-- reports messages/s and MB/s of both and their ratio (goal >= 0.7),
+- reports messages/s and MB/s of both and their ratio (goal >= 0.7), by wall time and by the process's
+  CPU time (the steadier figure on a shared machine; both loops run interleaved, best of ``--repeats``),
 - measures peak memory of the import in a fresh subprocess, for this bag and one
   ``--long-factor`` times longer (goal: bounded, not proportional to the log).
 
@@ -82,28 +83,29 @@ def bare_anyreader(path: Path, topics: set[str]) -> int:
     return count
 
 
-def best_of(repeats: int, fn: Any) -> float:
-    """Return the fastest wall time of ``repeats`` calls."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def timed(fn: Any) -> tuple[float, float]:
+    """Return (wall seconds, CPU seconds of this process) of one call."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
 
 
 _MEMORY_PROBE = """
-import argparse, json, resource, sys
+import argparse, json, sys
 from rina_logs.commands import import_cmd  # only the import command: other commands' imports are not its memory
 from rina_logs.robots.model import load_robot
+
+def status_kib(key):  # /proc, not getrusage: Linux carries ru_maxrss over exec from the (large) parent
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith(key + ":"))
+
 load_robot()
 parser = argparse.ArgumentParser()
 import_cmd.register(parser.add_subparsers())
 args = parser.parse_args(["import", sys.argv[1], "--out", sys.argv[2], "--force"])
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = status_kib("VmHWM")
 code = args.func(args)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"exit": code, "rss_before_kib": base, "rss_peak_kib": peak}))
+print(json.dumps({"exit": code, "rss_before_kib": base, "rss_peak_kib": status_kib("VmHWM")}))
 """
 
 
@@ -149,11 +151,15 @@ def main() -> None:
             if code != 0:
                 raise SystemExit("import failed")
 
-        # interleaved, best of N: on a shared machine both see the same load
-        t_bare, t_import = float("inf"), float("inf")
-        for _ in range(args.repeats):
-            t_bare = min(t_bare, best_of(1, lambda: bare_anyreader(bag, topics)))
-            t_import = min(t_import, best_of(1, do_import))
+        # interleaved, best of N; CPU time as well as wall time: on a shared machine wall time mostly measures
+        # the neighbours, while the process's own CPU seconds stay comparable between the two loops
+        bare = [timed(lambda: bare_anyreader(bag, topics)) for _ in range(1)]
+        imp = [timed(do_import) for _ in range(1)]
+        for _ in range(args.repeats - 1):
+            bare.append(timed(lambda: bare_anyreader(bag, topics)))
+            imp.append(timed(do_import))
+        t_bare, c_bare = min(w for w, _ in bare), min(c for _, c in bare)
+        t_import, c_import = min(w for w, _ in imp), min(c for _, c in imp)
         mem_short = memory(bag, root / "mem_short")
         long_bag = args.long_bag or write_log(
             root / f"long{suffix}", generate(args.seconds * args.long_factor, args.rate), fmt=args.format
@@ -162,11 +168,14 @@ def main() -> None:
     result = {
         "bag": {"format": args.format, "seconds": args.seconds, "rate_hz": args.rate, "messages": n_msgs,
                 "mb": round(mb, 2), "write_s": None if args.bag else round(write_s, 2)},
-        "import": {"seconds": round(t_import, 3), "messages_per_s": round(n_msgs / t_import),
-                   "mb_per_s": round(mb / t_import, 2)},
-        "bare_anyreader": {"seconds": round(t_bare, 3), "messages_per_s": round(n_msgs / t_bare),
-                           "mb_per_s": round(mb / t_bare, 2)},
+        "import": {"wall_s": round(t_import, 3), "cpu_s": round(c_import, 3),
+                   "messages_per_s": round(n_msgs / t_import), "mb_per_s": round(mb / t_import, 2),
+                   "messages_per_cpu_s": round(n_msgs / c_import), "mb_per_cpu_s": round(mb / c_import, 2)},
+        "bare_anyreader": {"wall_s": round(t_bare, 3), "cpu_s": round(c_bare, 3),
+                           "messages_per_s": round(n_msgs / t_bare), "mb_per_s": round(mb / t_bare, 2),
+                           "messages_per_cpu_s": round(n_msgs / c_bare), "mb_per_cpu_s": round(mb / c_bare, 2)},
         "ratio_import_to_bare": round(t_bare / t_import, 3),
+        "ratio_import_to_bare_cpu": round(c_bare / c_import, 3),
         "goal_ratio": 0.7,
         "memory": {"short": mem_short, f"long_x{args.long_factor}": mem_long,
                    "rss_growth_ratio_long_to_short": round(mem_long["rss_growth_mb"] / max(mem_short["rss_growth_mb"],

@@ -116,14 +116,15 @@ def main() -> int:
         "data_generation_s": gen_s,
         "train_samples": len(ds_train.tables["train"]),
         "threads": args.threads,
-        "source": str(args.runs or "synthetic"),
+        "source": "twin" if args.twin else "synthetic",
+        "train_seconds": sum(float(r.t[-1]) for r in train_runs),
     }
     models = []
     for kind in ("rina", "mlp"):
         result = train(ds_train, TrainConfig(kind=kind, steps=args.steps), progress=False)
         save_model(result, ds_train, args.out / f"model_{kind}", overwrite=True)
         models.append(load_model(args.out / f"model_{kind}"))
-        figures[kind] = {k: result.summary[k] for k in ("seconds", "samples_per_s", "steps", "device")}
+        figures[kind] = {k: result.summary[k] for k in ("seconds", "cpu_seconds", "samples_per_s", "steps", "device")}
     x = ds_test.arrays("train")[0][:2000]
     for model in models:
         one = model.basis_one if model.kind == "rina" else model.predict_one

@@ -185,7 +185,8 @@ class CsvReader:
             f"{' …' if len(df.columns) > 12 else ''}"
         ]
         if meta is not None:
-            notes.append(f"metadata: {json.dumps(meta, sort_keys=True)}")
+            text = json.dumps(meta, sort_keys=True)
+            notes.append(f"metadata: {text[:300]}{' …' if len(text) > 300 else ''}")
         ts = TopicSummary(
             topic="(csv rows)",
             msgtype="csv",

@@ -2,8 +2,8 @@
 
 Field paths are compiled once per topic: ``a.b.c`` is an attribute (or dict key) chain and
 ``motorState[].q`` maps the rest of the path over a sequence. Each message costs one C-level
-getter call per mapped group and one list append; every CHUNK rows the lists are packed into
-float64 blocks, so memory holds at most CHUNK rows as Python objects per group.
+getter call (all mapped fields at once) and one list append; every CHUNK messages the tuples are
+packed into float64 blocks, so memory holds at most CHUNK messages as Python objects per topic.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from rina_logs.importers.topicmap import GROUPS, TopicMap, TopicSpec
 from rina_logs.run import JOINT_NAMES, JSONValue
 
 Getter = Callable[[Any], Any]
-CHUNK = 4096  # rows collected as Python objects before they are packed into one numpy block
+CHUNK = 4096  # messages kept as Python tuples before they are packed into numpy blocks
 
 
 def chunk_rows() -> int:
@@ -51,19 +51,11 @@ def compile_path(path: str, *, dicts: bool = False) -> Getter:
     return get
 
 
-def compile_paths(paths: list[str], *, dicts: bool = False) -> Getter:
-    """Return a function reading several paths at once as a tuple."""
-    if not dicts and not any("[]" in p for p in paths):
-        return operator.attrgetter(*paths)
-    getters = [compile_path(p, dicts=dicts) for p in paths]
-    return lambda m: tuple(g(m) for g in getters)
-
-
 def field_names(msg: Any) -> list[str]:
     """Return the top-level field names of a decoded message (for error messages)."""
     if isinstance(msg, dict):
         return sorted(msg)
-    fields = getattr(msg, "__dataclass_fields__", None)
+    fields = getattr(msg, "__dataclass_fields__", None) or getattr(msg, "FIELDS", None)
     if fields is not None:
         return [f for f in fields if f != "__msgtype__"]
     descriptor = getattr(msg, "DESCRIPTOR", None)
@@ -72,36 +64,15 @@ def field_names(msg: Any) -> list[str]:
     return sorted(n for n in dir(msg) if not n.startswith("_"))
 
 
-class _Column:
-    """Rows of one group: appended as Python objects, packed into float64 blocks every CHUNK rows."""
-
-    def __init__(self, topic: str, path: str | list[str], group: str) -> None:
-        self.topic, self.path, self.group = topic, path, group
-        self.rows: list[Any] = []
-        self.blocks: list[np.ndarray] = []
-
-    def pack(self) -> None:
-        if not self.rows:
-            return
-        try:
-            block = np.array(self.rows, dtype=np.float64)
-        except (ValueError, TypeError) as err:
-            sizes = sorted({np.size(r) for r in self.rows})
-            raise MissingField(f"topic {self.topic!r}: field {self.path!r} does not give one number per column "
-                               f"(sizes {sizes[:5]}): {err}") from err  # fmt: skip
-        if block.ndim == 1:
-            block = block[:, None]
-        self.blocks.append(block)
-        self.rows.clear()  # in place: the extractor's plan holds this very list
-
-    def array(self, width: int) -> np.ndarray:
-        self.pack()
-        if not self.blocks:
-            return np.zeros((0, width))
-        widths = {b.shape[1] for b in self.blocks}
-        if len(widths) > 1:
-            raise MissingField(f"topic {self.topic!r}: field {self.path!r} changes length ({sorted(widths)})")
-        return np.concatenate(self.blocks) if len(self.blocks) > 1 else self.blocks[0]
+def _block(values: list[Any], topic: str, path: str | list[str]) -> np.ndarray:
+    """Return the (n, k) float64 block of one group's values; MissingField when they do not stack."""
+    try:
+        block = np.array(values, dtype=np.float64)
+    except (ValueError, TypeError) as err:
+        sizes = sorted({np.size(v) for v in values})
+        raise MissingField(f"topic {topic!r}: field {path!r} does not give one number per column "
+                           f"(sizes {sizes[:5]}): {err}") from err  # fmt: skip
+    return block[:, None] if block.ndim == 1 else block
 
 
 def _short(name: str) -> str:
@@ -109,38 +80,49 @@ def _short(name: str) -> str:
 
 
 class TopicExtractor:
-    """Collects one topic spec's stamps and group rows from its messages (compiled at the first message)."""
+    """Collects one topic spec's stamps and group rows from its messages (compiled at the first message).
+
+    Every field the map names (and the joint names and header stamp) is read by ONE getter call per
+    message into a tuple; the tuples are split into per-group float64 blocks every CHUNK messages.
+    """
 
     def __init__(self, spec: TopicSpec) -> None:
         self.spec = spec
-        self.stamps: list[int] = []
+        self.rows: list[tuple[Any, ...]] = []
+        self.log_t: list[int] = []
         self.stamp_blocks: list[np.ndarray] = []
-        self.columns = {g: _Column(spec.topic, path, g) for g, path in spec.fields.items()}
+        self.blocks: dict[str, list[np.ndarray]] = {g: [] for g in spec.fields}
         self.perm_ids: list[int] = []
         self.perms: list[np.ndarray] = []
         self.perm_cache: dict[tuple[str, ...], int] = {}
-        self.plan: list[tuple[Getter, Callable[[Any], None]]] | None = None
+        self.getter: Getter | None = None
+        self.slots: dict[str, tuple[int, int, bool]] = {}  # group -> (start, stop, one path per column)
+        self.name_slot: int | None = None
+        self.stamp_slot: int | None = None  # header.stamp.sec, .nanosec at [slot, slot + 1]
+        self.stamp_fn: Getter | None = None  # dict messages: header stamp read by _header_stamp
         self.chunk = chunk_rows()
-        self.names: Getter | None = None
-        self.stamp_getter: Getter | None = None
 
     def _compile(self, msg: Any) -> None:
         dicts = isinstance(msg, dict)
-        self.plan = []
+        paths: list[str] = []
         for g, path in self.spec.fields.items():
-            get = compile_paths(path, dicts=dicts) if isinstance(path, list) else compile_path(path, dicts=dicts)
-            self.plan.append((get, self.columns[g].rows.append))
-        self.names = compile_path(self.spec.names, dicts=dicts) if self.spec.names else None
+            start = len(paths)
+            paths += path if isinstance(path, list) else [path]
+            self.slots[g] = (start, len(paths), isinstance(path, list))
+        if self.spec.names:
+            self.name_slot = len(paths)
+            paths.append(self.spec.names)
         if self.spec.stamp == "header" and _header_stamp(msg) is not None:
-            self.stamp_getter = _header_stamp
             if not dicts and hasattr(getattr(msg.header, "stamp", None), "nanosec"):
-                sec_nsec = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec")
-
-                def stamp(m: Any) -> int:
-                    sec, nsec = sec_nsec(m)
-                    return int(sec * 1_000_000_000 + nsec)
-
-                self.stamp_getter = stamp
+                self.stamp_slot = len(paths)
+                paths += ["header.stamp.sec", "header.stamp.nanosec"]
+            else:
+                self.stamp_fn = _header_stamp
+        if not dicts and not any("[]" in p for p in paths) and len(paths) > 1:
+            self.getter = operator.attrgetter(*paths)  # one C call per message
+        else:
+            getters = [compile_path(p, dicts=dicts) for p in paths]
+            self.getter = lambda m: tuple(g(m) for g in getters)
 
     def _perm_id(self, names: Iterable[str]) -> int:
         key = tuple(names)
@@ -157,31 +139,40 @@ class TopicExtractor:
         return len(self.perms) - 1
 
     def add(self, log_t: int, msg: Any) -> None:
-        """Append one message's stamp and rows (the hot loop: keep it lean)."""
-        plan = self.plan
-        if plan is None:
+        """Append one message (the hot loop: one getter call and two appends)."""
+        getter = self.getter
+        if getter is None:
             self._compile(msg)
-            plan = self.plan
-            assert plan is not None
+            getter = self.getter
+            assert getter is not None
         try:
-            if self.names is not None:
-                self.perm_ids.append(self._perm_id(self.names(msg)))
-            for get, append in plan:
-                append(get(msg))
+            self.rows.append(getter(msg))
         except (AttributeError, KeyError, TypeError, IndexError) as err:
             raise MissingField(f"topic {self.spec.topic!r}: cannot read the fields the map names ({err}); "
                                f"the message has fields {field_names(msg)}") from err  # fmt: skip
-        stamps = self.stamps
-        stamps.append(log_t if self.stamp_getter is None else self.stamp_getter(msg) or log_t)
-        if len(stamps) >= self.chunk:
+        self.log_t.append(log_t if self.stamp_fn is None else self.stamp_fn(msg) or log_t)
+        if len(self.rows) >= self.chunk:
             self._pack()
 
     def _pack(self) -> None:
-        for col in self.columns.values():
-            col.pack()
-        if self.stamps:
-            self.stamp_blocks.append(np.array(self.stamps, dtype=np.int64))
-            self.stamps.clear()
+        rows = self.rows
+        if not rows:
+            return
+        t = np.array(self.log_t, dtype=np.int64)
+        if self.stamp_slot is not None:
+            k = self.stamp_slot
+            header = np.array([r[k] for r in rows], dtype=np.int64) * 1_000_000_000
+            header += np.array([r[k + 1] for r in rows], dtype=np.int64)
+            t = np.where(header != 0, header, t)  # an unset (zero) stamp falls back to the log time
+        self.stamp_blocks.append(t)
+        for g, (a, b, per_column) in self.slots.items():
+            values = [r[a:b] for r in rows] if per_column else [r[a] for r in rows]
+            self.blocks[g].append(_block(values, self.spec.topic, self.spec.fields[g]))
+        if self.name_slot is not None:
+            k = self.name_slot
+            self.perm_ids.extend([self._perm_id(r[k]) for r in rows])
+        rows.clear()
+        self.log_t.clear()
 
     def _joint_block(self, g: str, arr: np.ndarray) -> np.ndarray:
         """Return a joint group in Unitree order: by the per-message names, else by the map's positional order."""
@@ -207,17 +198,25 @@ class TopicExtractor:
         """Return what was collected (joints in Unitree order, scaled as the map says)."""
         self._pack()
         groups: dict[str, np.ndarray] = {}
-        for g, col in self.columns.items():
+        for g, blocks in self.blocks.items():
             width = GROUPS[g]
-            arr = col.array(width or len(JOINT_NAMES))
+            widths = {blk.shape[1] for blk in blocks}
+            if len(widths) > 1:
+                raise MissingField(f"topic {self.spec.topic!r}: field {self.spec.fields[g]!r} changes length "
+                                   f"({sorted(widths)})")  # fmt: skip
+            if not blocks:
+                arr = np.zeros((0, width or len(JOINT_NAMES)))
+            else:
+                arr = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+            blocks.clear()
             if width is None:
                 arr = self._joint_block(g, arr) if len(arr) else np.zeros((0, len(JOINT_NAMES)))
             elif arr.shape[1] != width and len(arr):
                 raise MissingField(f"topic {self.spec.topic!r}: field {self.spec.fields[g]!r} has {arr.shape[1]} "
                                    f"values; group {g!r} needs {width}")  # fmt: skip
             groups[g] = arr * self.spec.scale[g] if g in self.spec.scale else arr
-        blocks = self.stamp_blocks
-        t: IntArray = np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.int64)
+        blocks_t = self.stamp_blocks
+        t: IntArray = np.concatenate(blocks_t) if blocks_t else np.zeros(0, dtype=np.int64)
         return Series(label=self.spec.label, topic=self.spec.topic, t_ns=t, groups=groups)
 
 
@@ -292,6 +291,15 @@ class MapExtractor:
             raise CorruptLog(f"topic {self.tmap.metadata_topic!r} must hold one JSON object", path=self.path)
         self.metadata = value
 
+    def handlers(self, topic: str) -> list[Callable[[int, Any], None]]:
+        """Return the callables one message of ``topic`` goes to (readers call them directly in their loop)."""
+        if topic == self.tmap.metadata_topic:
+            return [lambda _t, msg: self._add_metadata(msg)]
+        return [ex.add for ex in self.by_topic.get(topic, ())]
+
     def series(self) -> dict[str, Series]:
         """Return label -> Series for every topic spec."""
-        return {ex.spec.label: ex.series() for exs in self.by_topic.values() for ex in exs}
+        try:
+            return {ex.spec.label: ex.series() for exs in self.by_topic.values() for ex in exs}
+        except MissingField as err:
+            raise MissingField(err.detail, path=self.path) from err

@@ -25,6 +25,7 @@ from zstandard import ZstdError
 
 from rina_logs.errors import CorruptLog, RinaLogsError
 from rina_logs.importers.base import Extracted, LogSummary, TopicSummary, check_magic
+from rina_logs.importers.cdr_fast import JOINT_STATE, JointStateDecoder
 from rina_logs.importers.extract import MapExtractor
 from rina_logs.importers.topicmap import TopicMap
 
@@ -65,6 +66,9 @@ class _Decoders:
             self.store.register({k: v for k, v in types.items() if k not in self.store.fielddefs})
             name = schema.name
             store = self.store
+            if name == JOINT_STATE:  # the direct decoder, with rosbags for whatever it declines
+                fast = JointStateDecoder()
+                return lambda data: fast(data) or store.deserialize_cdr(data, name)
             return lambda data: store.deserialize_cdr(data, name)
         if enc == "protobuf":
             dec = self.protobuf.decoder_for(enc, schema)

@@ -189,8 +189,9 @@ def _meta(
     )
     md = ex.metadata or {}
     notes = list(ex.notes)
-    if md.get("scenario") is not None:
-        notes.append(f"scenario: {md['scenario']}")
+    scenario = md.get("scenario")
+    if scenario is not None:
+        notes.append(f"scenario: {scenario}")  # the twin's tests read this repr
     terrain = md.get("terrain")
     return RunMeta(
         robot=dataclasses.replace(robot, joint_names=list(robot.joint_names)), sources=[source],

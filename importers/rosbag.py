@@ -1,12 +1,13 @@
 """ROS 1 bags (uncompressed, bz2, lz4) and ROS 2 bags (sqlite3 or MCAP storage, split bags) through rosbags.
 
 Message types come from the definitions the log embeds; a log without any falls back to the
-ROS standard types plus the bundled unitree_legged_msgs definitions.
+ROS standard types plus the bundled unitree_legged_msgs definitions. sensor_msgs/JointState in
+ROS 2 CDR goes through the direct decoder of cdr_fast.py (rosbags decodes what it declines).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path, PurePath
 from typing import Any
 
@@ -22,8 +23,9 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 from zstandard import ZstdError
 
-from rina_logs.errors import CorruptLog, RinaLogsError, UnsupportedFormat
+from rina_logs.errors import CorruptLog, MissingField, RinaLogsError, UnsupportedFormat
 from rina_logs.importers.base import Extracted, LogSummary, TopicSummary, check_magic
+from rina_logs.importers.cdr_fast import JOINT_STATE, JointStateDecoder
 from rina_logs.importers.extract import MapExtractor
 from rina_logs.importers.presets import default_typestore
 from rina_logs.importers.topicmap import TopicMap
@@ -101,6 +103,11 @@ def _storage_files(folder: Path) -> list[Path]:
     return _bag_folder_files(folder)
 
 
+def _fast_decoder(msgtype: str, ros2: bool) -> Callable[[bytes], Any] | None:
+    """Return the direct decoder for ``msgtype`` (JointState in ROS 2 CDR), or None to use rosbags."""
+    return JointStateDecoder() if ros2 and msgtype == JOINT_STATE else None
+
+
 class _Deserializer:
     """Deserialises with the log's own definitions, falling back to the standard ones when those are wrong.
 
@@ -120,16 +127,18 @@ class _Deserializer:
         try:
             return self.decode(raw, msgtype)
         except SerdeError:
-            if self.fallback is None:
-                self.fallback = default_typestore(ros1=self.ros1)
-            if msgtype not in self.fallback.fielddefs:
-                raise
-            if self.ros1:
-                msg = self.fallback.deserialize_ros1(raw, msgtype)
-            else:
-                msg = self.fallback.deserialize_cdr(raw, msgtype)
-            self.used_fallback.add(msgtype)
-            return msg
+            return self.retry(raw, msgtype)
+
+    def retry(self, raw: bytes, msgtype: str) -> Any:
+        """Decode with the standard definition of ``msgtype`` (the log's own failed); re-raise if there is none."""
+        if self.fallback is None:
+            self.fallback = default_typestore(ros1=self.ros1)
+        if msgtype not in self.fallback.fielddefs:
+            return self.decode(raw, msgtype)  # raises the original error again
+        store = self.fallback
+        msg = store.deserialize_ros1(raw, msgtype) if self.ros1 else store.deserialize_cdr(raw, msgtype)
+        self.used_fallback.add(msgtype)
+        return msg
 
 
 def _why(err: BaseException) -> str:
@@ -201,13 +210,26 @@ class RosbagReader:
             ex = MapExtractor(tmap, path)
             conns = [c for c in reader.connections if c.topic in ex.topics]
             deserialize = _Deserializer(reader, path.suffix.lower() == ".bag")
+            decode = deserialize.decode
+            ros2 = path.suffix.lower() != ".bag"
+            handlers = {id(c): (c.msgtype, _fast_decoder(c.msgtype, ros2), ex.handlers(c.topic)) for c in conns}
             for conn, t_ns, raw in reader.messages(connections=conns) if conns else ():
-                ex.add(conn.topic, t_ns, deserialize(raw, conn.msgtype))
+                msgtype, fast, targets = handlers[id(conn)]
+                msg = fast(raw) if fast is not None else None
+                if msg is None:
+                    try:
+                        msg = decode(raw, msgtype)
+                    except SerdeError:
+                        msg = deserialize.retry(raw, msgtype)
+                for target in targets:
+                    target(t_ns, msg)
             notes = [
                 f"type {t} decoded with the standard definition: the log's embedded one does not fit"
                 for t in sorted(deserialize.used_fallback)
             ]
             return Extracted(series=ex.series(), metadata=ex.metadata, summary=summary, notes=notes)
+        except MissingField as err:
+            raise MissingField(err.detail, path=path) from err
         except RinaLogsError:
             raise
         except _READ_ERRORS as err:

@@ -45,12 +45,15 @@ class AdaptationConfig:
 
     law: str = "ls"
     K: int = 5  # samples per M update (update every K control steps: 100 Hz at 500 Hz)
-    beta: float = 0.5  # blend weight of the new solve (line 9)
+    # Defaults chosen on an in-distribution validation log of the twin (5 lb centred, not a test condition)
+    # with the trained paper-feature Ψ, whose basis vectors have norm ~400: ρ is in units of ‖z‖², so a
+    # basis of another scale wants another ρ (benchmarks/replay_acceptance.py, README of the replay).
+    beta: float = 0.7  # blend weight of the new solve (line 9)
     gamma: float = 10.0  # Frobenius bound of M* (line 8); public RINA code uses 10
-    ridge: float = 1e-2  # ρ of the M* solve
+    ridge: float = 1e3  # ρ of the M* solve
     window: int | None = None  # rows in the M* solve (None: K, as in the paper)
-    kalman_q: float = 1e-3  # process noise per step, per entry of M
-    kalman_r: float = 1.0  # measurement noise variance per joint (N·m)²
+    kalman_q: float = 1e-5  # process noise per step, per entry of M
+    kalman_r: float = 100.0  # measurement noise variance per joint (N·m)²
     kalman_p0: float = 1.0  # initial covariance of each entry of M
     kalman_forget: float = 0.0  # λ: decay of M towards 0 per step
 

@@ -73,14 +73,15 @@ def spd_solve_batch(G: FloatArray, R: FloatArray) -> FloatArray:
     return np.ascontiguousarray(np.stack(x).transpose(2, 0, 1))
 
 
-def solve_mstar_batch(Zw: FloatArray, Yw: FloatArray, ridge: float) -> FloatArray:
-    """Return M* (n, B, J) for windows Zw (n, W, B), Yw (n, W, J); dual form when W < B."""
-    _, W, B = Zw.shape
+def solve_mstar_batch(Zw: FloatArray, Yw: FloatArray, ridge: float, out: FloatArray | None = None) -> FloatArray:
+    """Return M* (n, B, J) for windows Zw (n, W, B), Yw (n, W, J); dual form when W < B (into ``out`` if given)."""
+    n, W, B = Zw.shape
     if W < B:
         G = Zw @ Zw.transpose(0, 2, 1)
         if ridge:
             G[:, np.arange(W), np.arange(W)] += ridge
-        return np.asarray(Zw.transpose(0, 2, 1) @ spd_solve_batch(G, Yw), dtype=np.float64)
+        target = np.empty((n, B, Yw.shape[2])) if out is None else out
+        return np.matmul(Zw.transpose(0, 2, 1), spd_solve_batch(G, Yw), out=target)
     Zt = Zw.transpose(0, 2, 1)
     G = Zt @ Zw
     if ridge:
@@ -106,7 +107,7 @@ def _lower_toeplitz(n: int, scale: float, a: float, shift: int) -> FloatArray:
     return np.where(lag >= 0, scale * a ** np.clip(lag, 0, None), 0.0)
 
 
-def blend_recurrence(X: FloatArray, beta: float, prev: FloatArray | None) -> FloatArray:
+def blend_recurrence(X: FloatArray, beta: float, prev: FloatArray | None, work: FloatArray | None = None) -> FloatArray:
     """Return M_k = β X_k + (1 − β) M_{k−1} for k = 0..n−1 (X: (n, D)); M_{−1} = prev, or X_0 when None."""
     n, D = X.shape
     if prev is None:
@@ -121,7 +122,8 @@ def blend_recurrence(X: FloatArray, beta: float, prev: FloatArray | None) -> Flo
         Xp = np.zeros((m * SUB, D))
         Xp[:n] = X
     # inside each sub-block of SUB steps: the zero-carry solution, one Toeplitz product
-    local = np.matmul(_lower_toeplitz(SUB, beta, a, 0), Xp.reshape(m, SUB, D))
+    local = np.matmul(_lower_toeplitz(SUB, beta, a, 0), Xp.reshape(m, SUB, D),
+                      out=None if work is None else work[: m * SUB].reshape(m, SUB, D))  # fmt: skip
     # the carry into sub-block s: a^(SUB·s)·prev + Σ_{u<s} a^(SUB·(s−1−u))·(end of sub-block u)
     aL = a**SUB
     carries = _lower_toeplitz(m, 1.0, aL, 1) @ local[:, -1, :] + (aL ** np.arange(m))[:, None] * prev[None, :]
@@ -161,32 +163,40 @@ def adapt_batch(
     active[K:] = True
     prev: FloatArray | None = None if m0 is None else m0a.reshape(-1)
     n_clipped = 0
+    # work buffers reused by every chunk: fresh large temporaries would each be page-faulted in again
+    work_mstar = np.empty((CHUNK_BLOCKS, B, J))
+    work_blend = np.empty((-(-CHUNK_BLOCKS // SUB) * SUB, B * J))
     for s in range(0, n_up, CHUNK_BLOCKS):
         e = min(n_up, s + CHUNK_BLOCKS)
-        m_star = _solve_chunk(Z, Y, s, e, K, W, config.ridge)
+        m_star = _solve_chunk(Z, Y, s, e, K, W, config.ridge, work_mstar[: e - s])
         n_clipped += clip_frobenius_batch(m_star, config.gamma)
-        M = blend_recurrence(m_star.reshape(e - s, B * J), config.beta, prev)
-        prev = M[-1]
+        M = blend_recurrence(m_star.reshape(e - s, B * J), config.beta, prev, work_blend)
+        prev = M[-1].copy()  # M lives in the reused work buffer
         Mb = M.reshape(e - s, B, J)
         lo = (s + 1) * K
         hi = min(N, (e + 1) * K)
         full = (hi - lo) // K
         rows = Z[lo : lo + full * K].reshape(full, K, B)
-        yhat[lo : lo + full * K] = (rows @ Mb[:full]).reshape(-1, J)
+        np.matmul(rows, Mb[:full], out=yhat[lo : lo + full * K].reshape(full, K, J))
         if lo + full * K < hi:  # the log ends inside the last block
             yhat[lo + full * K : hi] = Z[lo + full * K : hi] @ Mb[full]
     return AdaptationResult(yhat, active, n_updates=n_up, n_clipped=n_clipped, method=method)
 
 
-def _solve_chunk(Z: FloatArray, Y: FloatArray, s: int, e: int, K: int, W: int, ridge: float) -> FloatArray:
+def _solve_chunk(
+    Z: FloatArray, Y: FloatArray, s: int, e: int, K: int, W: int, ridge: float, out: FloatArray
+) -> FloatArray:
     """Return M* of updates s..e−1; the first few, whose window reaches before t = 0, are solved one by one."""
     first_full = -(-W // K) - 1  # update index from which the window t−W..t−1 starts at t ≥ 0
     lo = max(s, min(e, first_full))
     parts = [solve_mstar_one(Z[: (k + 1) * K], Y[: (k + 1) * K], ridge)[None] for k in range(s, lo)]
+    if not parts:
+        Zw, Yw = _windows(Z, Y, s, e, K, W)
+        return solve_mstar_batch(Zw, Yw, ridge, out if W < Z.shape[1] else None)
     if lo < e:
         Zw, Yw = _windows(Z, Y, lo, e, K, W)
         parts.append(solve_mstar_batch(Zw, Yw, ridge))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    return np.concatenate(parts)
 
 
 def _windows(Z: FloatArray, Y: FloatArray, s: int, e: int, K: int, W: int) -> tuple[FloatArray, FloatArray]:

@@ -7,9 +7,12 @@ controller's observation exactly as ``rina_logs.models.build_features`` builds t
 ``qdq_tau``: q, q̇, a_ex(t)), Ψ runs on the model's numpy fast path, and M is re-solved every K
 steps (K = 5 at 500 Hz: 100 Hz, as in the paper) by the one ``OnlineAdapter``.
 
-The loop's ``y_prev`` is a_act(t−1) − a_ex(t−1), measured against the NOMINAL command. Once a
-compensator acts, the motors were sent a_ex − ŷ, so the residual left to explain is
-a_act − (a_ex − ŷ) = y_prev + ŷ(t−1); fitting M to y_prev itself would chase its own output.
+The loop's ``y_prev`` is a_act(t−1) − a_ex(t−1), measured against the NOMINAL command, and RINA
+adapts to it as Algorithm 2 line 4 writes (``residual="nominal"``, the default). The alternative
+``residual="command"`` learns a_act − (a_ex − ŷ) = y_prev + ŷ(t−1), the residual left after the
+command actually sent. In the twin it runs away: a_act comes from stance forces fitted to the base
+rows only, so the part of ŷ that changes internal foot forces never shows in a_act and is fed back
+as extra residual (measured: the robot falls within 1–2 s; nominal stays up, see the report).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ if TYPE_CHECKING:
     from rina_logs.replay.twin.controller import ControllerObs
 
 CLOSED_LOOP_FEATURES: tuple[str, ...] = ("paper", "qdq_tau")
+# "command": learn a_act − (a_ex − ŷ), the residual left after the command actually sent;
+# "nominal": learn a_act − a_ex as Algorithm 2 line 4 writes it.
+RESIDUAL_REFERENCES: tuple[str, ...] = ("command", "nominal")
 
 
 def _rotation(quat_wxyz: FloatArray) -> FloatArray:
@@ -92,8 +98,11 @@ class RinaCompensator(_ModelCompensator):
     """RINA in the loop: z_t = Ψ(x_t) per step, M from Algorithm 2 (or the Kalman law), ŷ_t = z_t M."""
 
     def __init__(self, model: ResidualModel, name: str, config: AdaptationConfig | None = None,
-                 *, init_from_training: bool = False) -> None:  # fmt: skip
+                 *, init_from_training: bool = False, residual: str = "nominal") -> None:  # fmt: skip
         super().__init__(model, name)
+        if residual not in RESIDUAL_REFERENCES:
+            raise ConfigError(f"residual reference {residual!r} unknown; known: {', '.join(RESIDUAL_REFERENCES)}")
+        self.residual = residual
         self.config = config or AdaptationConfig()
         m0 = model.mixing.get("M_all") if init_from_training else None
         n_basis = len(model.basis_one(np.zeros(len(model.feature_names))))
@@ -107,7 +116,9 @@ class RinaCompensator(_ModelCompensator):
     def update(self, obs: ControllerObs, a_ex: FloatArray, y_prev: FloatArray | None) -> FloatArray:
         """Return ŷ_t after learning from the residual left at t−1."""
         z = self.model.basis_one(self._features(obs, a_ex))
-        y_left = None if y_prev is None else np.asarray(y_prev, dtype=np.float64) + self._yhat_prev
+        y_left = None if y_prev is None else np.asarray(y_prev, dtype=np.float64)
+        if y_left is not None and self.residual == "command":
+            y_left = y_left + self._yhat_prev
         yhat = self.adapter.step(z, y_left)
         self._yhat_prev = yhat
         return yhat
@@ -115,28 +126,25 @@ class RinaCompensator(_ModelCompensator):
 
 @dataclass
 class RecordingCompensator:
-    """Wraps a compensator (or none) and records what the loop saw: obs, a_ex, ŷ and the residual y."""
+    """Wraps a compensator (or none) and records what the loop saw: obs, a_ex, ŷ and y = a_act − a_ex."""
 
     inner: Compensator | None = None
     name: str = "record"
     rows: list[tuple[float, FloatArray]] = field(default_factory=list)
-    _prev_yhat: FloatArray = field(default_factory=lambda: np.zeros(12))
 
     def reset(self) -> None:
         """Clear the record and reset the wrapped compensator."""
         self.rows = []
-        self._prev_yhat = np.zeros(12)
         if self.inner is not None:
             self.inner.reset()
 
     def update(self, obs: ControllerObs, a_ex: FloatArray, y_prev: FloatArray | None) -> FloatArray:
         """Record this step and return the wrapped compensator's ŷ (zeros without one)."""
         yhat = np.zeros(12) if self.inner is None else self.inner.update(obs, a_ex, y_prev)
-        y_left = np.full(12, np.nan) if y_prev is None else y_prev + self._prev_yhat
+        y_left = np.full(12, np.nan) if y_prev is None else np.asarray(y_prev, dtype=np.float64)
         rec = np.concatenate([obs.base_pos, obs.base_quat_wxyz, obs.base_linvel_world, obs.base_angvel_body,
                               obs.q, obs.dq, a_ex, yhat, y_left])  # fmt: skip
         self.rows.append((obs.t, rec))
-        self._prev_yhat = np.asarray(yhat, dtype=np.float64)
         return np.asarray(yhat, dtype=np.float64)
 
     def to_run(self, meta: RunMeta | None = None) -> Run:

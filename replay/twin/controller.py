@@ -71,7 +71,7 @@ class ControllerConfig:
     gait_period: float = 0.36  # s, one full trot cycle
     duty: float = 0.5  # fraction of the cycle each leg is in stance
     step_height: float = 0.08  # m, swing apex above lift-off
-    touchdown_depth: float = 0.0  # m, the swing ends this far below the expected ground (reaches lower ground)
+    touchdown_depth: float = 0.02  # m, the swing ends this far below the expected ground (reaches lower ground)
     swing_xy_end: float = 1.0  # fraction of the swing by which the foot has moved horizontally to its target
     body_height: float = 0.28  # m, base above the ground under the stance feet
     foot_radius: float = 0.02  # m, foot sphere radius (the foot frame is its centre)

@@ -233,6 +233,9 @@ def set_body_inertia(m: mujoco.MjModel, body: int, mass: float, ipos: np.ndarray
     m.body_ipos[body] = ipos
     m.body_iquat[body] = quat
     m.body_inertia[body] = np.maximum(evals, 0.0)
+    # MuJoCo decides at compile time whether a body's inertial frame equals its body frame and then skips
+    # body_ipos/body_iquat; a body compiled massless at its origin would ignore the COM set here.
+    m.body_sameframe[body] = 0
 
 
 FRICTION_SOLREF = (0.002, 1.0)  # the stiffest MuJoCo allows at a 1 ms step (time constant >= 2 steps)

@@ -44,7 +44,8 @@ class ModelEffect:
         """Return the JSON record of this effect."""
         c = self.candidate
         return {"effect": c.effect, "target": c.target, "joints": [JOINT_NAMES[j] for j in c.joints],
-                "option": c.option, "params": self.params, "stderr": self.stderr, "coefficients": self.coefficients}
+                "option": c.option, "at": list(c.at), "params": self.params, "stderr": self.stderr,
+                "coefficients": self.coefficients}
 
     @classmethod
     def from_json(cls, raw: Any, where: str) -> ModelEffect:
@@ -54,7 +55,8 @@ class ModelEffect:
             if name not in EFFECTS:
                 raise ConfigError(f"{where}: unknown effect {name!r}; known: {', '.join(EFFECTS)}")
             joints = tuple(JOINT_NAMES.index(j) for j in raw["joints"])
-            cand = Candidate(name, str(raw["target"]), joints, float(raw.get("option", 0.0)))
+            cand = Candidate(name, str(raw["target"]), joints, float(raw.get("option", 0.0)),
+                             tuple(float(x) for x in raw.get("at", ())))
             params = {str(k): float(v) for k, v in raw["params"].items()}
             missing = [p for p, _ in EFFECTS[name].parameters if p not in params]
             if missing:

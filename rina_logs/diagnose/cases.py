@@ -1,6 +1,7 @@
 """Twin logs with undeclared effects for checking a diagnosis (issue 7 §5 and more), with their ground truth.
 
-A case is a list of twin ``--effect`` specs, optionally an off-centre payload (written into a plant MJCF as a
+A case is a list of twin ``--effect`` specs on a twin scenario (``realistic`` brings its own small friction, delay
+and sensor noise, which count as truth too), optionally an off-centre payload (written into a plant MJCF as a
 rigid body on the trunk), and the truth: (effect, target) -> parameters. Used by the tests and by
 ``benchmarks/diagnose_acceptance.py``.
 """
@@ -27,6 +28,7 @@ class TwinCase:
     effects: tuple[str, ...] = ()
     payload: tuple[float, tuple[float, float, float]] | None = None  # (mass, COM in the trunk frame)
     truth: dict[str, dict[str, float]] = field(default_factory=dict)  # label -> parameters
+    scenario: str = "mount"  # the twin scenario the effects are added to
 
 
 CASES: dict[str, TwinCase] = {c.name: c for c in (
@@ -47,6 +49,9 @@ CASES: dict[str, TwinCase] = {c.name: c for c in (
                     "command_delay[all motors]": {"delay_ms": 2.0}}),
     TwinCase("spring", ("spring:joints=FR_thigh,stiffness=10,rest=0.6",),
              truth={"joint_spring[FR_thigh]": {"stiffness": 10.0, "rest": 0.6}}),
+    TwinCase("realistic_motor", ("motor_scale:joints=RL_thigh,scale=0.8",), scenario="realistic",
+             truth={"motor_scale[RL_thigh]": {"scale": 0.8}, "command_delay[all motors]": {"delay_ms": 2.0},
+                    "joint_friction[all joints]": {"coulomb": 0.05, "viscous": 0.01}}),
     TwinCase("bias_linkmass", ("torque_bias:joints=RR_calf,bias=0.8", "link_mass:link=FL_thigh,mass=0.5"),
              truth={"torque_bias[RR_calf]": {"bias": 0.8}, "link_mass[FL_thigh link]": {"mass": 0.5}}),
 )}  # fmt: skip
@@ -63,7 +68,7 @@ def payload_plant(folder: Path, mass: float, com: tuple[float, float, float]) ->
 
 
 def twin_run(folder: Path, name: str, effects: tuple[str, ...] | list[str] = (), *, plant: Path | None = None,
-             duration: float = TWIN_SECONDS, profile: str = "indoor", seed: int = 0) -> Run:
+             duration: float = TWIN_SECONDS, profile: str = "indoor", seed: int = 0, scenario: str = "mount") -> Run:
     """Return the Run of a twin log with these undeclared effects (simulated, written as .mcap, imported)."""
     from rina_logs.importers.pipeline import import_log
     from rina_logs.importers.presets import get_preset
@@ -71,9 +76,9 @@ def twin_run(folder: Path, name: str, effects: tuple[str, ...] | list[str] = (),
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
 
-    scenario = get_scenario("mount").with_overrides(
-        profile=profile, effects=tuple(parse_effect(e, declared=False) for e in effects))
-    log = simulate(scenario, duration=duration, plant=plant, seed=seed)
+    base = get_scenario(scenario)
+    sc = base.with_overrides(profile=profile, effects=tuple(parse_effect(e, declared=False) for e in effects))
+    log = simulate(sc, duration=duration, plant=plant, seed=seed)
     if log.fell:
         raise ConfigError(f"twin run {name} fell: {log.summary()}")
     path = log.write(folder / f"{name}.mcap", overwrite=True)
@@ -84,4 +89,4 @@ def twin_run(folder: Path, name: str, effects: tuple[str, ...] | list[str] = (),
 def case_run(case: TwinCase, folder: Path, **kw: object) -> Run:
     """Return the Run of a case (its payload plant written into ``folder`` first)."""
     plant = payload_plant(folder, *case.payload) if case.payload else None
-    return twin_run(folder, case.name, case.effects, plant=plant, **kw)  # type: ignore[arg-type]
+    return twin_run(folder, case.name, case.effects, plant=plant, scenario=case.scenario, **kw)  # type: ignore[arg-type]

@@ -39,6 +39,7 @@ class Candidate:
     target: str  # e.g. "FR_hip", "FR leg", "calf joints", "trunk", "FR_calf link"
     joints: tuple[int, ...]  # our joint indices it acts on (for a link: the joint that moves it)
     option: float = 0.0  # the searched scalar (command delay in s); 0 when the effect is linear
+    at: tuple[float, ...] = ()  # linearization point of a nonlinear part (a point payload's COM), () = none
 
     @property
     def label(self) -> str:
@@ -121,8 +122,22 @@ def _ok(values: Mapping[str, float], rules: Sequence[tuple[str, float, float]]) 
 # --- inertial effects ------------------------------------------------------------------------------------
 
 
+def point_mass_inertia_jacobian(com: FloatArray) -> FloatArray:
+    """Return J (6, 4): a point mass's inertia about the origin (Pinocchio order) ≈ J (m, m·c) near COM ``com``.
+
+    The inertia m (|c|² I − c cᵀ) is homogeneous of degree one in (m, m·c), so J θ is exact at c = ``com``.
+    """
+    x, y, z = (float(v) for v in com)
+    quad = np.array([y * y + z * z, -x * y, x * x + z * z, -x * z, -y * z, x * x + y * y])
+    grad = np.array([[0, 2 * y, 2 * z], [-y, -x, 0], [2 * x, 0, 2 * z], [-z, 0, -x], [0, -z, -y], [2 * x, 2 * y, 0]])
+    return np.hstack([-quad[:, None], grad])
+
+
 def _payload_regressor(terms: DynamicsTerms, cand: Candidate) -> FloatArray:
-    return -terms.regressor_trunk[:, :, :4]
+    phi = -terms.regressor_trunk[:, :, :4]
+    if cand.at:  # the point mass's own inertia about the trunk origin, linearized at the last COM found
+        phi = phi - terms.regressor_trunk[:, :, 4:10] @ point_mass_inertia_jacobian(np.asarray(cand.at))
+    return phi
 
 
 def _mass_physical(theta: FloatArray, cand: Candidate) -> Physical:
@@ -338,7 +353,7 @@ def _delay_mjcf(root: ET.Element, cand: Candidate, p: Mapping[str, float]) -> st
 EFFECTS: dict[str, Effect] = {
     e.name: e
     for e in (
-        Effect("payload", "unmodelled payload on the trunk: mass and centre of mass (trunk frame)",
+        Effect("payload", "unmodelled point payload on the trunk: mass and centre of mass (trunk frame)",
                (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m")), 4,
                lambda dt: [Candidate("payload", "trunk", ())], _payload_regressor, _mass_physical,
                _payload_plausible, _payload_mjcf, "trunk_inertia"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,7 @@ from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run
 
 FloatArray = npt.NDArray[np.float64]
+PAYLOAD_PASSES = 2  # re-linearizations of a found point payload's inertia (the COM moves < 1 mm after two)
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,15 @@ def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = No
     candidates = all_candidates(config.effects, motion.dt)
     design = build_design(terms, candidates, config.split)
     diagnosis = diagnose_design(design, config.selection)
+    for _ in range(PAYLOAD_PASSES):
+        payload = next((f for f in diagnosis.found if f.candidate.effect == "payload"), None)
+        if payload is None:
+            break
+        # again, with the point payload's own inertia about the trunk origin linearized at the COM just found
+        com = (payload.params["com_x"], payload.params["com_y"], payload.params["com_z"])
+        candidates = [dataclasses.replace(c, at=com) if c.effect == "payload" else c for c in candidates]
+        design = build_design(terms, candidates, config.split)
+        diagnosis = diagnose_design(design, config.selection)
     heldout = np.isin(design.block_of_sample, design.test_blocks)
     return RunDiagnosis(diagnosis=diagnosis, terms=terms, design=design, heldout=heldout,
                         predicted=predicted_residual(terms, diagnosis.found), robot=nominal, motion=motion,

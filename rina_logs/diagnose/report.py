@@ -165,7 +165,7 @@ def write_plots(rep: RunReport, out_dir: Path, *, overwrite: bool) -> None:
     ax.plot(t[h], rd.terms.residual[h, row], ".", ms=1.5, label="r, nominal")
     ax.plot(t[h], rd.residual_after[h, row], ".", ms=1.5, label="r − fitted effects")
     ax.set_xlabel("t (s), held-out samples")
-    ax.set_ylabel(names[row])
+    ax.set_ylabel(f"r, {names[row]} ({'N' if names[row] in ('base_fx', 'base_fy', 'base_fz') else 'N·m'})")
     ax.legend(markerscale=6)
     fig.tight_layout()
     _save(fig, out_dir / "residual_heldout.png", overwrite)

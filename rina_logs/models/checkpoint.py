@@ -47,11 +47,11 @@ def _curves_png(curves: list[dict[str, float]], title: str) -> bytes:
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     steps = [r["step"] for r in curves]
-    ax.plot(steps, [r["mse"] for r in curves], label="train ‖y − ŷ‖²")
+    ax.plot(steps, [r["mse"] for r in curves], label="train (B_T, M* from B_A for RINA)")
     ax.plot(steps, [r["val_mse"] for r in curves], label="validation (adapted M for RINA)")
     ax.set_yscale("log")
     ax.set_xlabel("step")
-    ax.set_ylabel("mean squared residual error (N·m)²")
+    ax.set_ylabel("mean Σ_j ((y_j − ŷ_j) / σ_j)²")
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()

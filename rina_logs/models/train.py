@@ -233,16 +233,18 @@ def train(ds: Dataset, cfg: TrainConfig, *, progress: bool | None = None) -> Tra
     device = cfg.resolved_device()
     torch.manual_seed(cfg.seed)
     data = _Data(ds, device)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     disable = not sys.stderr.isatty() if progress is None else not progress
     with tqdm(total=cfg.steps, desc=f"train {cfg.kind}", unit="step", disable=disable, leave=False) as bar:
         result = (_train_rina if cfg.kind == "rina" else _train_mlp)(ds, cfg, data, device, bar)
     seconds = time.perf_counter() - start
+    cpu_seconds = time.process_time() - cpu_start  # all threads; wall time depends on how busy the machine is
     per_step = cfg.adapt_batch + cfg.batch if cfg.kind == "rina" else cfg.batch
     n_train = len(data.split["train"][0])
     result.summary = {
-        "device": str(device), "seconds": seconds, "steps": cfg.steps, "train_samples": n_train,
-        "samples_per_s": cfg.steps * min(per_step, n_train) / seconds, "torch_threads": torch.get_num_threads(),
+        "device": str(device), "seconds": seconds, "cpu_seconds": cpu_seconds, "steps": cfg.steps,
+        "train_samples": n_train, "samples_per_s": cfg.steps * min(per_step, n_train) / seconds,
+        "torch_threads": torch.get_num_threads(),
         "final": result.curves[-1],
     }  # fmt: skip
     return result

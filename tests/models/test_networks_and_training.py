@@ -22,7 +22,7 @@ def test_spectral_bound_rescales_only_layers_above_it() -> None:
     net = BasisNet(10, (32, 32), 8)
     with torch.no_grad():
         net.net[0].weight.mul_(50.0)
-    small = net.net[2].weight.clone()
+    small = net.net[2].weight.detach().clone()
     bound_spectral_norm(net, 6.0)
     assert float(torch.linalg.matrix_norm(net.net[0].weight.detach(), ord=2)) == pytest.approx(6.0, rel=1e-5)
     assert float(torch.linalg.matrix_norm(small, ord=2)) < 6.0

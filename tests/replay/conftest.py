@@ -41,6 +41,7 @@ def write_tiny_model(folder: Path, run: Run, kind: str, *, seed: int = 0, robot_
         "conditions": ["0lb_C", "5lb_C", "10lb_C"],
         "robot": {"name": robot_name or run.meta.robot.name, "model_sha256": run.meta.robot.model_sha256},
         "dataset_hash": "test",
+        "normalisation": {"x_mean": X.mean(0).tolist(), "x_std": X.std(0).tolist(), "y_std": [1.0] * 12},
         "hyperparameters": {"gamma": 10.0, "ridge": 1e-3},
     }
     (folder / "config.json").write_text(json.dumps(config))

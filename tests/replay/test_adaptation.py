@@ -20,9 +20,10 @@ def _data(n: int = 1203, b: int = 16, j: int = 12, seed: int = 0) -> tuple[np.nd
 
 CONFIGS = [
     AdaptationConfig(),
+    AdaptationConfig(ridge=0.01, beta=0.5),
     AdaptationConfig(beta=1.0),
     AdaptationConfig(beta=0.05),
-    AdaptationConfig(gamma=0.5),  # the clip is active almost every update
+    AdaptationConfig(gamma=0.5, ridge=0.01),  # the clip is active almost every update
     AdaptationConfig(ridge=0.0),  # minimum-norm least squares
     AdaptationConfig(window=12, beta=0.3),  # dual form with a sliding window
     AdaptationConfig(window=20, ridge=0.0),  # plain normal equations (W >= B)
@@ -49,9 +50,15 @@ def test_batch_equals_reference_with_initial_m_and_odd_lengths() -> None:
         np.testing.assert_allclose(adapt_batch(Z[:n], Y[:n], AdaptationConfig(), m0).yhat, ref, rtol=0, atol=1e-9)
 
 
+def test_batch_equals_reference_across_chunks() -> None:
+    Z, Y = _data(n=5 * 2 * 1024 + 777)  # more than two chunks of M updates
+    for cfg in (AdaptationConfig(), AdaptationConfig(window=9, beta=0.2)):
+        np.testing.assert_allclose(adapt_batch(Z, Y, cfg).yhat, adapt_reference(Z, Y, cfg), rtol=0, atol=1e-9)
+
+
 def test_clip_bounds_every_update_and_counts_them() -> None:
     Z, Y = _data()
-    cfg = AdaptationConfig(gamma=0.5, beta=1.0)
+    cfg = AdaptationConfig(gamma=0.5, beta=1.0, ridge=0.01)
     adapter = OnlineAdapter(cfg, 16, 12)
     norms = []
     for t in range(len(Z)):
@@ -106,10 +113,10 @@ def test_blend_recurrence_is_the_beta_filter() -> None:
 
 
 def test_output_says_which_regularisation_was_used() -> None:
-    assert AdaptationConfig().solve_method(16) == "ridge rho=0.01 over W=5 samples (dual form 5x5)"
+    assert AdaptationConfig().solve_method(16) == "ridge rho=1000 over W=5 samples (dual form 5x5)"
     assert "minimum-norm" in AdaptationConfig(ridge=0.0).solve_method(16)
     assert "plain normal equations" in AdaptationConfig(ridge=0.0, window=20).solve_method(16)
-    desc = AdaptationConfig(window=12).describe(16)
+    desc = AdaptationConfig(window=12, ridge=0.01).describe(16)
     assert desc["window"] == 12 and desc["ridge"] == 0.01 and desc["K"] == 5
 
 

@@ -60,7 +60,7 @@ def test_closed_loop_features_equal_build_features_on_the_recording(replay_files
 
 def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_files: dict[str, Path]) -> None:
     model = load_model(replay_files["rina"])
-    comp = RinaCompensator(model, "rina:tiny", AdaptationConfig(beta=0.5, ridge=0.01))
+    comp = RinaCompensator(model, "rina:tiny", AdaptationConfig(beta=0.5, ridge=0.01), residual="command")
     comp.reset()
     c = np.linspace(-3, 3, 12)  # the payload's true residual, constant
     yhat = np.zeros(12)
@@ -71,6 +71,8 @@ def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_file
         yhat = comp.update(o, a_ex, y_prev)
     assert np.abs(yhat - c).max() < 0.1 * np.abs(c).max()
     assert comp.adapter.updates == 399 // 5
+    with pytest.raises(ConfigError, match="residual reference 'x' unknown; known: command, nominal"):
+        RinaCompensator(model, "rina:tiny", residual="x")
 
 
 def test_registry_builds_replay_compensators(replay_files: dict[str, Path]) -> None:

@@ -67,7 +67,7 @@ def test_plan_rejects_unknown_conditions() -> None:
 def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     argv = ["compare", "--open-loop", str(replay_files["run"]), "--model", str(replay_files["rina"]),
-            str(replay_files["mlp"]), "--out", str(out)]  # fmt: skip
+            str(replay_files["mlp"]), "--ridge", "0.01", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     report = (out / "report.md").read_text()
     assert "Regenerate: `rina-logs compare" in report and "% Im. over zero" in report

@@ -18,7 +18,8 @@ from rina_logs.run import Run, read_run, sha256_file
 
 def test_rina_removes_part_of_an_ood_payload_residual(replay_files: dict[str, Path], residual_run: Run) -> None:
     rina, mlp = load_model(replay_files["rina"]), load_model(replay_files["mlp"])
-    methods = methods_for([("rina_tiny", rina), ("mlp_tiny", mlp)], AdaptationConfig(), ["ls", "kalman"])
+    small = AdaptationConfig(ridge=0.01, beta=0.5, kalman_q=1e-3, kalman_r=1.0)  # the tiny Ψ has |z| ~ 1
+    methods = methods_for([("rina_tiny", rina), ("mlp_tiny", mlp)], small, ["ls", "kalman"])
     assert [m.name for m in methods] == ["zero", "rina:rina_tiny", "rina-kalman:rina_tiny", "mlp:mlp_tiny"]
     results = {r.method.name: r for r in replay_run(residual_run, methods)}
     zero = results["zero"].metrics
@@ -28,7 +29,7 @@ def test_rina_removes_part_of_an_ood_payload_residual(replay_files: dict[str, Pa
     # even an untrained random Ψ (with its constant column) removes part of the payload load by adapting M
     assert results["rina:rina_tiny"].metrics["share_removed"] > 0.05
     assert results["rina-kalman:rina_tiny"].metrics["share_removed"] > 0.1
-    assert results["rina:rina_tiny"].params["adaptation"]["solve"].startswith("ridge rho=0.01")
+    assert results["rina:rina_tiny"].params["adaptation"]["solve"].startswith("ridge rho=0.01 over W=5")
     out = compensated_run(residual_run, results["rina:rina_tiny"])
     np.testing.assert_allclose(out.array("a_rina"), residual_run.array("tau_cmd") - out.array("yhat"))
     assert out.meta.stages[-1].name == "replay" and residual_run.meta.stages[-1].name != "replay"
@@ -58,7 +59,7 @@ def test_cli_replay_writes_runs_and_metrics(replay_files: dict[str, Path], tmp_p
     before = sha256_file(run_path)
     out = tmp_path / "out"
     argv = ["replay", str(run_path), "--model", str(replay_files["rina"]), str(replay_files["mlp"]),
-            "--law", "ls", "kalman", "--out", str(out)]  # fmt: skip
+            "--law", "ls", "kalman", "--ridge", "0.01", "--kalman-r", "1", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     assert sha256_file(run_path) == before
     metrics = json.loads((out / "metrics.json").read_text())
