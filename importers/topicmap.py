@@ -1,7 +1,7 @@
 """Topic maps: which topic and field of a log feeds which Run column group (TOML, validated on load).
 
 A topic map is what a preset is made of, and what a user writes for any other layout
-(see docs/topic_map.md). Parsed once into frozen dataclasses; every bad value is a
+(see README.md, section "Topic maps"). Parsed once into frozen dataclasses; every bad value is a
 ConfigError naming the key and the value.
 """
 

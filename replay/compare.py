@@ -45,6 +45,9 @@ TABLES: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
     "outdoor": (OUTDOOR_CONDITIONS, OUTDOOR_TERRAINS, "outdoor"),
 }
 SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5 s)
+# The recovery metric's trailing window spans one trot cycle (~0.5 s): over 0.1 s the error swings with the
+# gait phase by more than the 20 % tolerance, so it would never "settle" however fast M adapts.
+DROP_WINDOW_S = 0.5
 LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman"}
 
 
@@ -263,7 +266,7 @@ def run_drop_trial(
 ) -> dict[str, JSONValue]:
     """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
 
-    The error is the loop's residual after compensation, e_t = y_t − ŷ_t (N·m, rms over joints, trailing 0.1 s);
+    The error is the residual prediction error e_t = y_t − ŷ_t (N·m, rms over joints, trailing DROP_WINDOW_S);
     recovery is the time until it stays within 20 % of its steady state (the last 2 s of the run).
     """
     from rina_logs.replay.closed_loop import RecordingCompensator
@@ -287,7 +290,7 @@ def run_drop_trial(
     run = rec.to_run()
     t = run.t + float(rec.rows[0][0])
     err = run.array("res") - run.array("yhat")
-    out: dict[str, Any] = recovery_time(t, err, t_drop, window_s=0.1, tol=0.2, steady_s=2.0)
+    out: dict[str, Any] = recovery_time(t, err, t_drop, window_s=DROP_WINDOW_S, tol=0.2, steady_s=2.0)
     before = (t > t_drop - 2.0) & (t < t_drop)
     out.update(
         method=method.spec,

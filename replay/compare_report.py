@@ -12,7 +12,15 @@ import numpy as np
 
 from rina_logs.errors import RinaLogsError
 from rina_logs.replay.adaptation import AdaptationConfig
-from rina_logs.replay.compare import TABLES, MethodSpec, plan_trials, results_json, run_drop_trial, run_trials
+from rina_logs.replay.compare import (
+    DROP_WINDOW_S,
+    TABLES,
+    MethodSpec,
+    plan_trials,
+    results_json,
+    run_drop_trial,
+    run_trials,
+)
 from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
@@ -60,7 +68,11 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     if args.drop_at is not None:
         for m in methods:
             if m.kind in ("rina", "rina-kalman"):
-                drops.append(run_drop_trial(m, config, t_drop=args.drop_at, duration=args.drop_duration))
+                drops.append(
+                    run_drop_trial(
+                        m, config, t_drop=args.drop_at, duration=args.drop_duration, profile=args.drop_profile
+                    )
+                )
     cmd = command_line("compare", args, [], skip=["force"])
     params: dict[str, Any] = {
         "adaptation": {law: AdaptationConfig(**{**config.__dict__, "law": law}).describe(16) for law in args.law},
@@ -110,9 +122,9 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
         lines += [
             "## Payload dropped mid-run",
             "",
-            f"10 lb centred, dropped at t = {args.drop_at:g} s of a {args.drop_duration:g} s indoor run. Recovery: "
-            "time until the residual prediction error (rms over joints, trailing 0.1 s) stays within 20 % of its "
-            "steady state (mean over the last 2 s).",
+            f"10 lb centred, dropped at t = {args.drop_at:g} s of a {args.drop_duration:g} s {args.drop_profile} run. "
+            f"Recovery: time until the residual prediction error (rms over joints, trailing {DROP_WINDOW_S:g} s) "
+            "stays within 20 % of its steady state (mean over the last 2 s).",
             "",
             markdown_table(
                 ["method", "recovery (s)", "steady error (N·m)", "peak error (N·m)", "error before drop (N·m)"], rows

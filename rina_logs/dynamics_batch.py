@@ -102,11 +102,35 @@ class BatchDynamics:
         tau = self.inverse_dynamics(rot, q, zeros, np.zeros_like(q), zeros, np.zeros_like(q))
         return tau[:, self.robot.v_index]
 
+    def imu_inverse_dynamics(
+        self, rot: FloatArray, q: FloatArray, dq: FloatArray, ddq: FloatArray, gyro: FloatArray,
+        specific_force: FloatArray, angacc: FloatArray,
+    ) -> FloatArray:  # fmt: skip
+        """Return the joint rows (N, 12, our order) of ``M v̇ + h`` from IMU-only base motion.
+
+        Needs no base linear velocity: the bodies' accelerations, hence the joint torques, depend
+        on the base's linear acceleration, angular velocity and angular acceleration only (a
+        constant base velocity changes nothing). With the base linear velocity set to 0,
+        Pinocchio's base acceleration minus gravity is the accelerometer's specific force
+        ``Rᵀ (p̈ − g)`` (IMU at the base origin, as in go1.xml). ``specific_force`` and ``gyro``
+        are base frame, ``angacc`` the gyro's derivative.
+        """
+        n = q.shape[0]
+        lin = specific_force + np.einsum("nji,j->ni", rot, self._gravity)  # + Rᵀ g: inverse_dynamics takes it off
+        v_base = np.hstack([np.zeros((n, 3)), gyro])
+        tau = self.inverse_dynamics(rot, q, v_base, dq, np.hstack([lin, angacc]), ddq)
+        return tau[:, self.robot.v_index]
+
     def solve(
         self, tau_id: FloatArray, kin: LegKinematics, contact: npt.NDArray[np.bool_], rot: FloatArray,
-        tau_cmd: FloatArray | None,
+        tau_cmd: FloatArray | None, prior: FloatArray | None = None,
     ) -> DynamicsResult:  # fmt: skip
-        """Return a_act, f̂ and (with ``tau_cmd``) r and y from ``M v̇ + h`` and the stance set."""
+        """Return a_act, f̂ and (with ``tau_cmd``) r and y from ``M v̇ + h`` and the stance set.
+
+        ``prior``: sensed stance forces (N, 4, 3, base frame), or None. The 6 base rows fix only 6
+        of the 3·n_stance force components; f̂ is the force nearest the prior (least squares,
+        damped) that satisfies them: ``f̂ = f₀ + A⁺ (τ_b − A f₀)``, minimum norm for ``f₀ = 0``.
+        """
         robot = self.robot
         n = tau_id.shape[0]
         # base rows: τ_b = Σ_i [f_i ; p_i × f_i] =: A f, A = Bᵀ (N, 6, 12), swing columns zero
@@ -114,8 +138,15 @@ class BatchDynamics:
         base = base_blocks(kin.foot_pos) * mask
         amat = np.swapaxes(base, -1, -2)
         gram = amat @ np.swapaxes(amat, -1, -2) + DAMPING * np.eye(6)
-        lam = np.linalg.solve(gram, tau_id[:, :6, None])
-        forces = (np.swapaxes(amat, -1, -2) @ lam)[..., 0].reshape(n, 4, 3)  # base frame
+        rhs = tau_id[:, :6, None]
+        f0 = None if prior is None else prior.reshape(n, 12, 1) * mask
+        if f0 is not None:
+            rhs = rhs - amat @ f0
+        lam = np.linalg.solve(gram, rhs)
+        forces_col = np.swapaxes(amat, -1, -2) @ lam
+        if f0 is not None:
+            forces_col += f0
+        forces = forces_col[..., 0].reshape(n, 4, 3)  # base frame
         a_full = tau_id.copy()
         a_full[:, :6] -= (amat @ forces.reshape(n, 12, 1))[..., 0]
         for li in range(4):
@@ -133,7 +164,7 @@ class BatchDynamics:
 
 def solve_in_chunks(
     dyn: BatchDynamics, tau_id: FloatArray, kin: LegKinematics, contact: npt.NDArray[np.bool_], rot: FloatArray,
-    tau_cmd: FloatArray | None, chunk: int = 2048,
+    tau_cmd: FloatArray | None, chunk: int = 2048, prior: FloatArray | None = None,
 ) -> DynamicsResult:  # fmt: skip
     """Return :meth:`BatchDynamics.solve` over blocks of ``chunk`` samples (the stacks then stay in cache: ~30 %
     faster on 60 s logs, benchmarks/estimate_speed.py)."""
@@ -142,9 +173,10 @@ def solve_in_chunks(
         b = a + chunk
         sub = LegKinematics(foot_pos=kin.foot_pos[a:b], leg_jac=kin.leg_jac[a:b], leg_cols=kin.leg_cols, nv=kin.nv,
                             leg_axes=kin.leg_axes[a:b])  # fmt: skip
-        parts.append(dyn.solve(tau_id[a:b], sub, contact[a:b], rot[a:b], None if tau_cmd is None else tau_cmd[a:b]))
+        parts.append(dyn.solve(tau_id[a:b], sub, contact[a:b], rot[a:b], None if tau_cmd is None else tau_cmd[a:b],
+                               None if prior is None else prior[a:b]))  # fmt: skip
     if not parts:
-        return dyn.solve(tau_id, kin, contact, rot, tau_cmd)
+        return dyn.solve(tau_id, kin, contact, rot, tau_cmd, prior)
 
     def cat(name: str) -> FloatArray | None:
         arrays = [getattr(p, name) for p in parts]

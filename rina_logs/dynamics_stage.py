@@ -24,6 +24,8 @@ NO_RESIDUAL_NOTE = "dynamics: the log has no commanded torque (tau_cmd): a_act a
 
 
 ALIGNMENTS = ("zoh", "sample")
+#: Where f̂ starts from before the base rows fix it: "auto" = the foot-force sensors when the Run has them.
+STANCE_PRIORS = ("auto", "foot_force", "none")
 MOTION = ("q", "dq", "ddq", "est_quat", "est_linvel", "est_angvel", "est_linacc", "est_angacc")
 
 
@@ -66,13 +68,30 @@ class DynamicsInputs:
     contact: npt.NDArray[np.bool_]
     foot_radius_m: float
     alignment: str
+    prior: FloatArray | None = None  # (n, 4, 3) sensed stance forces, base frame (see :func:`sensed_forces`)
+
+
+def sensed_forces(foot_force: FloatArray, rot: FloatArray) -> FloatArray:
+    """Return the stance-force prior (N, 4, 3, base frame) of normal foot-force readings (N, 4): ``F_n Rᵀ e_z``.
+
+    The sensors give the normal force only: it is taken along the world vertical (level ground),
+    the tangential (friction) part is left to the base rows. Unreadable (NaN) sensors give 0.
+    """
+    normal = np.nan_to_num(np.asarray(foot_force, dtype=np.float64))
+    return np.asarray(normal[:, :, None] * rot[:, None, 2, :], dtype=np.float64)
 
 
 def dynamics_inputs(run: Run, robot: RobotModel, *, foot_radius_m: float | None = None,
-                    alignment: str = "zoh") -> DynamicsInputs:  # fmt: skip
-    """Return the finite rows of an estimated Run, aligned, with contact-point kinematics."""
+                    alignment: str = "zoh", stance_prior: str = "none") -> DynamicsInputs:  # fmt: skip
+    """Return the finite rows of an estimated Run, aligned, with contact-point kinematics (and the f̂ prior)."""
     if alignment not in ALIGNMENTS:
         raise ConfigError(f"dynamics alignment {alignment!r} unknown; use one of {list(ALIGNMENTS)}")
+    if stance_prior not in STANCE_PRIORS:
+        raise ConfigError(f"dynamics stance_prior {stance_prior!r} unknown; use one of {list(STANCE_PRIORS)}")
+    if stance_prior == "auto":
+        stance_prior = "foot_force" if run.has("foot_force") else "none"
+    if stance_prior == "foot_force" and not run.has("foot_force"):
+        raise MissingField("stance_prior='foot_force' but the Run has no foot_force columns", path=run.path)
     stage = run.meta.stage("estimate")
     params_in = stage.params if stage is not None else {}
     if foot_radius_m is None:
@@ -91,12 +110,18 @@ def dynamics_inputs(run: Run, robot: RobotModel, *, foot_radius_m: float | None 
     sel = {g: a[rows] for g, a in arrays.items()}
     rot = rotation_matrices(sel["est_quat"])
     kin = contact_points(leg_kinematics(robot, sel["q"]), rot, foot_radius_m)
+    prior = None
+    if stance_prior == "foot_force":
+        force = run.array("foot_force")
+        if alignment == "zoh":  # a force sensed at t_k+1 acted during [t_k, t_k+1), like the contact flags
+            force = np.vstack([force[1:], force[-1:]])
+        prior = sensed_forces(force[rows], rot)
     return DynamicsInputs(rows=rows, arrays=sel, rot=rot, kin=kin, contact=sel["contact"] > 0.5,
-                          foot_radius_m=foot_radius_m, alignment=alignment)  # fmt: skip
+                          foot_radius_m=foot_radius_m, alignment=alignment, prior=prior)  # fmt: skip
 
 
 def dynamics_run(run: Run, robot: RobotModel, *, foot_radius_m: float | None = None,
-                 alignment: str = "zoh") -> tuple[Run, list[str]]:  # fmt: skip
+                 alignment: str = "zoh", stance_prior: str = "auto") -> tuple[Run, list[str]]:  # fmt: skip
     """Return the Run with a_act, fhat_<leg>, and (with tau_cmd) res and rfree columns, plus notes for the user.
 
     Rows where any input is NaN (between segments) stay NaN. ``rfree_base`` holds the base rows of
@@ -105,14 +130,21 @@ def dynamics_run(run: Run, robot: RobotModel, *, foot_radius_m: float | None = N
     the bottom of round feet of ``foot_radius_m`` (default: the value the estimate stage used, else
     0.02 m). ``alignment``: "zoh" pairs the command at t_k with the motion over [t_k, t_k+1) (see
     :func:`zoh_interval`); "sample" evaluates everything at t_k.
+
+    ``stance_prior``: the base rows fix only 6 of the 3·n_stance stance-force components, so when
+    three or four feet are down (touchdown overlaps, a swing foot grazing the ground) the split of
+    the load between the legs is not observable from the motion; minimum norm shares it out evenly
+    and puts the error into the joint rows (y on the calves at every touchdown). "foot_force" takes
+    f̂ nearest the sensed normal forces instead (see :func:`sensed_forces`); "auto" does so when
+    the Run has foot_force columns (in newtons), "none" keeps minimum norm. r does not depend on it.
     """
-    inp = dynamics_inputs(run, robot, foot_radius_m=foot_radius_m, alignment=alignment)
+    inp = dynamics_inputs(run, robot, foot_radius_m=foot_radius_m, alignment=alignment, stance_prior=stance_prior)
     sel, rot = inp.arrays, inp.rot
     dyn = BatchDynamics(robot)
     v_body, vdot_lin = pinocchio_accelerations(rot, sel["est_linvel"], sel["est_angvel"], sel["est_linacc"])
     tau_id = dyn.inverse_dynamics(rot, sel["q"], np.hstack([v_body, sel["est_angvel"]]), sel["dq"],
                                   np.hstack([vdot_lin, sel["est_angacc"]]), sel["ddq"])  # fmt: skip
-    result = solve_in_chunks(dyn, tau_id, inp.kin, inp.contact, rot, sel.get("tau_cmd"))
+    result = solve_in_chunks(dyn, tau_id, inp.kin, inp.contact, rot, sel.get("tau_cmd"), prior=inp.prior)
     n = len(run)
 
     def full(arr: FloatArray) -> FloatArray:
@@ -137,7 +169,9 @@ def dynamics_run(run: Run, robot: RobotModel, *, foot_radius_m: float | None = N
             values[col] = filled[:, i]
     params: dict[str, JSONValue] = {
         "robot": robot.name, "model_path": str(robot.path), "model_sha256": robot.sha256,
-        "stance_forces": "damped minimum-norm least squares on the 6 base rows",
+        "stance_forces": "damped least squares on the 6 base rows, "
+                         + ("nearest the sensed foot forces" if inp.prior is not None else "minimum norm"),
+        "stance_prior": "foot_force" if inp.prior is not None else "none",
         "damping": DAMPING, "foot_radius_m": inp.foot_radius_m, "alignment": alignment,
         "rfree_base_frame": "base", "rfree_base_components": list(WRENCH),
         "residual": result.res is not None, "rows": int(inp.rows.size),

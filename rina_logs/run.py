@@ -45,7 +45,7 @@ CMD_FIELDS: tuple[str, ...] = ("vx", "vy", "vz", "wx", "wy", "wz")
 WRENCH: tuple[str, ...] = ("fx", "fy", "fz", "mx", "my", "mz")
 
 FloatArray = npt.NDArray[np.float64]
-JSONValue = Union[str, int, float, bool, None, list["JSONValue"], dict[str, "JSONValue"]]
+JSONValue = Union[str, int, float, bool, None, list["JSONValue"], dict[str, "JSONValue"]]  # noqa: UP007
 
 
 def model_joint_name(joint: str) -> str:
@@ -489,13 +489,17 @@ def read_run(path: str | Path) -> Run:
         raise SchemaError("Parquet file has no 'rina_logs' metadata: not a Run", path=p)
     meta = RunMeta.from_json(raw_meta, path=p)
     if meta.schema_version > SCHEMA_VERSION:
-        raise SchemaError(f"schema_version {meta.schema_version} is newer than this rina-logs ({SCHEMA_VERSION})", path=p)
+        raise SchemaError(
+            f"schema_version {meta.schema_version} is newer than this rina-logs ({SCHEMA_VERSION})", path=p
+        )
     run = Run(table=table, meta=meta, path=p)
     validate(run, p)
     return run
 
 
-def atomic_write_bytes(path: str | Path, data: bytes, *, inputs: Iterable[str | Path] = (), overwrite: bool = True) -> Path:
+def atomic_write_bytes(
+    path: str | Path, data: bytes, *, inputs: Iterable[str | Path] = (), overwrite: bool = True
+) -> Path:
     """Write bytes to ``path`` atomically (temp file in the same folder, then rename)."""
     target = Path(path)
     _check_target(target, inputs, overwrite)
@@ -527,9 +531,7 @@ def _check_target(target: Path, inputs: Iterable[str | Path], overwrite: bool) -
         raise OutputExists("output exists; pass --force to replace it", path=target)
 
 
-def write_run(
-    run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), overwrite: bool = False
-) -> Path:
+def write_run(run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), overwrite: bool = False) -> Path:
     """Validate and write a Run atomically; never overwrites an input, nor an output unless asked."""
     target = Path(path)
     inputs = list(inputs) + ([run.path] if run.path is not None else [])

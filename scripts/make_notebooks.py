@@ -38,8 +38,10 @@ WALKTHROUGH = [
         "Every step is the same CLI command you would type; the notebook only adds plots."
     ),
     new_code_cell(SETUP),
-    new_markdown_cell("## 1. Import\n`rina-logs import` maps joints by name, resamples every topic onto the joint-state "
-                      "clock and records gaps, drops and duplicates in the Run's metadata."),
+    new_markdown_cell(
+        "## 1. Import\n`rina-logs import` maps joints by name, resamples every topic onto the joint-state "
+        "clock and records gaps, drops and duplicates in the Run's metadata."
+    ),
     new_code_cell(
         'log = SAMPLES / "7.5lb-F_lateral.bag"\n'
         'assert rina_logs(["inspect", str(log)]) == 0\n'
@@ -48,24 +50,28 @@ WALKTHROUGH = [
         'print(len(raw), "samples at", raw.meta.sample_rate_hz, "Hz; payload:", raw.meta.payload)\n'
         'raw.table.filter(like="FR_").head()'
     ),
-    new_markdown_cell("## 2. Reconstruct the motion\n`rina-logs estimate` runs the Kalman filter + RTS smoother "
-                      "for the base state, detects contacts, differentiates joint velocities, and with Pinocchio "
-                      "computes **a_act** (the torque the measured motion needed, stance forces fitted to the "
-                      "unactuated base rows) and the residual **y = a_act − a_ex**."),
+    new_markdown_cell(
+        "## 2. Reconstruct the motion\n`rina-logs estimate` runs the Kalman filter + RTS smoother "
+        "for the base state, detects contacts, differentiates joint velocities, and with Pinocchio "
+        "computes **a_act** (the torque the measured motion needed, stance forces fitted to the "
+        "unactuated base rows) and the residual **y = a_act − a_ex**."
+    ),
     new_code_cell(
         'assert rina_logs(["estimate", str(OUT / "runs" / "7.5lb-F_lateral.parquet"), "--out", str(OUT / "est"), "--force"]) == 0\n'
         'run = read_run(OUT / "est" / "7.5lb-F_lateral.parquet")\n'
         'y = run.array("res")\n'
         'rms = pd.Series(np.sqrt(np.mean(y**2, axis=0)), index=JOINT_NAMES, name="RMS of y (N·m)")\n'
-        'rms.round(3)'
+        "rms.round(3)"
     ),
-    new_markdown_cell("**What the figure means.** A payload forward of the trunk origin loads the front legs: the "
-                      "nominal model under-predicts the support torque the thigh and calf motors must give, so y on "
-                      "those joints is large and has a steady part. Velocity tracking (top) shows how the controller "
-                      "copes."),
+    new_markdown_cell(
+        "**What the figure means.** A payload forward of the trunk origin loads the front legs: the "
+        "nominal model under-predicts the support torque the thigh and calf motors must give, so y on "
+        "those joints is large and has a steady part. Velocity tracking (top) shows how the controller "
+        "copes."
+    ),
     new_code_cell(
-        'fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)\n'
-        't = run.t\n'
+        "fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)\n"
+        "t = run.t\n"
         'ax[0].plot(t, run.table["cmd_vy"], label="commanded vy")\n'
         'if "gt_linvel_y" in run.table: ax[0].plot(t, run.table["gt_linvel_y"], label="ground truth vy (world)")\n'
         'ax[0].plot(t, run.table["est_linvel_y"], label="estimated vy (world)")\n'
@@ -75,9 +81,11 @@ WALKTHROUGH = [
         'ax[1].legend(); ax[1].set_ylabel("N·m"); ax[1].set_xlabel("t (s)")\n'
         'fig.tight_layout(); fig.savefig(OUT / "walkthrough_residual.png")'
     ),
-    new_markdown_cell("## 3. Diagnose\n`rina-logs diagnose` fits every effect of its registry to the contact-free "
-                      "residual r on training time blocks, keeps what is physically plausible and explains held-out "
-                      "time, and reports parameters with uncertainties."),
+    new_markdown_cell(
+        "## 3. Diagnose\n`rina-logs diagnose` fits every effect of its registry to the contact-free "
+        "residual r on training time blocks, keeps what is physically plausible and explains held-out "
+        "time, and reports parameters with uncertainties."
+    ),
     new_code_cell(
         'assert rina_logs(["diagnose", str(OUT / "est" / "7.5lb-F_lateral.parquet"), "--out", str(OUT / "diag"), "--force"]) == 0\n'
         'results = json.loads((OUT / "diag" / "results.json").read_text())\n'
@@ -108,15 +116,17 @@ COMPARISON = [
         '                  "--law", "ls", "kalman", "--out", str(OUT / "replay"), "--force"]) == 0\n'
         'print((OUT / "replay" / "metrics.md").read_text()[:2500])'
     ),
-    new_markdown_cell("**Reading the plot.** The measured residual y (grey) on one calf joint, against each "
-                      "compensator's prediction ŷ. RINA's prediction follows y after its first few adaptation "
-                      "windows; the MLP, trained only on centred payloads, keeps predicting the centred residual."),
+    new_markdown_cell(
+        "**Reading the plot.** The measured residual y (grey) on one calf joint, against each "
+        "compensator's prediction ŷ. RINA's prediction follows y after its first few adaptation "
+        "windows; the MLP, trained only on centred payloads, keeps predicting the centred residual."
+    ),
     new_code_cell(
-        'fig, ax = plt.subplots(figsize=(9, 3.5))\n'
+        "fig, ax = plt.subplots(figsize=(9, 3.5))\n"
         'truth = read_run(est["7.5lb-F_lateral"])\n'
         'ax.plot(truth.t, truth.table["res_FR_calf"], color="0.6", label="y (measured)")\n'
         'for p in sorted((OUT / "replay").glob("*.parquet")):\n'
-        '    r = read_run(p)\n'
+        "    r = read_run(p)\n"
         '    ax.plot(r.t, r.table["yhat_FR_calf"], label=p.stem.split(".", 1)[-1])\n'
         'ax.set_xlabel("t (s)"); ax.set_ylabel("N·m"); ax.legend(); fig.tight_layout()\n'
         'fig.savefig(OUT / "comparison_yhat.png")'

@@ -3,8 +3,10 @@
     .venv/bin/python scripts/make_sample_logs.py            # rewrite every sample and the manifest
     .venv/bin/python scripts/make_sample_logs.py --check    # re-simulate the first second of each, compare
 
-Each sample is 4 s of the closed loop (WBIC controller, MuJoCo plant) with the joint/IMU topics at 166.7 Hz
-(every third control step) so a log stays under 2 MB. The check re-runs the first second of a sample and
+Each sample is 3-4 s of the closed loop (WBIC controller, MuJoCo plant). The joint/IMU topics are written at
+the robot's 500 Hz where the format compresses enough to stay under 2 MB (MCAP: zstd chunks; ROS 1 bag: lz4
+chunks); the bare ROS 2 .db3 (sqlite3, no compression without a bag folder's metadata.yaml) and the CSV (text)
+are written at 250 Hz (every second control step) to fit. The check re-runs the first second of a sample and
 compares it with the committed file read back through the importer: it fails when the controller, the plant
 or the writers changed since the logs were made (then run this script again and commit the result).
 """
@@ -28,8 +30,8 @@ from rina_logs.run import atomic_write_bytes, sha256_file
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_DIR = ROOT / "sample_logs"
-DURATION_S = 4.0
-RATE_HZ = 500.0 / 3  # every third control step
+FULL_RATE_HZ = 500.0  # the control rate, as a Go1 logs
+HALF_RATE_HZ = 250.0  # every second control step, for the formats without compression
 MAX_BYTES = 2_000_000
 
 
@@ -42,6 +44,9 @@ class Sample:
     profile: str
     effects: tuple[str, ...] = ()
     undeclared: bool = False
+    duration_s: float = 4.0
+    rate_hz: float = FULL_RATE_HZ
+    fmt: str | None = None  # writer format; None: from the extension
 
     def build(self) -> Scenario:
         """Return the scenario this sample runs."""
@@ -51,22 +56,24 @@ class Sample:
     def spec(self) -> dict[str, object]:
         """Return the generator inputs of this sample (recorded in the manifest)."""
         return {"scenario": self.scenario, "profile": self.profile, "effects": list(self.effects),
-                "undeclared": self.undeclared, "duration_s": DURATION_S, "rate_hz": RATE_HZ}
+                "undeclared": self.undeclared, "duration_s": self.duration_s, "rate_hz": self.rate_hz,
+                "format": self.fmt or Path(self.file).suffix[1:]}
 
 
 SAMPLES: tuple[Sample, ...] = (
     Sample("mount_forward.mcap", "mount", "forward"),
-    Sample("10lb_centred_yaw.db3", "10lb", "yaw"),
-    Sample("7.5lb-F_lateral.bag", "7.5lb-F", "lateral"),
+    Sample("10lb_centred_yaw.mcap", "10lb", "yaw"),
+    Sample("7.5lb-F_lateral.bag", "7.5lb-F", "lateral", fmt="bag-lz4"),
     Sample("mount_undeclared_friction.csv", "mount", "forward",
-           ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",), undeclared=True),
+           ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",), undeclared=True, rate_hz=HALF_RATE_HZ),
+    Sample("5lb_centred_lateral.db3", "5lb", "lateral", duration_s=3.0, rate_hz=HALF_RATE_HZ),
 )
 
 
 def make(sample: Sample, folder: Path) -> dict[str, object]:
     """Simulate and write one sample; return its manifest entry."""
-    log = simulate(sample.build(), duration=DURATION_S)
-    path = log.write(folder / sample.file, overwrite=True, rate_hz=RATE_HZ)
+    log = simulate(sample.build(), duration=sample.duration_s)
+    path = log.write(folder / sample.file, fmt=sample.fmt, overwrite=True, rate_hz=sample.rate_hz)
     size = path.stat().st_size
     if size > MAX_BYTES:
         raise SystemExit(f"{path}: {size} bytes is over the {MAX_BYTES} byte budget for a sample log")
@@ -78,7 +85,7 @@ def make(sample: Sample, folder: Path) -> dict[str, object]:
 def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[str, float]:
     """Return the largest difference per signal between a fresh ``seconds`` of ``sample`` and the committed log."""
     committed = import_log(folder / sample.file, get_preset("ros2-standard"))
-    fresh = simulate(sample.build(), duration=seconds).streams(RATE_HZ)
+    fresh = simulate(sample.build(), duration=seconds).streams(sample.rate_hz)
     n = len(fresh.joint_t_ns)
     diffs = {}
     for prefix, values in (("q", fresh.q), ("dq", fresh.dq), ("tau_cmd", fresh.tau_cmd),

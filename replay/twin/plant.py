@@ -25,6 +25,8 @@ from rina_logs.run import JOINT_NAMES, LEGS, model_joint_name
 MOUNT_BODY, PLATES_BODY, EXTRA_BODY = "rina_mount", "rina_plates", "rina_extra"
 STAND_Q = np.array([0.0, 0.8, -1.6] * 4)  # the MJCF's "stand" keyframe, used when a plant has none
 STAND_HEIGHT = 0.30
+START_CLEARANCE_M = 0.001  # gap left under the lowest leg geom at reset on rough ground (the robot drops onto it)
+_DOWN = np.array([0.0, 0.0, -1.0])
 _COMMENT = re.compile(r"<!--.*?-->", re.DOTALL)
 
 
@@ -49,7 +51,11 @@ class Plant:
             self.model.body_inertia[self.plates_body] = 0.0
 
     def reset(self) -> None:
-        """Put the robot in the standing pose (the MJCF's 'stand' keyframe if it has one) at rest."""
+        """Put the robot in the standing pose (the MJCF's 'stand' keyframe if it has one) at rest.
+
+        On a heightfield the keyframe's height (meant for a flat floor) would start feet and calves inside
+        the stones, so the base is lifted until no robot geom touches the ground (``lift_clear_of_ground``).
+        """
         key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "stand")
         if key >= 0:
             mujoco.mj_resetDataKeyframe(self.model, self.data, key)
@@ -58,6 +64,32 @@ class Plant:
             self.data.qpos[2] = STAND_HEIGHT
             self.data.qpos[self.index.qadr] = STAND_Q
         mujoco.mj_forward(self.model, self.data)
+        if self.model.geom_type[self.index.floor_geom] == mujoco.mjtGeom.mjGEOM_HFIELD:
+            self.lift_clear_of_ground()
+
+    def ground_height(self, x: float, y: float) -> float:
+        """Return the height of the ground (floor plane or heightfield) under the world point (x, y)."""
+        m, d, floor = self.model, self.data, self.index.floor_geom
+        base = float(d.geom_xpos[floor, 2]) if floor >= 0 else 0.0
+        if floor < 0 or m.geom_type[floor] != mujoco.mjtGeom.mjGEOM_HFIELD:
+            return base
+        top = base + float(m.hfield_size[m.geom_dataid[floor]][2]) + 1.0
+        dist = mujoco.mj_rayHfield(m, d, floor, np.array([x, y, top]), _DOWN)
+        return top - dist if dist >= 0 else base
+
+    def lift_clear_of_ground(self, clearance: float = START_CLEARANCE_M) -> float:
+        """Return how far the base was raised so that every robot geom is ``clearance`` above the ground."""
+        m, d, floor = self.model, self.data, self.index.floor_geom
+        lifted = 0.0
+        for _ in range(20):  # each pass clears the deepest contact; a new one can appear only on a higher stone
+            depth = [-float(c.dist) for c in d.contact[: d.ncon] if floor in (int(c.geom[0]), int(c.geom[1]))]
+            if not depth:
+                break
+            step = max(depth) + clearance
+            d.qpos[2] += step
+            lifted += step
+            mujoco.mj_forward(m, d)
+        return lifted
 
 
 def _trunk(world: ET.Element, path: Path) -> ET.Element:

@@ -28,8 +28,11 @@ from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
 
-FALL_HEIGHT = 0.15  # m, trunk height below which the robot has fallen
-FALL_TILT = 1.0  # rad, |roll| or |pitch| above which the robot has fallen
+FALL_HEIGHT = 0.15  # m, trunk height above the ground under it below which the robot has fallen (~half standing)
+FALL_TILT = 1.0  # rad, |roll| or |pitch| above which the robot has fallen at once
+FALL_TILT_SUSTAINED = 0.8  # rad, |roll| or |pitch| above which the robot has fallen when it lasts FALL_TILT_HOLD_S
+FALL_TILT_HOLD_S = 0.1
+FALL_GEOM_PARTS = ("trunk", "hip", "thigh")  # a ground contact on a geom of these bodies is a fall
 CONTACT_THRESHOLD_N = 1.0  # a foot is in contact when its normal force exceeds this
 
 
@@ -51,6 +54,45 @@ def _roll_pitch(quat: np.ndarray) -> tuple[float, float]:
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     return roll, pitch
+
+
+class FallDetector:
+    """Tells when the robot has fallen: trunk low over the ground, tilted over, or lying on trunk, hip or thigh."""
+
+    def __init__(self, dt: float) -> None:
+        self.hold_steps = max(1, round(FALL_TILT_HOLD_S / dt))
+        self.tilted_steps = 0
+
+    def check(self, height: float, roll: float, pitch: float, body_contact: str | None) -> str | None:
+        """Return why the robot has fallen (None while it has not); call once per control step."""
+        tilt = max(abs(roll), abs(pitch))
+        self.tilted_steps = self.tilted_steps + 1 if tilt > FALL_TILT_SUSTAINED else 0
+        if not height >= FALL_HEIGHT:  # NaN height falls too
+            return f"trunk {height:.3f} m above the ground (< {FALL_HEIGHT} m)"
+        if body_contact is not None:
+            return f"{body_contact} touches the ground"
+        if tilt > FALL_TILT or self.tilted_steps >= self.hold_steps:
+            name, value = ("roll", roll) if abs(roll) >= abs(pitch) else ("pitch", pitch)
+            return f"{name} {value:+.2f} rad"
+        return None
+
+
+def _fall_geoms(m: mujoco.MjModel) -> list[str | None]:
+    """Return, per geom, the name of its body when a ground contact there is a fall (trunk, hips, thighs)."""
+    out: list[str | None] = []
+    for g in range(m.ngeom):
+        body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) or ""
+        out.append(body if any(body == p or body.endswith("_" + p) for p in FALL_GEOM_PARTS) else None)
+    return out
+
+
+def _body_on_ground(d: mujoco.MjData, fall_geom: list[str | None], floor: int) -> str | None:
+    """Return the body of a trunk/hip/thigh geom that touches the floor, if any."""
+    for g0, g1 in d.contact.geom[: d.ncon].tolist():
+        other = g1 if g0 == floor else g0 if g1 == floor else -1
+        if other >= 0 and fall_geom[other] is not None:
+            return fall_geom[other]
+    return None
 
 
 def _noisy_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
@@ -166,6 +208,8 @@ def simulate(
 
         bar = tqdm(total=round(n * dt, 1), unit="sim s", desc=scenario.name, leave=False)
     fell_at: float | None = None
+    fall_reason: str | None = None
+    falls, fall_geom = FallDetector(dt), _fall_geoms(m)
     k_end = n
     qpos, qvel = d.qpos, d.qvel
     qsel, vsel = _as_slice(idx.qadr), _as_slice(idx.dofadr)  # a view instead of a gather when contiguous (Go1)
@@ -206,7 +250,9 @@ def simulate(
         t4 = time.perf_counter()
         log.record_command(k, a_ex, yhat, command, d.qfrc_actuator[vsel] + nz["tau"][k], out.contact_plan)
         roll, pitch = _roll_pitch(quat)
-        if not pos[2] >= FALL_HEIGHT or abs(roll) > FALL_TILT or abs(pitch) > FALL_TILT:  # NaN height falls too
+        fall_reason = falls.check(pos[2] - sim_plant.ground_height(pos[0], pos[1]), roll, pitch,
+                                  _body_on_ground(d, fall_geom, idx.floor_geom) if d.ncon else None)
+        if fall_reason is not None:
             fell_at, k_end = float(t[k]), k + 1
         if bar is not None and k % 250 == 249:
             bar.update(round(250 * dt, 1))
@@ -222,10 +268,11 @@ def simulate(
     log = log.truncated(k_end)
     log.t, log.b_ex = t[:k_end], b_ex[:k_end]
     log.contact = log.foot_force > CONTACT_THRESHOLD_N
-    log.fell, log.fell_at = fell_at is not None, fell_at
+    log.fell, log.fell_at, log.fall_reason = fell_at is not None, fell_at, fall_reason
     log.timing = timing
     warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}
     log.metadata = twin_metadata(scenario, sim_plant, seed=seed, duration=float(k_end * dt),
                                  compensator=None if compensator is None else compensator.name,
-                                 fell_at=fell_at, contact_threshold=CONTACT_THRESHOLD_N, warnings=warnings)
+                                 fell_at=fell_at, fall_reason=fall_reason, contact_threshold=CONTACT_THRESHOLD_N,
+                                 warnings=warnings)
     return log

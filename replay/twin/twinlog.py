@@ -67,6 +67,7 @@ class TwinLog:
     contact_plan: np.ndarray  # (N, 4) bool, the controller's stance schedule
     fell: bool = False
     fell_at: float | None = None
+    fall_reason: str | None = None  # what the fall detector saw, e.g. "trunk touches the ground"
     timing: dict[str, float] = field(default_factory=dict)  # seconds spent per part of the loop
     metadata: dict[str, JSONValue] = field(default_factory=dict)  # the /rina_logs/metadata record
 
@@ -123,7 +124,7 @@ class TwinLog:
     def summary(self) -> str:
         """Return one line: scenario, duration, fell or not, tracking RMSE."""
         rmse = self.tracking_rmse()
-        fell = f"FELL at {self.fell_at:.2f} s" if self.fell else "no fall"
+        fell = f"FELL at {self.fell_at:.2f} s ({self.fall_reason})" if self.fell else "no fall"
         if not np.isfinite(rmse.linear):
             return f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE n/a (under 1 s)"
         return (f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE linear "
@@ -172,7 +173,7 @@ def _payload_truth(scenario: Scenario) -> tuple[dict[str, JSONValue], dict[str, 
 
 
 def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: float, compensator: str | None,
-                  fell_at: float | None, contact_threshold: float,
+                  fell_at: float | None, contact_threshold: float, fall_reason: str | None = None,
                   warnings: dict[str, int] | None = None) -> dict[str, JSONValue]:
     """Return the /rina_logs/metadata record: declared payload (if declared), terrain, effects (ground truth)..."""
     declared, payload_effect = _payload_truth(scenario)
@@ -188,7 +189,7 @@ def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: floa
             "declare_payload": scenario.declare_payload,
             "payload_events": [{"t": e.t, "action": e.action} for e in scenario.payload_events],
             "noise": scenario.noise.to_json(),
-            "fell_at_s": fell_at, "mujoco_warnings": dict(warnings or {}),
+            "fell_at_s": fell_at, "fall_reason": fall_reason, "mujoco_warnings": dict(warnings or {}),
         },
         "gt_contact_threshold_n": contact_threshold,
     }  # fmt: skip

@@ -49,6 +49,9 @@ def register(sub: Any) -> None:
         help="also drop a 10 lb payload at S seconds and time the recovery of each RINA method",
     )
     p.add_argument("--drop-duration", type=float, default=16.0, help="length of the payload-drop run (default 16 s)")
+    p.add_argument("--drop-profile", default="outdoor",
+                   help="command profile of the payload-drop run (default outdoor: a steady straight line, so the "
+                   "error changes only because of the drop)")  # fmt: skip
     p.add_argument(
         "--open-loop",
         nargs="+",

@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     _call(Step("estimate state, a_act and residuals", ["estimate", *map(str, raw), "--out", str(out / "estimated"),
                                                        "--force"]), steps, main)
     est = sorted((out / "estimated").glob("*.parquet"))
-    train, ood, undeclared = _classify(est)
+    train, ood, _undeclared = _classify(est)
     if len(train) < 2:
         raise ConfigError(f"the demo needs at least two centred, declared payload logs to train on; found {len(train)}")
     ds_train, ds_eval = out / "dataset", out / "dataset_eval"

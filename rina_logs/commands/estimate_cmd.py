@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from rina_logs.dynamics_stage import ALIGNMENTS, dynamics_run
+from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS, dynamics_run
 from rina_logs.errors import ModelError, OutputExists, RinaLogsError
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS, estimate_run
@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="do not assume flat ground at z = 0 for planted feet (rough terrain)")
     p.add_argument("--alignment", choices=ALIGNMENTS, default="zoh",
                    help="pair the command at t_k with the motion over [t_k, t_k+1) ('zoh', default) or at t_k")
+    p.add_argument("--stance-prior", choices=STANCE_PRIORS, default="auto",
+                   help="start the stance-force estimate f̂ from the foot-force sensors (N) ('foot_force'; 'auto', "
+                        "default: when the Run has them) or use the minimum-norm split ('none')")
     p.add_argument("--force", action="store_true", help="replace existing output files")
     p.set_defaults(func=run)
 
@@ -96,7 +99,7 @@ def process(path: Path, args: argparse.Namespace, config: EstimateConfig, cache:
     run = read_run(path)
     robot = robot_for(run, args.robot, cache)
     estimated = estimate_run(run, robot, config, kalman=args.kalman)
-    result, notes = dynamics_run(estimated, robot, alignment=args.alignment)
+    result, notes = dynamics_run(estimated, robot, alignment=args.alignment, stance_prior=args.stance_prior)
     for note in notes:
         print(f"warning: {path}: {note}", file=sys.stderr)
     return write_run(result, target, inputs=[path], overwrite=args.force)

@@ -40,7 +40,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         help="topic layout preset (default ros2-standard; CSV in Run column names needs none)",
     )
-    how.add_argument("--map", type=Path, metavar="FILE", help="TOML topic map for any other layout (docs/topic_map.md)")
+    how.add_argument(
+        "--map",
+        type=Path,
+        metavar="FILE",
+        help="TOML topic map for any other layout (see the README, section Topic maps)",
+    )
     p.add_argument("--robot", type=Path, metavar="PATH", help="robot model (MJCF or URDF); default the bundled Go1")
     p.add_argument(
         "--max-gap",

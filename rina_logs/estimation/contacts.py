@@ -29,16 +29,17 @@ def hysteresis(signal: FloatArray, on: float, off: float, *, start: bool | None 
     return np.where(last >= 0, state, initial)
 
 
-def force_from_torque(
-    tau: FloatArray, tau_gravity: FloatArray, leg_jac: FloatArray, rot: FloatArray
-) -> FloatArray:
-    """Return the vertical ground force (N, 4) each leg's torques imply: ``f = −J⁻ᵀ (τ − τ_g)`` rotated to world.
+def force_from_torque(tau: FloatArray, tau_model: FloatArray, leg_jac: FloatArray, rot: FloatArray) -> FloatArray:
+    """Return the vertical ground force (N, 4) each leg's torques imply: ``f = −J⁻ᵀ (τ − τ_model)`` rotated to world.
 
-    ``tau`` and ``tau_gravity`` are (N, 4, 3) per leg, ``leg_jac`` (N, 4, 3, 3) base-frame foot
-    Jacobians of the leg joints, ``rot`` (N, 3, 3) world-from-base. A singular (straight) leg
-    gets a damped least-squares force instead of an infinite one.
+    ``tau`` and ``tau_model`` are (N, 4, 3) per leg: the joint torques, and the joint rows of the
+    robot's inverse dynamics with no foot force (``M v̇ + h``: gravity alone for a static estimate,
+    or gravity plus the leg's inertial and velocity terms, which a swinging leg needs — without
+    them a swing leg's own acceleration reads as a ground force). ``leg_jac`` (N, 4, 3, 3):
+    base-frame foot Jacobians of the leg joints, ``rot`` (N, 3, 3) world-from-base. A singular
+    (straight) leg gets a damped least-squares force instead of an infinite one.
     """
-    rhs = -(tau - tau_gravity)[..., None]
+    rhs = -(tau - tau_model)[..., None]
     # damped least squares of Jᵀ f = rhs: (J Jᵀ + λ I) f = J rhs; λ only matters at a singular (straight) leg
     gram = leg_jac @ np.swapaxes(leg_jac, -1, -2) + 1e-8 * np.eye(3)
     f_base = np.linalg.solve(gram, leg_jac @ rhs)[..., 0]

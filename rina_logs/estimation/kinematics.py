@@ -99,6 +99,36 @@ def _rotations(axis: FloatArray, angle: FloatArray) -> FloatArray:
     return np.asarray(np.eye(3) + s * k + c1 * (k @ k), dtype=np.float64)
 
 
+def _times(rot: FloatArray, fixed: npt.ArrayLike) -> FloatArray:
+    """Return ``rot @ fixed`` for a stack of rotations (N, 3, 3) and one vector (3,) or matrix (3, 3), by BLAS.
+
+    (numpy's stacked matmul loops over the N tiny products; one (3N, 3) product is several times faster.)
+    """
+    m = np.asarray(fixed, dtype=np.float64)
+    n = rot.shape[0]
+    out = np.ascontiguousarray(rot).reshape(3 * n, 3) @ m
+    return np.asarray(out.reshape(n, 3, *m.shape[1:]), dtype=np.float64)
+
+
+def _turn(rot: FloatArray | None, axis: FloatArray, angle: FloatArray) -> FloatArray:
+    """Return ``rot @ R(axis, angle)`` (N, 3, 3); ``rot`` None is the identity.
+
+    About a coordinate axis only two columns of ``rot`` mix (no stacked 3×3 product).
+    """
+    if rot is None:
+        return _rotations(axis, angle)
+    for i in range(3):
+        if axis[i] == 1.0:
+            j, k = (i + 1) % 3, (i + 2) % 3
+            c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+            out = np.empty_like(rot)
+            out[:, :, i] = rot[:, :, i]
+            out[:, :, j] = c * rot[:, :, j] + s * rot[:, :, k]
+            out[:, :, k] = c * rot[:, :, k] - s * rot[:, :, j]
+            return out
+    return np.asarray(rot @ _rotations(axis, angle), dtype=np.float64)
+
+
 def leg_kinematics(robot: RobotModel, q: FloatArray) -> LegKinematics:
     """Return foot positions and foot Jacobians for joint angles ``q`` (N, 12, our order), base frame."""
     q = np.asarray(q, dtype=np.float64)
@@ -119,17 +149,16 @@ def leg_kinematics(robot: RobotModel, q: FloatArray) -> LegKinematics:
         for k, jid in enumerate(chains[leg] or []):
             place = model.jointPlacements[jid]
             p_rot = np.asarray(place.rotation)
-            trans = trans + (np.asarray(place.translation) if rot is None else rot @ np.asarray(place.translation))
+            trans = trans + (np.asarray(place.translation) if rot is None else _times(rot, place.translation))
             if not np.allclose(p_rot, np.eye(3)):
-                rot = np.broadcast_to(p_rot, (n, 3, 3)) if rot is None else rot @ p_rot
+                rot = np.broadcast_to(p_rot, (n, 3, 3)) if rot is None else _times(rot, p_rot)
             axis = _joint_axis(model.joints[jid])
             assert axis is not None  # checked by _chain
-            origins.append((trans, np.broadcast_to(axis, (n, 3)) if rot is None else rot @ axis))
+            origins.append((trans, np.broadcast_to(axis, (n, 3)) if rot is None else _times(rot, axis)))
             cols[li, k] = int(model.joints[jid].idx_v)
-            turn = _rotations(axis, q[:, column_of_q[int(model.joints[jid].idx_q)]])
-            rot = turn if rot is None else rot @ turn
+            rot = _turn(rot, axis, q[:, column_of_q[int(model.joints[jid].idx_q)]])
         offset = np.asarray(model.frames[robot.foot_frames[leg]].placement.translation)
-        foot = trans + (offset if rot is None else rot @ offset)
+        foot = trans + (offset if rot is None else _times(rot, offset))
         pos[:, li] = foot
         for k, (origin, axis_b) in enumerate(origins):
             jac[:, li, :, k] = np.cross(axis_b, foot - origin)

@@ -7,8 +7,8 @@ its own, rows between segments stay NaN and are flagged):
    accelerometer sample, yaw 0) when the log has none;
 2. joint velocities from the log, or Savitzky–Golay derivatives of q; joint accelerations from the
    log, or Savitzky–Golay derivatives of dq;
-3. leg kinematics; contacts from foot forces, else from force estimated from torques, else from
-   foot heights (hysteresis in each case);
+3. leg kinematics; contacts from foot forces, else from the force the torques imply beyond the
+   legs' own inverse dynamics, else from foot heights (hysteresis in each case);
 4. base position and velocity by the Kalman filter and RTS smoother (:mod:`.kalman`);
 5. base linear and angular acceleration by differentiating the smoothed velocity and the gyro.
 """
@@ -172,7 +172,8 @@ class Estimator:
         dq = run.array("dq")[sl] if has["dq"] else differentiate(q, dt, win, cfg.sg_order)
         ddq = run.array("ddq")[sl] if has["ddq"] else differentiate(dq, dt, win, cfg.sg_order)
         kin = contact_points(leg_kinematics(self.robot, q), rot, cfg.foot_radius_m)
-        contact = self._contacts(run, sl, source, rot, q, kin)
+        motion = {"dq": dq, "ddq": ddq, "gyro": gyro, "f_imu": f_imu}
+        contact = self._contacts(run, sl, source, rot, q, kin, motion, dt)
         foot_rel = np.einsum("nij,nlj->nli", rot, kin.foot_pos)
         leg_vel = np.einsum("nlij,nlj->nli", kin.leg_jac, dq[:, self._leg_joint_columns(kin)])
         foot_vel = -np.einsum("nij,nlj->nli", rot, np.cross(gyro[:, None, :], kin.foot_pos) + leg_vel)
@@ -201,7 +202,8 @@ class Estimator:
         return np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols], dtype=np.int64)
 
     def _contacts(self, run: Run, sl: slice, source: str, rot: FloatArray, q: FloatArray,
-                  kin: LegKinematics) -> npt.NDArray[np.bool_]:  # fmt: skip
+                  kin: LegKinematics, motion: dict[str, FloatArray], dt: float) -> npt.NDArray[np.bool_]:  # fmt: skip
+        """Return contact flags (N, 4) from foot forces, else torques against the legs' dynamics, else foot heights."""
         cfg = self.config
         if source == "foot_force":
             force = np.nan_to_num(run.array("foot_force")[sl])
@@ -209,8 +211,12 @@ class Estimator:
         if source == "torque":
             tau = run.array("tau_cmd" if run.has("tau_cmd") else "tau_meas")[sl]
             tau = np.nan_to_num(tau)
-            tau_g = self.dynamics.gravity_torques(rot, q)
-            force = ct.force_from_torque(tau.reshape(-1, 4, 3), tau_g.reshape(-1, 4, 3), kin.leg_jac, rot)
+            # the torques minus the legs' own dynamics (gravity, inertia, velocity terms, base motion from the
+            # IMU): a quasi-static model reads a swing leg's acceleration as a ground force
+            angacc = differentiate(motion["gyro"], dt, cfg.window(cfg.acc_window_s, 1.0 / dt), cfg.sg_order)
+            tau_model = self.dynamics.imu_inverse_dynamics(rot, q, motion["dq"], motion["ddq"], motion["gyro"],
+                                                           motion["f_imu"], angacc)  # fmt: skip
+            force = ct.force_from_torque(tau.reshape(-1, 4, 3), tau_model.reshape(-1, 4, 3), kin.leg_jac, rot)
             return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
         height = ct.height_signal(np.einsum("nij,nlj->nli", rot, kin.foot_pos))
         return ~ct.hysteresis(height, cfg.height_off_m, cfg.height_on_m, start=False)

@@ -35,8 +35,9 @@ class RobotModel:
 
     def info(self) -> RobotInfo:
         """Return the metadata record describing this model."""
-        return RobotInfo(name=self.name, model_path=str(self.path), model_sha256=self.sha256,
-                         joint_names=list(self.joint_names))
+        return RobotInfo(
+            name=self.name, model_path=str(self.path), model_sha256=self.sha256, joint_names=list(self.joint_names)
+        )
 
     def new_data(self) -> pin.Data:
         """Return a fresh Pinocchio data object for this model."""
@@ -51,7 +52,9 @@ class RobotModel:
         out[self.q_index] = np.asarray(q, dtype=float)
         return out
 
-    def velocity(self, base_linvel_body: npt.ArrayLike, base_angvel_body: npt.ArrayLike, dq: npt.ArrayLike) -> np.ndarray:
+    def velocity(
+        self, base_linvel_body: npt.ArrayLike, base_angvel_body: npt.ArrayLike, dq: npt.ArrayLike
+    ) -> np.ndarray:
         """Return Pinocchio's v (base twist in the base frame, then joints in our order)."""
         out = np.zeros(self.model.nv)
         out[:3] = np.asarray(base_linvel_body, dtype=float)
@@ -94,7 +97,13 @@ def load_robot(path: str | Path | None = None, *, joint_names: tuple[str, ...] =
         foot_frames[leg] = model.getFrameId(fname)
     mass = float(sum(inertia.mass for inertia in model.inertias))
     return RobotModel(
-        name=p.stem, path=p, sha256=sha256_file(p), model=model, joint_names=list(joint_names),
-        q_index=np.asarray(q_index, dtype=np.int64), v_index=np.asarray(v_index, dtype=np.int64),
-        foot_frames=foot_frames, total_mass=mass,
+        name=p.stem,
+        path=p,
+        sha256=sha256_file(p),
+        model=model,
+        joint_names=list(joint_names),
+        q_index=np.asarray(q_index, dtype=np.int64),
+        v_index=np.asarray(v_index, dtype=np.int64),
+        foot_frames=foot_frames,
+        total_mass=mass,
     )

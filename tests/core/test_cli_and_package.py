@@ -59,7 +59,11 @@ def test_console_script_runs() -> None:
 
 def test_every_package_directory_is_listed_in_pyproject() -> None:
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    roots = {"rina_logs": ROOT / "rina_logs", "rina_logs.importers": ROOT / "importers", "rina_logs.replay": ROOT / "replay"}
+    roots = {
+        "rina_logs": ROOT / "rina_logs",
+        "rina_logs.importers": ROOT / "importers",
+        "rina_logs.replay": ROOT / "replay",
+    }
     found = set()
     for prefix, base in roots.items():
         for init in base.rglob("__init__.py"):

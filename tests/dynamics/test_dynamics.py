@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from rina_logs.dynamics import actual_torque_sample, contact_free_residual_sample
-from rina_logs.dynamics_batch import actual_torques, stance_projection
+from rina_logs.dynamics_batch import BatchDynamics, actual_torques, base_blocks, stance_projection
 from rina_logs.estimation.kinematics import leg_kinematics
 from rina_logs.robots.model import RobotModel
 
@@ -76,6 +76,35 @@ def test_projector_removes_every_stance_force_direction(robot: RobotModel, state
     np.testing.assert_allclose(stance_projection(kin, s.contact, gen), gen, atol=1e-3)
 
 
+def test_sensed_forces_settle_the_load_split_the_base_rows_leave_open(robot: RobotModel, states) -> None:
+    s = states
+    n = len(s.q)
+    four = np.ones((n, 4), bool)  # 12 force components, 6 base rows: the split between the legs is not observable
+    kin = leg_kinematics(robot, s.q)
+    plain = actual_torques(robot, s.rot, s.q, s.dq, s.ddq, s.linvel, s.angvel, s.linacc, s.angacc, four, kin=kin)
+    amat = np.swapaxes(base_blocks(kin.foot_pos), -1, -2)  # (n, 6, 12)
+    rng = np.random.default_rng(5)
+    z = rng.normal(0, 40, (n, 12, 1))
+    null = z - np.swapaxes(amat, -1, -2) @ np.linalg.solve(amat @ np.swapaxes(amat, -1, -2), amat @ z)
+    f_base = np.einsum("nji,nlj->nli", s.rot, plain.fhat_world).reshape(n, 12) + null[..., 0]
+    true = f_base.reshape(n, 4, 3)  # another split that balances the base rows just as well
+    dyn = BatchDynamics(robot)
+    exact = dyn.solve(plain.tau_id, kin, four, s.rot, s.tau_cmd, prior=true)
+    # (to the bias of the 1e-6 damping of the normal equations: ~0.02 N on forces of ~50 N)
+    np.testing.assert_allclose(np.einsum("nij,nlj->nli", s.rot, true), exact.fhat_world, atol=0.05)
+    legs = plain.tau_id.copy()
+    for li in range(4):
+        legs[:, kin.leg_cols[li]] -= np.einsum("nji,nj->ni", kin.leg_jac[:, li], true[:, li])
+    np.testing.assert_allclose(exact.a_act, legs[:, robot.v_index], atol=0.05)
+    assert np.abs(plain.a_act - exact.a_act).max() > 10.0  # minimum norm misses that split by far
+    # a prior that does not balance the base: f̂ still balances it exactly, the prior only fills the open part
+    off = dyn.solve(plain.tau_id, kin, four, s.rot, s.tau_cmd, prior=true + rng.normal(0, 30, true.shape))
+    f_off = np.einsum("nji,nlj->nli", s.rot, off.fhat_world).reshape(n, 12, 1)
+    np.testing.assert_allclose((amat @ f_off)[..., 0], plain.tau_id[:, :6], atol=0.05)
+    assert off.rfree is not None and exact.rfree is not None
+    np.testing.assert_allclose(off.rfree, exact.rfree)  # r never depends on f̂
+
+
 def test_sample_function_is_fast(robot: RobotModel) -> None:
     data = robot.new_data()
     q = robot.configuration([0, 0, 0.3], [1, 0, 0, 0], STAND)
@@ -88,3 +117,13 @@ def test_sample_function_is_fast(robot: RobotModel) -> None:
         actual_torque_sample(robot, data, q, v, v, contact)
     per_call = (time.perf_counter() - start) / n
     assert per_call < 300e-6, f"{per_call * 1e6:.0f} µs per call"  # tens of µs unloaded; bound for a busy CI box
+
+
+def test_imu_inverse_dynamics_needs_no_base_linear_velocity(robot: RobotModel, states) -> None:
+    s = states
+    dyn = BatchDynamics(robot)
+    full = actual_torques(robot, s.rot, s.q, s.dq, s.ddq, s.linvel, s.angvel, s.linacc, s.angacc, s.contact)
+    # what the accelerometer at the base origin reads: Rᵀ (p̈ − g)
+    specific = np.einsum("nji,nj->ni", s.rot, s.linacc - np.array([0.0, 0.0, -9.81]))
+    joints = dyn.imu_inverse_dynamics(s.rot, s.q, s.dq, s.ddq, s.angvel, specific, s.angacc)
+    np.testing.assert_allclose(joints, full.tau_id[:, robot.v_index], atol=1e-8)

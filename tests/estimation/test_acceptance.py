@@ -82,7 +82,23 @@ def test_y_is_estimation_noise_only_when_the_model_matches_the_plant(
     y = out.array("res")[_keep(out)]
     rms = np.sqrt(np.mean(y**2, axis=0))
     print("mount, model with mount: RMS y per joint", np.round(rms, 3))
+    stage = out.meta.stage("dynamics")
+    assert stage is not None and stage.params["stance_prior"] == "foot_force"
     assert np.all(rms <= 1.0), rms
+    # without the foot sensors f̂ is the minimum-norm split: wrong whenever 3–4 feet are down (touchdown
+    # overlaps, grazing swing feet), which only the calves' share of the load shows; away from switches the
+    # same noise floor
+    plain = dynamics_run(out, plant_model, stance_prior="none")[0]
+    contact = out.array("contact") > 0.5
+    switch = np.zeros(len(out), bool)
+    for i in np.flatnonzero(np.any(np.diff(contact, axis=0), axis=1)):
+        switch[max(0, i - 6):i + 8] = True
+    y_plain, keep = plain.array("res"), _keep(out)
+    rms_plain = np.sqrt(np.mean(y_plain[keep] ** 2, axis=0))
+    away = np.sqrt(np.mean(y_plain[keep & ~switch] ** 2, axis=0))
+    print("mount, model with mount, minimum-norm f̂: RMS y", np.round(rms_plain, 3), "beyond ±6 samples of a contact "
+          "switch", np.round(away, 3))  # fmt: skip
+    assert np.all(away <= 1.0), away
     nominal = residuals(twin_run, "mount", robot).array("res")[_keep(out)]
     print("mount, nominal model: RMS y per joint", np.round(np.sqrt(np.mean(nominal**2, axis=0)), 3))
 

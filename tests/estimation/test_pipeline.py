@@ -124,7 +124,11 @@ def test_cli_writes_a_new_run_and_never_touches_the_input(run_file: Path, tmp_pa
     assert out.has("res") and out.has("rfree_base") and out.has("fhat_FR")
     assert main(["estimate", str(run_file), "--out", str(tmp_path)]) == 2
     assert "output exists; pass --force" in capsys.readouterr().err
-    assert main(["estimate", str(run_file), "--out", str(tmp_path), "--force"]) == 0
+    dyn = out.meta.stage("dynamics")
+    assert dyn is not None and dyn.params["stance_prior"] == "foot_force"  # the log has foot forces: auto uses them
+    assert main(["estimate", str(run_file), "--out", str(tmp_path), "--force", "--stance-prior", "none"]) == 0
+    dyn = read_run(tmp_path / "mount.parquet").meta.stage("dynamics")
+    assert dyn is not None and dyn.params["stance_prior"] == "none"
 
 
 def test_cli_warns_when_no_residual_can_be_formed(twin_run: TwinRun, tmp_path: Path,

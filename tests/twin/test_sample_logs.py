@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pytest
 
 from rina_logs.importers.pipeline import import_log
@@ -57,3 +58,15 @@ def test_undeclared_effect_is_ground_truth_only(gen: ModuleType) -> None:
     assert run.meta.payload.label == "mount"
     friction = [e for e in run.meta.effects if e.name == "friction"]
     assert friction and friction[0].params["declared"] is False and friction[0].params["coulomb"] == 0.3
+
+
+def test_samples_import_at_their_rate_and_length(gen: ModuleType) -> None:
+    manifest = json.loads((gen.SAMPLE_DIR / "MANIFEST.json").read_text())
+    rates = []
+    for entry in manifest["samples"]:
+        run = import_log(gen.SAMPLE_DIR / entry["file"], get_preset("ros2-standard"))
+        dt = np.diff(run.t_ns) * 1e-9
+        assert np.median(dt) == pytest.approx(1.0 / entry["rate_hz"], rel=1e-6), entry["file"]
+        assert (run.t_ns[-1] - run.t_ns[0]) * 1e-9 >= 3.0 - 2.0 / entry["rate_hz"], entry["file"]
+        rates.append(entry["rate_hz"])
+    assert rates.count(500.0) >= 3  # the compressed formats carry the robot's full 500 Hz
