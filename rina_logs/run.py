@@ -14,7 +14,7 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -497,23 +497,31 @@ def read_run(path: str | Path) -> Run:
     return run
 
 
+def atomic_write(
+    path: str | Path, write: Callable[[Path], object], *, inputs: Iterable[str | Path] = (), overwrite: bool = True
+) -> Path:
+    """Return ``path`` after ``write(tmp)`` filled a temp file beside it that was then renamed onto it."""
+    target = Path(path)
+    _check_target(target, inputs, overwrite)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        write(tmp)
+        os.chmod(tmp, _umask_mode())
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return target
+
+
 def atomic_write_bytes(
     path: str | Path, data: bytes, *, inputs: Iterable[str | Path] = (), overwrite: bool = True
 ) -> Path:
     """Write bytes to ``path`` atomically (temp file in the same folder, then rename)."""
-    target = Path(path)
-    _check_target(target, inputs, overwrite)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data), inputs=inputs, overwrite=overwrite)
 
 
 def _umask_mode() -> int:
@@ -541,17 +549,7 @@ def write_run(run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), 
     meta = dict(table.schema.metadata or {})
     meta[PARQUET_META_KEY] = run.meta.to_json().encode()
     table = table.replace_schema_metadata(meta)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp, compression="zstd")
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write(target, lambda tmp: pq.write_table(table, tmp, compression="zstd"), overwrite=True)
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")

@@ -19,10 +19,8 @@ Bulk data is sent column-wise (``send_columns``), one call per entity, never one
 
 from __future__ import annotations
 
-import os
 import re
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +42,7 @@ from rina_logs.export.rerun_scene import (
 )
 from rina_logs.export.robot_geometry import quat_apply
 from rina_logs.robots.model import RobotModel, load_robot
-from rina_logs.run import LEGS, Run
+from rina_logs.run import LEGS, Run, atomic_write
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -274,12 +272,6 @@ def log_runs(
     return view_blueprint(layouts, diagnosis=doc is not None)
 
 
-def _file_mode() -> int:
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
 def export_rrd(
     runs: list[Run],
     path: Path,
@@ -297,28 +289,24 @@ def export_rrd(
     target = Path(path)
     if target.suffix != ".rrd":
         raise ConfigError(f"the recording file name must end in .rrd, got {target.name!r}", path=target)
-    if any(r.path is not None and Path(r.path).resolve() == target.resolve() for r in runs):
-        raise OutputExists("refusing to overwrite an input Run with the recording", path=target)
-    if target.exists() and not overwrite:
-        raise OutputExists("output exists; pass --force to replace it", path=target)
     model = robot if robot is not None else load_robot()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    rec = rr.RecordingStream(APPLICATION_ID)
+
+    def write(tmp: Path) -> None:
+        rec = rr.RecordingStream(APPLICATION_ID)
+        try:
+            rec.save(tmp)
+            rec.send_blueprint(log_runs(rec, runs, names=names, diagnosis=diagnosis, robot=model))
+            rec.flush()
+        finally:
+            rec.disconnect()
+
+    inputs = [r.path for r in runs if r.path is not None]
     try:
-        rec.save(tmp)
-        blueprint = log_runs(rec, runs, names=names, diagnosis=diagnosis, robot=model)
-        rec.send_blueprint(blueprint)
-        rec.flush()
-        rec.disconnect()
-        os.chmod(tmp, _file_mode())  # mkstemp makes it private; the recording is an ordinary output
-        os.replace(tmp, target)
-    except BaseException:
-        rec.disconnect()
-        Path(tmp).unlink(missing_ok=True)
+        return atomic_write(target, write, inputs=inputs, overwrite=overwrite)
+    except OutputExists as err:
+        if "input" in err.detail:
+            raise OutputExists("refusing to overwrite an input Run with the recording", path=target) from err
         raise
-    return target
 
 
 def spawn_view(

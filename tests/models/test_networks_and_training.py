@@ -57,7 +57,7 @@ def test_training_is_deterministic_and_bounded(dataset: Dataset, tiny: dict[str,
         torch.testing.assert_close(value, b.nets["psi"].state_dict()[key], rtol=0, atol=0)
     for layer in a.nets["psi"].net:
         if isinstance(layer, torch.nn.Linear):
-            assert float(torch.linalg.matrix_norm(layer.weight, ord=2)) <= cfg.spectral_bound * (1 + 1e-5)
+            assert float(torch.linalg.matrix_norm(layer.weight.detach(), ord=2)) <= cfg.spectral_bound * (1 + 1e-5)
     other = train(dataset, TrainConfig(kind="rina", steps=12, seed=6, **tiny), progress=False)  # type: ignore[arg-type]
     assert not torch.equal(other.nets["psi"].net[0].weight, a.nets["psi"].net[0].weight)
     assert a.mixing["M_train"].shape == (3, 16, 12)
