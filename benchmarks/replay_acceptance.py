@@ -3,7 +3,9 @@
 1. Record training data in the twin with no compensation (0, 5, 10 lb centred, indoor operator mix): the
    features and the residual y exactly as the closed loop sees them (``RecordingCompensator``).
 2. Build the dataset and train RINA (Algorithm 1) and the MLP baseline (``rina_logs.models``).
-3. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
+3. Open loop: record two held-out runs (5 lb centred seed 7, 7.5 lb front seed 8, 15 s) and replay every
+   method over them (``rina-logs replay``).
+4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps 3000]
         [--duration 20] [--seeds 0 1] [--jobs 2]
@@ -73,6 +75,12 @@ def main() -> int:
             figures[f"train_{kind}_s"] = time.perf_counter() - t1
     from rina_logs.cli import main as cli
 
+    val = work / "val"
+    val.mkdir(exist_ok=True)
+    held_out = [record((c, 15.0, s, str(val))) for c, s in (("5lb", 7), ("7.5lb-F", 8))]
+    cli(["replay", *held_out, "--model", str(work / "model_rina"), str(work / "model_mlp"), "--law", "ls", "kalman",
+         "--out", str(work / "open_loop"), "--force"])  # fmt: skip
+    figures["open_loop"] = json.loads((work / "open_loop" / "metrics.json").read_text())["runs"]
     argv = ["compare", "--table", "indoor", "--model", str(work / "model_rina"), str(work / "model_mlp"),
             "--seeds", *map(str, a.seeds), "--duration", str(a.duration), "--jobs", str(a.jobs),
             "--drop-at", str(a.drop_at), "--out", str(work / "compare"), "--force"]  # fmt: skip

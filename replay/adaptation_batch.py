@@ -192,7 +192,7 @@ def _solve_chunk(
     parts = [solve_mstar_one(Z[: (k + 1) * K], Y[: (k + 1) * K], ridge)[None] for k in range(s, lo)]
     if not parts:
         Zw, Yw = _windows(Z, Y, s, e, K, W)
-        return solve_mstar_batch(Zw, Yw, ridge, out if W < Z.shape[1] else None)
+        return solve_mstar_batch(Zw, Yw, ridge, out if Z.shape[1] > W else None)
     if lo < e:
         Zw, Yw = _windows(Z, Y, lo, e, K, W)
         parts.append(solve_mstar_batch(Zw, Yw, ridge))

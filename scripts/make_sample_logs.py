@@ -66,6 +66,8 @@ SAMPLES: tuple[Sample, ...] = (
     Sample("7.5lb-F_lateral.bag", "7.5lb-F", "lateral", fmt="bag-lz4"),
     Sample("mount_undeclared_friction.csv", "mount", "forward",
            ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",), undeclared=True, rate_hz=HALF_RATE_HZ),
+    # a bare .db3 at 500 Hz is ~1.2 MB/s, so 3 s at 250 Hz; note: `rina-logs diagnose` reports a spurious
+    # joint_friction[all joints] on 250 Hz twin logs (none at 500 Hz), so this extra centred log carries it
     Sample("5lb_centred_lateral.db3", "5lb", "lateral", duration_s=3.0, rate_hz=HALF_RATE_HZ),
 )
 

@@ -92,3 +92,12 @@ def test_fall_detector_height_tilt_and_hold() -> None:
     det = FallDetector(dt=0.002)
     brief = [det.check(0.25, 0.0, 0.9 if k % 40 < 20 else 0.0, None) for k in range(200)]  # 40 ms spikes
     assert brief == [None] * 200
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("terrain", ["gravel", "grass"])
+def test_outdoor_straight_line_on_rough_ground_without_falling(terrain: str, seed: int) -> None:
+    log = simulate(get_scenario(f"outdoor-{terrain}"), seed=seed)  # the whole 17.5 s outdoor profile
+    assert not log.fell, log.summary()
+    assert log.tracking_rmse().linear < 0.10
