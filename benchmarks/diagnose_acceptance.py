@@ -61,7 +61,7 @@ def main() -> None:
             xml, _, _ = write_augmented(folder / name, effects, base_model=robot.path,
                                         command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload)
             after, _ = augmented_residual(xml, rd.motion, effects, payload=run.meta.payload, zero_order_hold=True,
-                                          joint_names=run.joints)
+                                          joint_names=run.joints, command_shift_s=rd.terms.command_shift_s)
             v = rd.robot.v_index
             before_rmse = float(np.sqrt(np.mean(rd.terms.residual[rd.heldout][:, v] ** 2)))
             after_rmse = float(np.sqrt(np.mean(after.residual[rd.heldout][:, v] ** 2)))

@@ -151,7 +151,9 @@ def _first_lines(path: Path, limit: int = 60) -> str:
 
 
 def _write_report(out: Path, steps: list[Step], elapsed: float, samples: Path) -> Path:
-    rel = lambda p: Path(p).relative_to(out) if Path(p).is_relative_to(out) else p  # noqa: E731
+    def rel(p: Path) -> Path:
+        return p.relative_to(out) if p.is_relative_to(out) else p
+
     lines = [
         "# rina-logs demo report",
         "",

@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default %(default)s)")
     p.add_argument("--no-zoh", action="store_true",
                    help="the command acts at its own time stamp (default: zero-order hold over the next period)")
+    p.add_argument("--command-period", type=float, metavar="S",
+                   help="seconds the controller holds each torque command (e.g. 0.002 for 500 Hz); default: fitted "
+                   "on the training blocks between 0 and the log's sample period")
     p.add_argument("--force", action="store_true", help="replace an existing report in DIR")
     p.set_defaults(func=run)
 
@@ -74,7 +77,7 @@ def _config(args: argparse.Namespace) -> DiagnoseConfig:
     if args.min_torque < 0:
         raise ConfigError(f"--min-torque {args.min_torque} must be >= 0")
     return DiagnoseConfig(effects=effects, split=SplitConfig(args.blocks, args.test_every), selection=selection,
-                          zero_order_hold=not args.no_zoh)
+                          zero_order_hold=not args.no_zoh, command_period_s=args.command_period)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,5 +126,7 @@ def reproducing_command(args: argparse.Namespace) -> str:
             parts += [f"--{key.replace('_', '-')}", str(getattr(args, key))]
     if args.no_zoh:
         parts.append("--no-zoh")
+    if args.command_period is not None:
+        parts += ["--command-period", str(args.command_period)]
     parts.append("--force")
     return " ".join(shlex.quote(p) for p in parts)

@@ -136,10 +136,14 @@ def motor_side_torque(effects: list[ModelEffect], q: FloatArray, dq: FloatArray,
 
 
 def augmented_residual(augmented_xml: Path, motion: Motion, effects: list[ModelEffect], *, payload: PayloadInfo,
-                       zero_order_hold: bool, joint_names: list[str]) -> tuple[DynamicsTerms, RobotModel]:
-    """Return the DynamicsTerms of ``motion`` against the augmented model and the JSON's motor-side effects."""
+                       zero_order_hold: bool, joint_names: list[str],
+                       command_shift_s: float | None = None) -> tuple[DynamicsTerms, RobotModel]:
+    """Return the DynamicsTerms of ``motion`` against the augmented model and the JSON's motor-side effects.
+
+    ``command_shift_s`` is the command lag of the diagnosis (``RunDiagnosis.terms.command_shift_s``); None: dt/2.
+    """
     robot = with_declared_payload(load_robot(augmented_xml, joint_names=tuple(joint_names)), payload)
-    terms = compute_terms(robot, motion, zero_order_hold=zero_order_hold)
+    terms = compute_terms(robot, motion, zero_order_hold=zero_order_hold, command_shift_s=command_shift_s)
     applied = terms.applied_tau_cmd()
     delays = {e.params["delay_ms"] * 1e-3: terms.delayed_tau_cmd(e.params["delay_ms"] * 1e-3) for e in effects
               if e.candidate.effect == "command_delay"}

@@ -243,6 +243,13 @@ def _refine_delay(design: Design, chosen: list[int], slot: int, weights: FloatAr
         errs.append(_sse(design, weights, cols, _solve(design, weights, cols, ridge)))
     k = int(np.argmin(errs))
     d = np.array([design.candidates[o].option for o in options])
+    if k == 0 and len(options) > 1:  # below the grid lies delay 0: the fit without the delay's column
+        rest = design.columns([*chosen[:slot], *chosen[slot + 1 :]])
+        e0 = _sse(design, weights, rest, _solve(design, weights, rest, ridge))
+        denom = e0 - 2 * errs[0] + errs[1]
+        if denom > 0:  # parabola through (0, e0), (d0, e_0), (2 d0, e_1) on the uniform grid
+            shift = 0.5 * (e0 - errs[1]) / denom
+            return options[0], float(d[0] + np.clip(shift, -0.5, 0.5) * d[0])
     if 0 < k < len(options) - 1:
         e0, e1, e2 = errs[k - 1], errs[k], errs[k + 1]
         denom = e0 - 2 * e1 + e2

@@ -25,7 +25,8 @@ def diagnose_to_folder(run: Run, robot: RobotModel, config: DiagnoseConfig, out_
                                                  command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload,
                                                  overwrite=overwrite)
     after_terms, _ = augmented_residual(xml_path, rd.motion, effects, payload=run.meta.payload,
-                                        zero_order_hold=config.zero_order_hold, joint_names=run.joints)
+                                        zero_order_hold=config.zero_order_hold, joint_names=run.joints,
+                                        command_shift_s=rd.terms.command_shift_s)
     rmse_after = np.sqrt(np.mean(after_terms.residual[rd.heldout] ** 2, axis=0))
     rep = RunReport(name=name, source=source, diagnosis=rd, rmse_before=rd.rmse(after=False), rmse_after=rmse_after,
                     files={"augmented_model": f"{name}/{xml_path.name}", "params": f"{name}/{json_path.name}"},

@@ -8,11 +8,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from rina_logs.diagnose.design import Design, SplitConfig, build_design, candidate_columns
+from rina_logs.diagnose.design import Design, SplitConfig, build_design, candidate_columns, row_weights, split_blocks
 from rina_logs.diagnose.effects import EFFECTS, Candidate, get_effect
 from rina_logs.diagnose.fit import Diagnosis, FoundEffect, SelectionConfig, diagnose_design
 from rina_logs.diagnose.motion import Motion, motion_from_run
-from rina_logs.diagnose.regressors import DynamicsTerms, compute_terms, with_declared_payload
+from rina_logs.diagnose.regressors import (
+    DynamicsTerms,
+    compute_terms,
+    fit_command_shift,
+    nominal_residual,
+    with_declared_payload,
+)
 from rina_logs.errors import ConfigError
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run
@@ -29,6 +35,7 @@ class DiagnoseConfig:
     split: SplitConfig = field(default_factory=SplitConfig)
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     zero_order_hold: bool = True  # the command of sample k acts over [t_k, t_k+1)
+    command_period_s: float | None = None  # how long the controller holds a command; None: fitted in (0, dt]
     derivative_window_s: float = 0.01
     transition_guard_s: float = 0.01
 
@@ -40,6 +47,8 @@ class DiagnoseConfig:
         if not 0.0 <= self.transition_guard_s <= 0.2 or not 0.0 < self.derivative_window_s <= 0.2:
             raise ConfigError(f"transition_guard_s={self.transition_guard_s} must be in [0, 0.2] and "
                               f"derivative_window_s={self.derivative_window_s} in (0, 0.2]")
+        if self.command_period_s is not None and not 0.0 < self.command_period_s <= 0.1:
+            raise ConfigError(f"command_period_s={self.command_period_s} must be in (0, 0.1] s")
 
     def to_json(self) -> dict[str, object]:
         """Return the configuration as plain JSON values."""
@@ -48,7 +57,8 @@ class DiagnoseConfig:
                 "min_total_gain": self.selection.min_total_gain, "param_penalty": self.selection.param_penalty,
                 "min_torque_rms": self.selection.min_torque_rms, "max_effects": self.selection.max_effects,
                 "n_bootstrap": self.selection.n_bootstrap, "seed": self.selection.seed,
-                "zero_order_hold": self.zero_order_hold, "derivative_window_s": self.derivative_window_s,
+                "zero_order_hold": self.zero_order_hold, "command_period_s": self.command_period_s,
+                "derivative_window_s": self.derivative_window_s,
                 "transition_guard_s": self.transition_guard_s}
 
 
@@ -89,6 +99,24 @@ def predicted_residual(terms: DynamicsTerms, found: list[FoundEffect]) -> FloatA
     return np.asarray(out, dtype=np.float64)
 
 
+def set_command_shift(terms: DynamicsTerms, config: DiagnoseConfig) -> None:
+    """Set the lag at which the nominal motors apply τ_cmd (and r with it): h/2 of the hold period h.
+
+    h is ``command_period_s`` when given, else fitted on the training blocks in (0, dt] — never on held-out
+    samples (see :func:`rina_logs.diagnose.regressors.fit_command_shift`). Without a zero-order hold the lag is 0.
+    """
+    if not config.zero_order_hold:
+        return
+    if config.command_period_s is not None:
+        shift = 0.5 * config.command_period_s
+    else:
+        block, train, _ = split_blocks(len(terms), config.split)
+        rows = np.isin(block, train)
+        shift = fit_command_shift(terms, rows, row_weights(terms.residual, rows))
+    terms.command_shift_s = shift
+    terms.residual = nominal_residual(terms, shift)
+
+
 def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = None) -> RunDiagnosis:
     """Return the diagnosis of one Run against the nominal ``robot`` (plus the payload the Run declares)."""
     config = config or DiagnoseConfig()
@@ -96,6 +124,7 @@ def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = No
     motion = motion_from_run(run, derivative_window_s=config.derivative_window_s,
                              transition_guard_s=config.transition_guard_s)
     terms = compute_terms(nominal, motion, zero_order_hold=config.zero_order_hold)
+    set_command_shift(terms, config)
     candidates = all_candidates(config.effects, motion.dt)
     design = build_design(terms, candidates, config.split)
     diagnosis = diagnose_design(design, config.selection)

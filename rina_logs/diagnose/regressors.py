@@ -121,11 +121,13 @@ def link_joint_ids(robot: RobotModel) -> list[int]:
 
 
 def compute_terms(robot: RobotModel, motion: Motion, *, contact_offset: float | None = None,
-                  zero_order_hold: bool = True) -> DynamicsTerms:
+                  zero_order_hold: bool = True, command_shift_s: float | None = None) -> DynamicsTerms:
     """Return the DynamicsTerms of the valid samples of ``motion`` (one Pinocchio pass per sample).
 
     With ``zero_order_hold`` the command of sample k is taken to act from t_k to t_(k+1), so the
     acceleration at t_k (a centred derivative) sees τ_cmd(t_k − dt/2); the nominal model applies that.
+    ``command_shift_s``, when given, replaces that dt/2 (a controller holding each command for a period h
+    shorter than the log's sample period acts with a lag of h/2, see :func:`fit_command_shift`).
     """
     keep = np.flatnonzero(motion.valid)
     if keep.size < 20:
@@ -160,8 +162,38 @@ def compute_terms(robot: RobotModel, motion: Motion, *, contact_offset: float | 
         regressor_links=reg_links, residual=np.zeros((n, nv)), history_t=motion.t, history_tau_cmd=motion.tau_cmd,
         command_shift_s=0.5 * motion.dt if zero_order_hold else 0.0,
     )
-    terms.residual = terms.project(tau_nominal - terms.joint_torques(terms.applied_tau_cmd()))
+    if command_shift_s is not None:
+        terms.command_shift_s = float(command_shift_s)
+    terms.residual = nominal_residual(terms, terms.command_shift_s)
     return terms
+
+
+def nominal_residual(terms: DynamicsTerms, command_shift_s: float) -> FloatArray:
+    """Return r = P (M v̇ + h − Sᵀ τ_cmd(t − shift)) (N, nv) of the nominal model for one command lag."""
+    shifted = dataclasses.replace(terms, command_shift_s=command_shift_s)
+    return shifted.project(terms.tau_nominal - terms.joint_torques(shifted.applied_tau_cmd()))
+
+
+def fit_command_shift(terms: DynamicsTerms, rows: npt.NDArray[np.bool_], weights: FloatArray) -> float:
+    """Return the command lag in [0, dt/2] (s) that minimises the nominal residual Σ w r² over ``rows``.
+
+    A log records one command per sample, but the controller may hold each command for a shorter period h
+    (a 500 Hz controller logged at 250 Hz): the motors then apply τ_cmd with a lag of h/2, not dt/2. h is
+    not in the log, and a lag error δ leaves δ·dτ/dt in r — in phase with joint velocity, which viscous
+    friction would absorb. Between two samples the interpolated command is linear in the lag, so r is too
+    and the weighted energy is a parabola in it: its minimiser, clipped to the physical range, is exact.
+    A lag beyond dt/2 is left to the ``command_delay`` effect.
+    """
+    top = 0.5 * float(terms.motion.dt)
+    if top <= 0 or not rows.any():
+        return top
+    r_top = nominal_residual(terms, top)[rows] * np.sqrt(weights)
+    slope = nominal_residual(terms, 0.0)[rows] * np.sqrt(weights) - r_top  # r(lag) = r_top + (1 − lag/top) slope
+    denom = float(np.sum(slope * slope))
+    if denom <= 0:
+        return top
+    fraction = -float(np.sum(r_top * slope)) / denom  # of the way from dt/2 down to 0
+    return top * (1.0 - float(np.clip(fraction, 0.0, 1.0)))
 
 
 def contact_point_jacobian(frame_jacobian: FloatArray, radius: float) -> FloatArray:

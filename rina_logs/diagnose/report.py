@@ -54,6 +54,7 @@ class RunReport:
                          "params": f.params, "stderr": f.stderr, "units": dict(EFFECTS[f.candidate.effect].parameters),
                          "heldout_share": f.heldout_share, "cv_gain": f.cv_gain} for f in d.found],
             "heldout_unexplained_share": d.unexplained,
+            "command_shift_s": self.diagnosis.terms.command_shift_s,
             "heldout_rmse_before": dict(zip(names, map(float, self.rmse_before), strict=True)),
             "heldout_rmse_after": dict(zip(names, map(float, self.rmse_after), strict=True)),
             "heldout_joint_rmse_before": self.joint_rmse(False), "heldout_joint_rmse_after": self.joint_rmse(True),
@@ -69,6 +70,16 @@ def _fmt_pm(value: float, err: float) -> str:
     return f"{value:.{min(digits, 6)}f} ± {err:.{min(digits, 6)}f}"
 
 
+def _lag_source(rd: RunDiagnosis) -> str:
+    """Return where the command lag of a diagnosis came from, in words."""
+    if not rd.config.zero_order_hold:
+        return "no zero-order hold"
+    if rd.config.command_period_s is not None:
+        return f"half the given command period of {rd.config.command_period_s * 1e3:g} ms"
+    return (f"half the controller's hold period, fitted on the training blocks between 0 and the "
+            f"{rd.motion.dt * 1e3:.3g} ms sample period")
+
+
 def run_section(rep: RunReport) -> str:
     """Return the markdown section of one Run."""
     rd, d = rep.diagnosis, rep.diagnosis.diagnosis
@@ -77,7 +88,9 @@ def run_section(rep: RunReport) -> str:
              f"are not finite), {int(rd.heldout.sum())} of them held out "
              f"(one block in {rd.config.split.test_every} of {rd.config.split.n_blocks} time blocks, "
              "never fitted on).  ",
-             f"Nominal model: `{rd.robot.path}` (+ the payload the log declares)", ""]
+             f"Nominal model: `{rd.robot.path}` (+ the payload the log declares)  ",
+             f"Command lag: the motors apply τ_cmd {rd.terms.command_shift_s * 1e3:.3g} ms after its stamp "
+             f"({_lag_source(rd)}).", ""]
     if not d.significant:
         stop = d.steps[-1] if d.steps else {}
         lines += ["**No significant effect.** No candidate explains at least "
