@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export RERUN_ANALYTICS := 0
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test test-slow lint bench clean
+.PHONY: setup demo test test-slow lint bench acceptance clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -32,8 +32,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check rina_logs importers replay tests benchmarks
 	$(BIN)/mypy
 
+# speed figures (each script prints JSON); minutes, not seconds
 bench: $(STAMP)
-	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@for b in benchmarks/*_speed.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# the long acceptance runs behind the README's figures (tens of minutes on 2 cores)
+acceptance: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python benchmarks/controller_speed.py --table
+	$(BIN)/python benchmarks/diagnose_acceptance.py --all --closed-loop
+	$(BIN)/python benchmarks/train_speed.py --out outputs/bench_train --twin
+	$(BIN)/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance
 
 clean:
 	rm -rf $(VENV) outputs

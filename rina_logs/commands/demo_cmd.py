@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     _call(Step("diagnose the residual of every log",
                ["diagnose", *map(str, diag_inputs), "--out", str(out / "diagnose"), "--force"]), steps, main)
     replayed = sorted((out / "replay").rglob("*.parquet"))
-    view_runs = [*est[:2], *replayed[:2]]
+    view_runs = [*replay_inputs[:1], *replayed[:3]]  # a log, and what each compensator would have done on it
     diagnosis = out / "diagnose" / "results.json"
     view_argv = ["view", *map(str, view_runs), "--save", str(out / "demo.rrd"), "--force"]
     if diagnosis.exists():

@@ -77,3 +77,26 @@ def test_undeclared_friction_at_250hz_is_still_found(robot: RobotModel) -> None:
     p = rd.diagnosis.found[0].params
     assert p["coulomb"] == pytest.approx(0.3, rel=0.15) and p["viscous"] == pytest.approx(0.05, rel=0.15), p
     assert 0.0 <= rd.terms.command_shift_s <= 0.002
+
+
+
+@pytest.mark.slow
+def test_command_delay_at_250hz(twin_folder: Path, robot: RobotModel) -> None:
+    """A 4 ms delay logged at 250 Hz: the lag of the hold plus the delay found is the true 1 + 4 ms."""
+    from rina_logs.importers.pipeline import import_log
+    from rina_logs.importers.presets import get_preset
+    from rina_logs.replay.twin.effects import parse_effect
+    from rina_logs.replay.twin.scenarios import get_scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    delay = parse_effect("delay:steps=2", declared=False)  # two 2 ms control steps
+    sc = get_scenario("mount").with_overrides(profile="lateral", effects=(delay,))
+    path = simulate(sc, duration=3.0, seed=0).write(twin_folder / "delay_250hz.mcap", overwrite=True, rate_hz=250.0)
+    run = import_log(path, get_preset("ros2-standard"))
+    for config in (DiagnoseConfig(command_period_s=CONTROL_PERIOD_S), DiagnoseConfig()):
+        rd = diagnose_run(run, robot, config)
+        assert [f.label for f in rd.diagnosis.found] == ["command_delay[all motors]"]
+        params = rd.diagnosis.found[0].params
+        assert rd.terms.command_shift_s * 1e3 + params["delay_ms"] == pytest.approx(5.0, rel=0.1), params
+        if config.command_period_s is not None:  # the hold known: the delay itself
+            assert params["delay_ms"] == pytest.approx(4.0, rel=0.15), params
