@@ -1,0 +1,32 @@
+"""The main job: `rina-logs demo` runs every stage on the shipped sample logs and says where the outputs are."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rina_logs.cli import main
+
+
+def test_demo_runs_every_stage_on_the_sample_logs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--steps", "60"]) == 0
+    printed = capsys.readouterr().out
+    assert f"report:          {out / 'report.md'}" in printed and f"rerun {out / 'demo.rrd'}" in printed
+    summary = json.loads((out / "demo.json").read_text())
+    titles = [s["title"] for s in summary["steps"]]
+    for stage in ("import", "estimate", "train rina", "train mlp", "evaluate", "replay", "compare", "diagnose", "rerun"):
+        assert any(stage in t for t in titles), stage
+    assert all(s["code"] == 0 for s in summary["steps"])
+    report = (out / "report.md").read_text()
+    assert "## Residual prediction (evaluate)" in report and "| OOD |" in (out / "evaluate" / "evaluation.md").read_text()
+    diagnosis = (out / "diagnose" / "report.md").read_text()
+    assert "| joint_friction | FR leg |" in diagnosis  # the undeclared-friction sample log is traced to its leg
+    assert (out / "demo.rrd").stat().st_size > 100_000
+
+
+def test_demo_refuses_a_missing_sample_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", "--samples", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
+    assert "sample folder" in capsys.readouterr().err
