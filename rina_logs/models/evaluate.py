@@ -1,8 +1,11 @@
-"""Residual-prediction evaluation: zero compensation, MLP, RINA adapted on a window, RINA oracle.
+"""Residual-prediction evaluation: zero compensation, MLP, RINA adapted on a window, RINA on the go, RINA oracle.
 
 Per Run of each condition the first ``adapt_s`` seconds of its rows are the adaptation window; every method
-is scored on the later rows only. RINA fits M on the window (ridge ρ and Frobenius clip γ of the model,
-in its normalised units); the oracle fits M on the scored rows themselves (hindsight floor, no clip).
+is scored on the later rows only. RINA fits M once on the window (ridge ρ and Frobenius clip γ of the model,
+in its normalised units); ``rina-online`` / ``rina-kalman`` run Algorithm 2 causally over the whole Run (the
+replay engine's one implementation, default law settings: M at a row uses only earlier rows, so no scored
+sample is ever fitted on) and are scored on the same later rows; the oracle fits M on the scored rows
+themselves (hindsight floor, no clip).
 Conditions are in-distribution (ID) for a model when it was trained on them, out-of-distribution (OOD)
 otherwise. On a model's own training dataset, ID conditions are scored on the validation split only.
 """
@@ -35,7 +38,7 @@ class Method:
     """One row of predictions to score: a name, a kind and the model behind it (None for zero)."""
 
     name: str
-    kind: str  # zero | mlp | rina | oracle
+    kind: str  # zero | mlp | rina | rina-online | rina-kalman | oracle
     model: TrainedModel | None = None
 
 
@@ -50,7 +53,7 @@ def method_list(models: Sequence[TrainedModel]) -> list[Method]:
         if model.kind == "mlp":
             out.append(Method(f"mlp:{name}", "mlp", model))
         else:
-            out += [Method(f"rina:{name}", "rina", model), Method(f"oracle:{name}", "oracle", model)]
+            out += [Method(f"{kind}:{name}", kind, model) for kind in ("rina", "rina-online", "rina-kalman", "oracle")]
     return out
 
 
@@ -60,6 +63,15 @@ def _predict(method: Method, x: FloatArray, y: FloatArray, adapt: np.ndarray, sc
     model = method.model
     if method.kind == "mlp":
         return model.predict(x[score])
+    if method.kind in ("rina-online", "rina-kalman"):
+        from rina_logs.replay.adaptation import AdaptationConfig  # lazy: replay sits downstream of models
+        from rina_logs.replay.adaptation_batch import adapt_batch
+
+        rows_run = np.sort(np.concatenate([adapt, score]))
+        law = "kalman" if method.kind == "rina-kalman" else "ls"
+        yhat = adapt_batch(model.basis(x[rows_run]), y[rows_run], AdaptationConfig(law=law)).yhat
+        out_online: FloatArray = yhat[np.searchsorted(rows_run, score)]
+        return out_online
     z = model.basis(x)
     y_scale = model.y_scale
     rows = adapt if method.kind == "rina" else score

@@ -72,3 +72,23 @@ def test_cli_writes_tables(
     assert {"zero", "rina:rina", "oracle:rina", "mlp:mlp"} <= set(summary.columns)
     assert main(["evaluate", *paths, str(ood_dataset.path), "--out", str(tmp_path / "ev")]) == 2
     assert "pass --force" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["rina-online", "rina-kalman"])
+def test_on_the_go_rows_are_causal(models: dict[str, TrainedModel], kind: str) -> None:
+    """Changing the residual at a scored row never changes the prediction at that row or before it."""
+    from rina_logs.models.evaluate import Method, _predict
+
+    rina = next(m for m in models.values() if m.kind == "rina")
+    rng = np.random.default_rng(3)
+    n, d = 400, len(rina.x_mean)
+    x = rng.normal(size=(n, d))
+    y = rng.normal(size=(n, 12))
+    adapt, score = np.arange(0, 100), np.arange(100, n)
+    method = Method(f"{kind}:m", kind, rina)
+    base = _predict(method, x, y, adapt, score)
+    y2 = y.copy()
+    y2[250] += 50.0
+    moved = _predict(method, x, y2, adapt, score)
+    np.testing.assert_array_equal(moved[: 250 - 100 + 1], base[: 250 - 100 + 1])
+    assert np.abs(moved[250 - 100 + 1 :] - base[250 - 100 + 1 :]).max() > 0
