@@ -23,7 +23,6 @@ from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
 from rina_logs.run import JSONValue
 
 if TYPE_CHECKING:
-    from rina_logs.replay.closed_loop import RecordingCompensator
     from rina_logs.replay.twin.compensator import Compensator
 
 INDOOR_CONDITIONS: tuple[str, ...] = (
@@ -147,7 +146,9 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
     lin_axes, ang_axes = axis_rmse(log.t, log.b_ex, log.body_linvel(), log.gt_angvel)
     y = np.array([r[1][-12:] for r in rec.rows[1:]])
     keep = np.array([r[0] for r in rec.rows[1:]]) >= SKIP_S
-    residual = float(np.sqrt(np.nanmean((y[keep] - _yhat(rec)[keep]) ** 2))) if keep.any() else None
+    # With ŷ applied, y = a_act − a_ex = p − ŷ already is the prediction error of the payload torque p
+    # (subtracting ŷ again would count the compensation twice).
+    residual = float(np.sqrt(np.nanmean(y[keep] ** 2))) if keep.any() else None
     return TrialResult(
         trial.condition,
         trial.terrain,
@@ -164,11 +165,6 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         time.perf_counter() - start,
         residual,
     )
-
-
-def _yhat(rec: RecordingCompensator) -> FloatArray:
-    rows = rec.rows
-    return np.array([r[1][-24:-12] for r in rows[:-1]])
 
 
 def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
@@ -266,7 +262,8 @@ def run_drop_trial(
 ) -> dict[str, JSONValue]:
     """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
 
-    The error is the residual prediction error e_t = y_t − ŷ_t (N·m, rms over joints, trailing DROP_WINDOW_S);
+    The error is the residual prediction error e_t = p_t − ŷ_t, which in the loop is the measured y_t = a_act − a_ex
+    itself, since the motors already applied a_ex − ŷ (N·m, rms over joints, trailing DROP_WINDOW_S);
     recovery is the time until it stays within 20 % of its steady state (the last 2 s of the run).
     """
     from rina_logs.replay.closed_loop import RecordingCompensator
@@ -289,7 +286,7 @@ def run_drop_trial(
         return {"method": method.spec, "label": method.label, "fell_at": log.fell_at, "recovery_s": None}
     run = rec.to_run()
     t = run.t + float(rec.rows[0][0])
-    err = run.array("res") - run.array("yhat")
+    err = run.array("res")
     out: dict[str, Any] = recovery_time(t, err, t_drop, window_s=DROP_WINDOW_S, tol=0.2, steady_s=2.0)
     before = (t > t_drop - 2.0) & (t < t_drop)
     out.update(
