@@ -8,11 +8,16 @@ controller's observation exactly as ``rina_logs.models.build_features`` builds t
 steps (K = 5 at 500 Hz: 100 Hz, as in the paper) by the one ``OnlineAdapter``.
 
 The loop's ``y_prev`` is a_act(t−1) − a_ex(t−1), measured against the NOMINAL command, and RINA
-adapts to it as Algorithm 2 line 4 writes (``residual="nominal"``, the default). The alternative
-``residual="command"`` learns a_act − (a_ex − ŷ) = y_prev + ŷ(t−1), the residual left after the
-command actually sent. In the twin it runs away: a_act comes from stance forces fitted to the base
-rows only, so the part of ŷ that changes internal foot forces never shows in a_act and is fed back
-as extra residual (measured: the robot falls within 1–2 s; nominal stays up, see the report).
+adapts to it as Algorithm 2 line 4 writes (``residual="nominal"``, the default). Once ŷ is applied that
+is p − ŷ (p: the payload torque), so with the β blend M settles near ŷ ≈ p/2: the literal algorithm
+compensates about half of the residual. The alternative ``residual="command"`` learns
+a_act − (a_ex − ŷ) = y_prev + ŷ(t−1) ≈ p, the residual left after the command actually sent. It needs an
+a_act whose load split between stance feet is observable: with the minimum-norm split the part of ŷ that
+only shifts internal foot forces was fed back as residual and the robot fell within 1–2 s; with the feet's
+force sensors in a_act (the twin's probe passes them) it stays up. Measured on 7.5 lb F, indoor, 12 s, LS
+law: rms(p − ŷ) 1.98 (none) / 1.23 (nominal) / 0.90 N·m (command), linear tracking 0.038 / 0.036 / 0.036
+m/s, yaw 0.023 / 0.007 / 0.011 rad/s; the Kalman law's defaults were tuned for "nominal" and do worse on
+"command".
 """
 
 from __future__ import annotations

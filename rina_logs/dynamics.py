@@ -55,11 +55,19 @@ def _inverse_dynamics_with_jacobian(
     return tau_id, stance_jacobian(robot, data, contact)
 
 
-def stance_forces_sample(tau_id: FloatArray, jac_c: FloatArray) -> FloatArray:
-    """Return the minimum-norm stance forces (3·n_stance,) that best balance the base rows of ``tau_id``."""
+def stance_forces_sample(tau_id: FloatArray, jac_c: FloatArray, prior: FloatArray | None = None) -> FloatArray:
+    """Return the stance forces (3·n_stance,) that best balance the base rows of ``tau_id``.
+
+    The 6 base rows fix only 6 of the 3·n_stance components: without ``prior`` the split between the feet is the
+    minimum-norm one; with sensed forces ``prior`` (3·n_stance, world) it is the one nearest to them.
+    """
     if jac_c.shape[0] == 0:
         return np.zeros(0)
-    return damped_min_norm(jac_c[:, :6].T, tau_id[:6])
+    a = jac_c[:, :6].T
+    if prior is None:
+        return damped_min_norm(a, tau_id[:6])
+    f0 = np.asarray(prior, dtype=np.float64)
+    return np.asarray(f0 + damped_min_norm(a, tau_id[:6] - a @ f0), dtype=np.float64)
 
 
 def actual_torque_sample(
@@ -69,15 +77,22 @@ def actual_torque_sample(
     v_pin: FloatArray,
     vdot_pin: FloatArray,
     contact: npt.ArrayLike,
+    foot_force: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """Return a_act (12,) in our joint order: joint rows of ``M v̇ + h − J_cᵀ f̂`` for one sample.
 
     ``q_pin``, ``v_pin``, ``vdot_pin`` follow Pinocchio's free-flyer convention (base twist in the
     base frame, quaternion x, y, z, w); ``contact`` is 4 flags in LEGS order (FR, FL, RR, RL).
-    With no foot in stance ``f̂ = 0`` and a_act is the joint rows of ``M v̇ + h``.
+    With no foot in stance ``f̂ = 0`` and a_act is the joint rows of ``M v̇ + h``. ``foot_force``
+    (4 sensed normal forces, N, level ground) settles how the load splits between stance feet.
     """
     tau_id, jac_c = _inverse_dynamics_with_jacobian(robot, data, q_pin, v_pin, vdot_pin, contact)
-    forces = stance_forces_sample(tau_id, jac_c)
+    prior = None
+    if foot_force is not None:
+        flags = np.asarray(contact, dtype=bool)
+        normal = np.asarray(foot_force, dtype=np.float64)[flags]
+        prior = np.column_stack([np.zeros_like(normal), np.zeros_like(normal), normal]).reshape(-1)
+    forces = stance_forces_sample(tau_id, jac_c, prior)
     full = tau_id - jac_c.T @ forces if forces.size else tau_id
     return full[robot.v_index]
 

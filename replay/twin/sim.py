@@ -144,8 +144,14 @@ class _ResidualProbe:
         self.robot, self.data, self.dt = robot, robot.new_data(), dt
         self.prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
-    def update(self, obs: ControllerObs, a_ex: np.ndarray, contact: np.ndarray) -> np.ndarray | None:
-        """Return y(t−1) (None on the first step) and remember this step."""
+    def update(
+        self, obs: ControllerObs, a_ex: np.ndarray, contact: np.ndarray, foot_force: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        """Return y(t−1) (None on the first step) and remember this step.
+
+        ``foot_force``: the feet's normal forces over the step just simulated (the robot's foot sensors), which
+        settle how the load splits between stance feet in a_act(t−1).
+        """
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, obs.base_quat_wxyz)
         q = self.robot.configuration(obs.base_pos, obs.base_quat_wxyz, obs.q)
@@ -153,7 +159,7 @@ class _ResidualProbe:
         y = None
         if self.prev is not None:
             q0, v0, a0, c0 = self.prev
-            y = self._a_act(self.robot, self.data, q0, v0, (v - v0) / self.dt, c0) - a0
+            y = self._a_act(self.robot, self.data, q0, v0, (v - v0) / self.dt, c0, foot_force) - a0
         self.prev = (q, v, a_ex.copy(), contact.copy())
         return y
 
@@ -239,7 +245,7 @@ def simulate(
         t2 = time.perf_counter()
         yhat = np.zeros(12)
         if compensator is not None and probe is not None:
-            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool))
+            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), log.foot_force[k])
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
         if k == 0:

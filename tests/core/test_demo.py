@@ -17,11 +17,13 @@ def test_demo_runs_every_stage_on_the_sample_logs(tmp_path: Path, capsys: pytest
     assert f"report:          {out / 'report.md'}" in printed and f"rerun {out / 'demo.rrd'}" in printed
     summary = json.loads((out / "demo.json").read_text())
     titles = [s["title"] for s in summary["steps"]]
-    for stage in ("import", "estimate", "train rina", "train mlp", "evaluate", "replay", "compare", "diagnose", "rerun"):
+    stages = ("import", "estimate", "train rina", "train mlp", "evaluate", "replay", "compare", "diagnose", "rerun")
+    for stage in stages:
         assert any(stage in t for t in titles), stage
     assert all(s["code"] == 0 for s in summary["steps"])
     report = (out / "report.md").read_text()
-    assert "## Residual prediction (evaluate)" in report and "| OOD |" in (out / "evaluate" / "evaluation.md").read_text()
+    assert "## Residual prediction (evaluate)" in report
+    assert "| OOD |" in (out / "evaluate" / "evaluation.md").read_text()
     diagnosis = (out / "diagnose" / "report.md").read_text()
     assert "| joint_friction | FR leg |" in diagnosis  # the undeclared-friction sample log is traced to its leg
     assert (out / "demo.rrd").stat().st_size > 100_000

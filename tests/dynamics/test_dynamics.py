@@ -127,3 +127,24 @@ def test_imu_inverse_dynamics_needs_no_base_linear_velocity(robot: RobotModel, s
     specific = np.einsum("nji,nj->ni", s.rot, s.linacc - np.array([0.0, 0.0, -9.81]))
     joints = dyn.imu_inverse_dynamics(s.rot, s.q, s.dq, s.ddq, s.angvel, specific, s.angacc)
     np.testing.assert_allclose(joints, full.tau_id[:, robot.v_index], atol=1e-8)
+
+
+def test_sample_with_foot_sensors_equals_the_batch_prior_path(robot: RobotModel, states) -> None:
+    """The closed loop's per-step a_act uses the sensed normal forces exactly as the offline stage does."""
+    s = states
+    n = len(s.q)
+    four = np.ones((n, 4), bool)
+    kin = leg_kinematics(robot, s.q)
+    rng = np.random.default_rng(11)
+    normal = rng.uniform(5.0, 60.0, (n, 4))
+    world = np.zeros((n, 4, 3))
+    world[:, :, 2] = normal
+    base_prior = np.einsum("nji,nlj->nli", s.rot, world)  # the batch path takes the prior in the base frame
+    plain = actual_torques(robot, s.rot, s.q, s.dq, s.ddq, s.linvel, s.angvel, s.linacc, s.angacc, four, kin=kin)
+    batch = BatchDynamics(robot).solve(plain.tau_id, kin, four, s.rot, s.tau_cmd, prior=base_prior)
+    data = robot.new_data()
+    for i in range(n):
+        q, v, a = _pin_state(robot, s, i)
+        sample = actual_torque_sample(robot, data, q, v, a, four[i], normal[i])
+        np.testing.assert_allclose(sample, batch.a_act[i], atol=1e-4)
+    assert np.abs(batch.a_act - plain.a_act).max() > 1.0  # the sensors change the split, so the check has teeth

@@ -93,7 +93,9 @@ def test_compensator_in_the_loop_gets_the_nominal_residual(standing_pd: Standing
             return (robot.configuration(log.gt_pos[i], log.imu_quat[i], log.q[i]),
                     robot.velocity(rot.T @ log.gt_linvel[i], log.imu_gyro[i], log.dq[i]))
         (q0, v0), (_, v1) = pin_state(k - 1), pin_state(k)
-        expected = actual_torque_sample(robot, data, q0, v0, (v1 - v0) / dt, np.ones(4, bool)) - log.a_ex[k - 1]
+        # the load split between the feet comes from their force sensors over that step (logged at k)
+        a_act = actual_torque_sample(robot, data, q0, v0, (v1 - v0) / dt, np.ones(4, bool), log.foot_force[k])
+        expected = a_act - log.a_ex[k - 1]
         np.testing.assert_allclose(comp.y_prev[k], expected, atol=1e-8)
     # standing: the residual is the undeclared 1.5 kg mount seen through the nominal model, a few N*m at most
     assert np.abs(np.array(comp.y_prev[100:])).max() < 5.0
