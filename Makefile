@@ -29,7 +29,7 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check rina_logs importers replay tests benchmarks
+	$(BIN)/ruff check rina_logs importers replay tests benchmarks scripts
 	$(BIN)/mypy
 
 # speed figures (each script prints JSON); minutes, not seconds
