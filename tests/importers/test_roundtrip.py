@@ -126,9 +126,9 @@ def test_split_ros2_bag_imports_as_one_log(tmp_path: Path, make_streams) -> None
     second = write_log(tmp_path / "part2", _slice(s, mid, 2**62), fmt="ros2-sqlite3")
     shutil.move(second / "part2.db3", first / "split_1.db3")
     (first / "split.db3").rename(first / "split_0.db3")
-    yaml = YAML(typ="safe")
-    meta = yaml.load((first / "metadata.yaml").read_text())
-    other = yaml.load((second / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    safe_loader = YAML(typ="safe")  # ruamel safe loader: no arbitrary objects
+    meta = safe_loader.load((first / "metadata.yaml").read_text())
+    other = safe_loader.load((second / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     info = meta["rosbag2_bagfile_information"]
     info["relative_file_paths"] = ["split_0.db3", "split_1.db3"]
     info["files"] = [dict(info["files"][0], path="split_0.db3"), dict(other["files"][0], path="split_1.db3")]
@@ -137,7 +137,7 @@ def test_split_ros2_bag_imports_as_one_log(tmp_path: Path, make_streams) -> None
     for t in info["topics_with_message_count"]:
         t["message_count"] += counts[t["topic_metadata"]["name"]]
     with open(first / "metadata.yaml", "w") as fh:
-        yaml.dump(meta, fh)
+        safe_loader.dump(meta, fh)
     run = import_log(first, get_preset("ros2-standard"))
     assert_matches_streams(run, s)
     assert run.meta.sources[0].message_counts["/joint_states"] == len(s.joint_t_ns)
