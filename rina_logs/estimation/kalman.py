@@ -297,8 +297,14 @@ def _smooth_axes(f: FloatArray, b: FloatArray, q: FloatArray, u: FloatArray,
     return out[::-1].copy()
 
 
-def run_scan(inp: FilterInputs, cfg: KalmanConfig) -> FilterResult:
-    """Return the same filter and smoother states as :func:`run_filterpy`, vectorised over time."""
+AxisSolver = Callable[..., tuple[FloatArray, FloatArray]]
+
+
+def run_per_axis(inp: FilterInputs, cfg: KalmanConfig, solve: AxisSolver) -> FilterResult:
+    """Return filter and smoother states, solving each decoupled axis group with ``solve``.
+
+    ``solve(f, b, h, q, r, y, u, x0, p0) -> (filtered, smoothed)``, each (n, 6, k) for the k axes of a group.
+    """
     n = inp.acc.shape[0]
     x0, var0 = initial_state(inp, cfg)
     filtered, smoothed = np.zeros((n, 18)), np.zeros((n, 18))
@@ -310,9 +316,21 @@ def run_scan(inp: FilterInputs, cfg: KalmanConfig) -> FilterResult:
         y = np.stack([_axis_measurements(inp, a, with_h) for a in axes], axis=-1)
         idx = np.stack([_axis_states(a) for a in axes], axis=-1)  # (6, k)
         p0 = np.diag(var0[_axis_states(axes[0])])
-        means, covs = _filter_axes(f, b, h, q, r, y, inp.acc[:, axes], x0[idx], p0)
-        smooth = _smooth_axes(f, b, q, inp.acc[:, axes], means, covs)
+        filt, smooth = solve(f, b, h, q, r, y, inp.acc[:, axes], x0[idx], p0)
         for k, a in enumerate(axes):
-            filtered[:, _axis_states(a)] = means[:, :, k]
+            filtered[:, _axis_states(a)] = filt[:, :, k]
             smoothed[:, _axis_states(a)] = smooth[:, :, k]
     return FilterResult(filtered=filtered, smoothed=smoothed)
+
+
+def _scan_axes(
+    f: FloatArray, b: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray, y: FloatArray, u: FloatArray,
+    x0: FloatArray, p0: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    means, covs = _filter_axes(f, b, h, q, r, y, u, x0, p0)
+    return means, _smooth_axes(f, b, q, u, means, covs)
+
+
+def run_scan(inp: FilterInputs, cfg: KalmanConfig) -> FilterResult:
+    """Return the same filter and smoother states as :func:`run_filterpy`, vectorised over time."""
+    return run_per_axis(inp, cfg, _scan_axes)

@@ -17,16 +17,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dtbtrs
 
 from rina_logs.errors import RinaLogsError
-from rina_logs.estimation.kalman import (
-    FilterInputs,
-    FilterResult,
-    KalmanConfig,
-    _axis_measurements,
-    _axis_model,
-    _axis_noise,
-    _axis_states,
-    initial_state,
-)
+from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, run_per_axis
 
 FloatArray = npt.NDArray[np.float64]
 NS = 6  # states per axis: p, v, four feet
@@ -100,19 +91,4 @@ def _filter_and_smooth(
 
 def run_banded(inp: FilterInputs, cfg: KalmanConfig) -> FilterResult:
     """Return the same filter and smoother states as :func:`.kalman.run_filterpy`, by one banded solve."""
-    n = inp.acc.shape[0]
-    x0, var0 = initial_state(inp, cfg)
-    filtered, smoothed = np.zeros((n, 18)), np.zeros((n, 18))
-    groups = [[0, 1, 2]] if not cfg.use_foot_height else [[0, 1], [2]]
-    for axes in groups:
-        with_h = cfg.use_foot_height and axes == [2]
-        f, b, h = _axis_model(cfg, inp.dt, with_h)
-        q, r = _axis_noise(cfg, inp, with_h)
-        y = np.stack([_axis_measurements(inp, a, with_h) for a in axes], axis=-1)
-        idx = np.stack([_axis_states(a) for a in axes], axis=-1)
-        p0 = np.diag(var0[_axis_states(axes[0])])
-        filt, smooth = _filter_and_smooth(f, b, h, q, r, y, inp.acc[:, axes], x0[idx], p0)
-        for k, a in enumerate(axes):
-            filtered[:, _axis_states(a)] = filt[:, :, k]
-            smoothed[:, _axis_states(a)] = smooth[:, :, k]
-    return FilterResult(filtered=filtered, smoothed=smoothed)
+    return run_per_axis(inp, cfg, _filter_and_smooth)
