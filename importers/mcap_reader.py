@@ -89,6 +89,17 @@ def _channel_type(schema: Schema | None) -> str:
     return schema.name if schema is not None and schema.name else "(no schema)"
 
 
+def _topic_summary(schema: Schema | None, channel: Channel, dec: Decoder | str) -> TopicSummary:
+    """Return an empty summary of a channel; ``dec`` is its decoder, or why it cannot be decoded."""
+    return TopicSummary(
+        topic=channel.topic,
+        msgtype=_channel_type(schema),
+        count=0,
+        encoding=channel.message_encoding,
+        skipped=dec if isinstance(dec, str) else None,
+    )
+
+
 class McapFileReader:
     """Reader for bare MCAP files."""
 
@@ -105,14 +116,7 @@ class McapFileReader:
                 for schema, channel, message in reader.iter_messages(log_time_order=False):
                     ts = topics.get(channel.id)
                     if ts is None:
-                        dec = decoders.get(schema, channel)
-                        ts = topics[channel.id] = TopicSummary(
-                            topic=channel.topic,
-                            msgtype=_channel_type(schema),
-                            count=0,
-                            encoding=channel.message_encoding,
-                            skipped=dec if isinstance(dec, str) else None,
-                        )
+                        ts = topics[channel.id] = _topic_summary(schema, channel, decoders.get(schema, channel))
                     ts.count += 1
                     t = message.log_time
                     ts.first_ns = t if ts.first_ns is None else min(ts.first_ns, t)
@@ -124,14 +128,7 @@ class McapFileReader:
             for cid, channel in summary.channels.items():
                 if cid not in topics:
                     schema = summary.schemas.get(channel.schema_id)
-                    dec = decoders.get(schema, channel)
-                    topics[cid] = TopicSummary(
-                        topic=channel.topic,
-                        msgtype=_channel_type(schema),
-                        count=0,
-                        encoding=channel.message_encoding,
-                        skipped=dec if isinstance(dec, str) else None,
-                    )
+                    topics[cid] = _topic_summary(schema, channel, decoders.get(schema, channel))
         listed = sorted(topics.values(), key=lambda t: (t.topic, t.msgtype))
         firsts = [t.first_ns for t in listed if t.first_ns is not None]
         lasts = [t.last_ns for t in listed if t.last_ns is not None]
@@ -159,13 +156,7 @@ class McapFileReader:
                     dec = decoders.get(schema, channel)
                     ts = seen.get(channel.topic)
                     if ts is None:
-                        ts = seen[channel.topic] = TopicSummary(
-                            topic=channel.topic,
-                            msgtype=_channel_type(schema),
-                            count=0,
-                            encoding=channel.message_encoding,
-                            skipped=dec if isinstance(dec, str) else None,
-                        )
+                        ts = seen[channel.topic] = _topic_summary(schema, channel, dec)
                     ts.count += 1
                     if isinstance(dec, str):
                         continue

@@ -14,12 +14,8 @@ import sys
 from collections.abc import Sequence
 
 from rina_logs import __version__
-from rina_logs.commands import COMMAND_MODULES
+from rina_logs.commands import COMMAND_MODULES, EXIT_BAD_INPUT
 from rina_logs.errors import RinaLogsError
-
-EXIT_OK = 0
-EXIT_PARTIAL = 1
-EXIT_BAD_INPUT = 2
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,6 +4,9 @@ Each module's ``register`` adds its parser(s) and sets ``func`` (``args -> int``
 as the parser default. The CLI imports only the modules listed here.
 """
 
+# Exit codes of every subcommand: all done; some inputs failed (the rest were processed); bad input or usage.
+EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
+
 COMMAND_MODULES: tuple[str, ...] = (
     "import_cmd",
     "inspect_cmd",

@@ -7,14 +7,13 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS, dynamics_run
 from rina_logs.errors import ModelError, OutputExists, RinaLogsError
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS, estimate_run
 from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 from rina_logs.run import Run, read_run, run_filename, write_run
-
-EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

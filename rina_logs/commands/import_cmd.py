@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL
 from rina_logs.errors import ConfigError, RinaLogsError
 from rina_logs.importers.base import LOG_SUFFIXES, orphan_storage
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_log
@@ -15,8 +16,6 @@ from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
 from rina_logs.robots.model import load_robot
 from rina_logs.run import RobotInfo, run_filename, write_run
-
-EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
