@@ -1,8 +1,10 @@
 """The motion a diagnosis needs from a Run: joint and base state, accelerations, contacts, commanded torque.
 
 A Run that went through ``rina-logs estimate`` carries ``est_*``, ``ddq_*`` and ``contact_*``; a twin log
-carries ground truth ``gt_*`` instead. Whatever is missing is derived here (zero-phase Savitzky–Golay
-derivatives), and :class:`Motion` records which columns each signal came from.
+carries ground truth ``gt_*`` instead. Base and joint states come from those columns; every derivative the log
+did not record itself (joint velocities and accelerations that estimate differentiated, base accelerations) is
+taken here with one zero-phase Savitzky–Golay window, so that all terms of the fitted equation are filtered alike.
+:class:`Motion` records which columns each signal came from.
 """
 
 from __future__ import annotations
@@ -91,6 +93,14 @@ def near_contact_change(contact: npt.NDArray[np.bool_], dt: float, guard_s: floa
     return np.convolve(change.astype(np.float64), np.ones(2 * half + 1), mode="same") > 0
 
 
+def _derived_by_estimate(run: Run, group: str) -> bool:
+    """Return whether ``rina-logs estimate`` differentiated this group (rather than the log carrying it)."""
+    for stage in run.meta.stages:
+        if stage.name == "estimate" and group in stage.params:
+            return stage.params[group] != "log"
+    return False
+
+
 def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_guard_s: float = 0.01) -> Motion:
     """Return the Motion of a Run, preferring estimated signals and falling back to ground truth.
 
@@ -106,13 +116,13 @@ def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_g
     if len(t) < 20 or dt <= 0:
         raise MissingField(f"diagnosis needs at least 20 samples, the Run has {len(t)}", path=run.path)
     q = run.array("q")
-    if run.has("dq"):
+    if run.has("dq") and not _derived_by_estimate(run, "dq"):
         dq, sources["dq"] = run.array("dq"), "dq"
     else:
         dq, sources["dq"] = derivative(q, dt, derivative_window_s), "d/dt q (Savitzky–Golay)"
-    if run.has("ddq"):
+    if run.has("ddq") and not _derived_by_estimate(run, "ddq"):
         ddq, sources["ddq"] = run.array("ddq"), "ddq"
-    else:
+    else:  # estimate's ddq is smoothed over its own, wider window: differentiate every term alike here
         ddq, sources["ddq"] = derivative(dq, dt, derivative_window_s), "d/dt dq (Savitzky–Golay)"
 
     pos_col = _pick(run, ("est_pos", "gt_pos"))
@@ -131,15 +141,12 @@ def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_g
     vel_world = run.array(linvel_col)
     base_linvel = np.einsum("nji,nj->ni", rot, vel_world)
     base_angvel = run.array(angvel_col)
-    if linvel_col == "est_linvel" and run.has("est_linacc"):
-        acc_world, sources["base_linacc"] = run.array("est_linacc"), "est_linacc"
-    else:
-        acc_world, sources["base_linacc"] = derivative(vel_world, dt, derivative_window_s), f"d/dt {linvel_col}"
+    # The base accelerations are always differentiated here, with the joints' window: estimate's est_linacc and
+    # est_angacc are smoothed over a wider one, and a regression whose terms are filtered differently fits the
+    # filters' mismatch (it showed as a 0.05 N·m floor on every joint of r).
+    acc_world, sources["base_linacc"] = derivative(vel_world, dt, derivative_window_s), f"d/dt {linvel_col}"
     base_linacc = np.einsum("nji,nj->ni", rot, acc_world) - np.cross(base_angvel, base_linvel)
-    if angvel_col == "est_angvel" and run.has("est_angacc"):
-        base_angacc, sources["base_angacc"] = run.array("est_angacc"), "est_angacc"
-    else:
-        base_angacc, sources["base_angacc"] = derivative(base_angvel, dt, derivative_window_s), f"d/dt {angvel_col}"
+    base_angacc, sources["base_angacc"] = derivative(base_angvel, dt, derivative_window_s), f"d/dt {angvel_col}"
     contact_col = _pick(run, ("contact", "gt_contact"))
     if contact_col is None:
         raise MissingField("diagnosis needs contact flags: contact_<leg> (estimate) or gt_contact_<leg>", path=run.path)
