@@ -8,7 +8,7 @@
 4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps 3000]
-        [--duration 20] [--seeds 0 1] [--jobs 2]
+        [--duration 20] [--seeds 0 1] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...]
 """
 
 from __future__ import annotations
@@ -24,16 +24,17 @@ from pathlib import Path
 TRAIN_CONDITIONS = ("0lb", "5lb", "10lb")
 
 
-def record(args: tuple[str, float, int, str]) -> str:
+def record(args: tuple[str, float, int, str, str]) -> str:
     """Simulate one training condition without compensation and write its residual Run; return the path."""
     from rina_logs.replay.closed_loop import RecordingCompensator, run_meta_from_twin
     from rina_logs.replay.twin.scenarios import Scenario
     from rina_logs.replay.twin.sim import simulate
     from rina_logs.run import write_run
 
-    cond, duration, seed, folder = args
+    cond, duration, seed, folder, realism = args
     rec = RecordingCompensator()
-    log = simulate(Scenario(f"train-{cond}", payload=cond, seed=seed), duration=duration, compensator=rec, seed=seed)
+    log = simulate(Scenario(f"train-{cond}", payload=cond, seed=seed, realism=realism), duration=duration,
+                   compensator=rec, seed=seed)
     run = rec.to_run(run_meta_from_twin(log.metadata))
     keep = run.t >= 1.0  # drop the settle phase
     run.table = run.table[keep].reset_index(drop=True)
@@ -52,6 +53,8 @@ def main() -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--drop-at", type=float, default=8.0)
     p.add_argument("--skip-train", action="store_true", help="reuse the models already in --work")
+    p.add_argument("--realism", default="ideal", help="twin realism preset for training data and comparison")
+    p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     work: Path = a.work
@@ -59,7 +62,7 @@ def main() -> int:
     figures: dict[str, object] = {}
     if not a.skip_train:
         t0 = time.perf_counter()
-        jobs = [(c, a.train_s, 100 + i, str(work)) for i, c in enumerate(TRAIN_CONDITIONS)]
+        jobs = [(c, a.train_s, 100 + i, str(work), a.realism) for i, c in enumerate(TRAIN_CONDITIONS)]
         with ProcessPoolExecutor(max_workers=a.jobs) as pool:
             paths = list(pool.map(record, jobs))
         figures["record_s"] = time.perf_counter() - t0
@@ -77,13 +80,16 @@ def main() -> int:
 
     val = work / "val"
     val.mkdir(exist_ok=True)
-    held_out = [record((c, 15.0, s, str(val))) for c, s in (("5lb", 7), ("7.5lb-F", 8))]
+    held_out = [record((c, 15.0, s, str(val), a.realism)) for c, s in (("5lb", 7), ("7.5lb-F", 8))]
     cli(["replay", *held_out, "--model", str(work / "model_rina"), str(work / "model_mlp"), "--law", "ls", "kalman",
          "--out", str(work / "open_loop"), "--force"])  # fmt: skip
     figures["open_loop"] = json.loads((work / "open_loop" / "metrics.json").read_text())["runs"]
     argv = ["compare", "--table", "indoor", "--model", str(work / "model_rina"), str(work / "model_mlp"),
             "--seeds", *map(str, a.seeds), "--duration", str(a.duration), "--jobs", str(a.jobs),
-            "--drop-at", str(a.drop_at), "--out", str(work / "compare"), "--force"]  # fmt: skip
+            "--drop-at", str(a.drop_at), "--realism", a.realism, "--out", str(work / "compare"),
+            "--force"]  # fmt: skip
+    if a.conditions:
+        argv += ["--conditions", *a.conditions]
     t2 = time.perf_counter()
     rc = cli(argv)
     figures["compare_s"] = time.perf_counter() - t2
