@@ -3,7 +3,10 @@
 The Run is a short twin log (``--scenario``, default mount) tiled to ``--seconds`` with continuous
 time stamps (the motion jumps at the joins, which costs nothing extra). Next to it, the bare cost
 of one ``pin.rnea`` call per sample from Python in the same process, the floor of any per-sample
-Pinocchio loop. Usage: ``python benchmarks/estimate_speed.py [--seconds 60] [--repeat 3]``.
+Pinocchio loop. The steady state is the best of ``--repeat`` runs; the first run in the process is
+reported apart (``first_call_*``): it also loads the numba kernels from their disk cache, or
+compiles them when the cache is cold (``jit`` says which; ``NUMBA_CACHE_DIR=$(mktemp -d)`` forces
+a cold start). Usage: ``python benchmarks/estimate_speed.py [--seconds 60] [--repeat 3]``.
 """
 
 # ruff: noqa: E402  (the thread limits must be set before numpy is imported)
@@ -26,6 +29,7 @@ import pandas as pd
 import pinocchio as pin
 
 from rina_logs.dynamics_stage import dynamics_run
+from rina_logs.estimation.jit import compile_stats
 from rina_logs.estimation.pipeline import estimate_run
 from rina_logs.robots.model import load_robot
 from rina_logs.run import Run
@@ -76,6 +80,10 @@ def main() -> None:
     robot = load_robot()
     n = len(run)
     # CPU time of this single-threaded process is the one-core cost, robust to other load on the box
+    start, cpu0 = time.perf_counter(), time.process_time()
+    dynamics_run(estimate_run(run, robot), robot)
+    first_cpu, first_wall = time.process_time() - cpu0, time.perf_counter() - start
+    jit = compile_stats()
     t_est, t_dyn, wall = [], [], []
     for _ in range(args.repeat):
         start, cpu0 = time.perf_counter(), time.process_time()
@@ -98,6 +106,8 @@ def main() -> None:
         "bare_pin_rnea_cpu_us_per_sample": round(rnea_cpu * 1e6, 3),
         "bare_pin_rnea_wall_us_per_sample": round(rnea_wall * 1e6, 3),
         "total_over_bare_rnea": round(best / n / rnea_cpu, 2),
+        "first_call_cpu_s": round(first_cpu, 3), "first_call_wall_s": round(first_wall, 3),
+        "jit": jit, "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", "next to the modules (__pycache__)"),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }, indent=2))  # fmt: skip
 

@@ -10,8 +10,11 @@ per-sample Python loop:
   uses for gravity).
 - Foot Jacobians from :mod:`rina_logs.estimation.kinematics` (base frame); the base columns of a
   foot's Jacobian are ``[I, −[p]×]``.
-- Least squares by damped normal equations on stacks (``np.linalg.solve``): swing feet have zero
-  rows, the tiny damping ``λ`` makes those (and exactly rank-deficient directions) contribute nothing.
+- Least squares by damped normal equations, ``(A Aᵀ + λ I) x = b`` with the tiny damping ``λ``
+  (exactly rank-deficient directions contribute nothing): per sample in one compiled loop over
+  the stance feet only (:func:`_stance_solve`; 6×6 and at most 12×12 Cholesky solves), and for
+  stacks of generalized forces by ``np.linalg.solve`` with zero rows for swing feet
+  (:func:`stance_projection`, used by :mod:`rina_logs.dynamics_wrench`).
 """
 
 from __future__ import annotations
@@ -23,10 +26,14 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from rina_logs.dynamics import DAMPING
+from rina_logs.errors import ModelError
+from rina_logs.estimation.jit import kernel
 from rina_logs.estimation.kinematics import LegKinematics, _skew, leg_kinematics
+from rina_logs.estimation.orientation import rotate
 from rina_logs.robots.model import RobotModel
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -55,9 +62,8 @@ def pinocchio_accelerations(
 
     Pinocchio's v̇ is the derivative of the base-frame twist: ``d/dt (Rᵀ ṗ) = Rᵀ p̈ − ω × Rᵀ ṗ``.
     """
-    rt = np.swapaxes(rot, -1, -2)
-    v_body = np.einsum("nij,nj->ni", rt, linvel_world)
-    vdot = np.einsum("nij,nj->ni", rt, linacc_world) - np.cross(angvel_body, v_body)
+    v_body = rotate(rot, linvel_world, inverse=True)
+    vdot = rotate(rot, linacc_world, inverse=True) - np.cross(angvel_body, v_body)
     return v_body, vdot
 
 
@@ -132,59 +138,203 @@ class BatchDynamics:
         damped) that satisfies them: ``f̂ = f₀ + A⁺ (τ_b − A f₀)``, minimum norm for ``f₀ = 0``.
         """
         robot = self.robot
-        n = tau_id.shape[0]
-        # base rows: τ_b = Σ_i [f_i ; p_i × f_i] =: A f, A = Bᵀ (N, 6, 12), swing columns zero
-        mask = np.repeat(contact.astype(np.float64), 3, axis=1)[:, :, None]
-        base = base_blocks(kin.foot_pos) * mask
-        amat = np.swapaxes(base, -1, -2)
-        gram = amat @ np.swapaxes(amat, -1, -2) + DAMPING * np.eye(6)
-        rhs = tau_id[:, :6, None]
-        f0 = None if prior is None else prior.reshape(n, 12, 1) * mask
-        if f0 is not None:
-            rhs = rhs - amat @ f0
-        lam = np.linalg.solve(gram, rhs)
-        forces_col = np.swapaxes(amat, -1, -2) @ lam
-        if f0 is not None:
-            forces_col += f0
-        forces = forces_col[..., 0].reshape(n, 4, 3)  # base frame
-        a_full = tau_id.copy()
-        a_full[:, :6] -= (amat @ forces.reshape(n, 12, 1))[..., 0]
-        for li in range(4):
-            cols = kin.leg_cols[li]
-            a_full[:, cols] -= np.einsum("nji,nj->ni", kin.leg_jac[:, li], forces[:, li])
-        a_act = a_full[:, robot.v_index]
-        fhat_world = np.einsum("nij,nlj->nli", rot, forces)
+        n, nv = tau_id.shape
+        has_cmd, has_prior = tau_cmd is not None, prior is not None
+        sizes = {len(a) for a in (kin.foot_pos, kin.leg_jac, contact, rot, tau_cmd, prior) if a is not None}
+        if sizes != {n}:  # the compiled loop does not check bounds
+            raise ValueError(f"solve needs N = {n} rows in every input, got row counts {sorted(sizes)}")
+        a_act, fhat_world = np.empty((n, len(robot.v_index))), np.empty((n, 4, 3))
+        rfree = np.empty((n, nv)) if has_cmd else np.empty((0, nv))
+        failed = int(_stance_solve(
+            np.ascontiguousarray(tau_id), np.ascontiguousarray(kin.foot_pos), np.ascontiguousarray(kin.leg_jac),
+            np.ascontiguousarray(kin.leg_cols, dtype=np.int64), np.ascontiguousarray(contact, dtype=np.bool_),
+            np.ascontiguousarray(rot), np.asarray(robot.v_index, dtype=np.int64),
+            np.ascontiguousarray(tau_cmd, dtype=np.float64) if has_cmd else np.empty((0, 0)),
+            np.ascontiguousarray(prior, dtype=np.float64) if has_prior else np.empty((0, 4, 3)),
+            DAMPING, a_act, fhat_world, rfree,
+        ))  # fmt: skip
+        if failed:
+            raise ModelError(f"stance normal equations are not positive definite at sample {failed - 1}")
         if tau_cmd is None:
             return DynamicsResult(tau_id=tau_id, a_act=a_act, fhat_world=fhat_world, rfree=None, res=None)
-        excess = tau_id.copy()
-        excess[:, robot.v_index] -= tau_cmd
-        rfree = excess - stance_projection(kin, contact, excess, base=base)
         return DynamicsResult(tau_id=tau_id, a_act=a_act, fhat_world=fhat_world, rfree=rfree, res=a_act - tau_cmd)
 
 
-def solve_in_chunks(
-    dyn: BatchDynamics, tau_id: FloatArray, kin: LegKinematics, contact: npt.NDArray[np.bool_], rot: FloatArray,
-    tau_cmd: FloatArray | None, chunk: int = 2048, prior: FloatArray | None = None,
-) -> DynamicsResult:  # fmt: skip
-    """Return :meth:`BatchDynamics.solve` over blocks of ``chunk`` samples (the stacks then stay in cache: ~30 %
-    faster on 60 s logs, benchmarks/estimate_speed.py)."""
-    parts = []
-    for a in range(0, tau_id.shape[0], chunk):
-        b = a + chunk
-        sub = LegKinematics(foot_pos=kin.foot_pos[a:b], leg_jac=kin.leg_jac[a:b], leg_cols=kin.leg_cols, nv=kin.nv,
-                            leg_axes=kin.leg_axes[a:b])  # fmt: skip
-        parts.append(dyn.solve(tau_id[a:b], sub, contact[a:b], rot[a:b], None if tau_cmd is None else tau_cmd[a:b],
-                               None if prior is None else prior[a:b]))  # fmt: skip
-    if not parts:
-        return dyn.solve(tau_id, kin, contact, rot, tau_cmd, prior)
+@kernel
+def _cholesky_solve(a: FloatArray, b: FloatArray, size: int) -> bool:  # pragma: no cover - compiled
+    """Return whether ``a[:size, :size]`` (SPD) could be factored; then ``b[:size]`` holds ``a⁻¹ b`` (both in place;
+    ``a`` is left with its Cholesky factor below the diagonal, its reciprocal diagonal on it)."""
+    for j in range(size):  # the diagonal holds 1 / L_jj: products, not divisions, in the solves
+        s = a[j, j]
+        for p in range(j):
+            s -= a[j, p] * a[j, p]
+        if not s > 0.0:
+            return False
+        inv = 1.0 / np.sqrt(s)
+        a[j, j] = inv
+        for i in range(j + 1, size):
+            s = a[i, j]
+            for p in range(j):
+                s -= a[i, p] * a[j, p]
+            a[i, j] = s * inv
+    for i in range(size):
+        s = b[i]
+        for p in range(i):
+            s -= a[i, p] * b[p]
+        b[i] = s * a[i, i]
+    for i in range(size - 1, -1, -1):
+        s = b[i]
+        for p in range(i + 1, size):
+            s -= a[p, i] * b[p]
+        b[i] = s * a[i, i]
+    return True
 
-    def cat(name: str) -> FloatArray | None:
-        arrays = [getattr(p, name) for p in parts]
-        return None if arrays[0] is None else np.concatenate(arrays)
 
-    a_act, fhat, tau = cat("a_act"), cat("fhat_world"), cat("tau_id")
-    assert a_act is not None and fhat is not None and tau is not None
-    return DynamicsResult(tau_id=tau, a_act=a_act, fhat_world=fhat, rfree=cat("rfree"), res=cat("res"))
+@kernel
+def _stance_solve(
+    tau_id: FloatArray, foot_pos: FloatArray, leg_jac: FloatArray, leg_cols: IntArray, contact: npt.NDArray[np.bool_],
+    rot: FloatArray, v_index: IntArray, tau_cmd: FloatArray, prior: FloatArray, damping: float,
+    a_act: FloatArray, fhat_world: FloatArray, rfree: FloatArray,
+) -> int:  # pragma: no cover - compiled
+    """Return 0 after writing a_act (N, 12), f̂ (N, 4, 3, world) and, when ``tau_cmd`` has rows, r (N, nv);
+    else 1 + the failing sample.
+
+    Stance foot i adds ``A_i = [I; [p_i]×]`` to the base rows (``τ_b = Σ A_i f_i``) and its leg Jacobian
+    ``L_i`` to the joint rows; f̂ is the damped least-squares ``f₀ + Aᵀ (A Aᵀ + λ I)⁻¹ (τ_b − A f₀)`` (f₀ from
+    ``prior`` (N, 4, 3, base frame) when it has rows, else 0), and ``r = g − J_cᵀ (J_c J_cᵀ + λ I)⁻¹ J_c g``
+    with ``g = τ_id − Sᵀ τ_cmd``, ``J_c = [B | L]``, ``B_i = A_iᵀ = [I, −[p_i]×]``. Swing feet take no part
+    (the batched numpy form gives them zero rows, which the damping decouples: the same solution).
+    """
+    n, nv = tau_id.shape
+    with_cmd, with_prior = tau_cmd.shape[0] > 0, prior.shape[0] > 0
+    legs = np.empty(4, dtype=np.int64)
+    gram = np.empty((6, 6))
+    rhs = np.empty(6)
+    force = np.zeros((4, 3))
+    full = np.empty(nv)
+    big = np.empty((12, 12))
+    w = np.empty(12)
+    for t in range(n):
+        ns = 0
+        for leg in range(4):
+            if contact[t, leg]:
+                legs[ns] = leg
+                ns += 1
+        # base rows: Σ_i A_i A_iᵀ = Σ_i [[I, −[p]×], [[p]×, −[p]×²]] (lower triangle) and τ_b − A f₀
+        for i in range(6):  # (element loops: numba compiles slice assignments into much larger code)
+            for j in range(6):
+                gram[i, j] = damping if i == j else 0.0
+            rhs[i] = tau_id[t, i]
+        for e in range(ns):
+            px, py, pz = foot_pos[t, legs[e], 0], foot_pos[t, legs[e], 1], foot_pos[t, legs[e], 2]
+            gram[0, 0] += 1.0
+            gram[1, 1] += 1.0
+            gram[2, 2] += 1.0
+            gram[3, 1] -= pz  # [p]× = [[0, −pz, py], [pz, 0, −px], [−py, px, 0]]
+            gram[3, 2] += py
+            gram[4, 0] += pz
+            gram[4, 2] -= px
+            gram[5, 0] -= py
+            gram[5, 1] += px
+            sq = px * px + py * py + pz * pz  # −[p]×² = |p|² I − p pᵀ
+            gram[3, 3] += sq - px * px
+            gram[4, 4] += sq - py * py
+            gram[5, 5] += sq - pz * pz
+            gram[4, 3] -= py * px
+            gram[5, 3] -= pz * px
+            gram[5, 4] -= pz * py
+            if with_prior:
+                fx, fy, fz = prior[t, legs[e], 0], prior[t, legs[e], 1], prior[t, legs[e], 2]
+                rhs[0] -= fx
+                rhs[1] -= fy
+                rhs[2] -= fz
+                rhs[3] -= py * fz - pz * fy
+                rhs[4] -= pz * fx - px * fz
+                rhs[5] -= px * fy - py * fx
+        if not _cholesky_solve(gram, rhs, 6):
+            return t + 1
+        for j in range(nv):
+            full[j] = tau_id[t, j]
+        for leg in range(4):
+            for c in range(3):
+                force[leg, c] = 0.0
+        for e in range(ns):
+            leg = legs[e]
+            px, py, pz = foot_pos[t, leg, 0], foot_pos[t, leg, 1], foot_pos[t, leg, 2]
+            mx, my, mz = rhs[3], rhs[4], rhs[5]
+            force[leg, 0] = rhs[0] - (py * mz - pz * my)  # f_i = λ_f − p_i × λ_m (+ f₀)
+            force[leg, 1] = rhs[1] - (pz * mx - px * mz)
+            force[leg, 2] = rhs[2] - (px * my - py * mx)
+            if with_prior:
+                for c in range(3):
+                    force[leg, c] += prior[t, leg, c]
+            fx, fy, fz = force[leg, 0], force[leg, 1], force[leg, 2]
+            full[0] -= fx
+            full[1] -= fy
+            full[2] -= fz
+            full[3] -= py * fz - pz * fy
+            full[4] -= pz * fx - px * fz
+            full[5] -= px * fy - py * fx
+            for k in range(3):
+                col = leg_cols[leg, k]
+                full[col] -= leg_jac[t, leg, 0, k] * fx + leg_jac[t, leg, 1, k] * fy + leg_jac[t, leg, 2, k] * fz
+        for j in range(v_index.shape[0]):
+            a_act[t, j] = full[v_index[j]]
+        for leg in range(4):
+            for i in range(3):
+                fhat_world[t, leg, i] = rot[t, i, 0] * force[leg, 0] + rot[t, i, 1] * force[leg, 1] \
+                    + rot[t, i, 2] * force[leg, 2]
+        if not with_cmd:
+            continue
+        for j in range(nv):
+            full[j] = tau_id[t, j]
+        for j in range(v_index.shape[0]):
+            full[v_index[j]] -= tau_cmd[t, j]
+        # J_c J_cᵀ + λ I over the stance rows: B_a B_bᵀ = I − [p_a]× [p_b]× = (1 + p_a·p_b) I − p_b p_aᵀ, + L_a L_aᵀ
+        for ea in range(ns):
+            la = legs[ea]
+            ax, ay, az = foot_pos[t, la, 0], foot_pos[t, la, 1], foot_pos[t, la, 2]
+            for eb in range(ea + 1):
+                lb = legs[eb]
+                dot = ax * foot_pos[t, lb, 0] + ay * foot_pos[t, lb, 1] + az * foot_pos[t, lb, 2]
+                for i in range(3):
+                    for j in range(3):
+                        v = -foot_pos[t, lb, i] * foot_pos[t, la, j]
+                        if i == j:
+                            v += dot + 1.0
+                        if ea == eb:
+                            for k in range(3):
+                                v += leg_jac[t, la, i, k] * leg_jac[t, la, j, k]
+                        big[3 * ea + i, 3 * eb + j] = v
+            for i in range(3):
+                big[3 * ea + i, 3 * ea + i] += damping
+            gx, gy, gz, gmx, gmy, gmz = full[0], full[1], full[2], full[3], full[4], full[5]
+            w[3 * ea] = gx - (ay * gmz - az * gmy)  # J_c g rows of foot a: g_f − p_a × g_m + L_a g_leg
+            w[3 * ea + 1] = gy - (az * gmx - ax * gmz)
+            w[3 * ea + 2] = gz - (ax * gmy - ay * gmx)
+            for i in range(3):
+                s = 0.0
+                for k in range(3):
+                    s += leg_jac[t, la, i, k] * full[leg_cols[la, k]]
+                w[3 * ea + i] += s
+        if not _cholesky_solve(big, w, 3 * ns):
+            return t + 1
+        for j in range(nv):
+            rfree[t, j] = full[j]
+        for ea in range(ns):  # r = g − J_cᵀ w: B_aᵀ w_a = [w_a; p_a × w_a], L_aᵀ w_a on the leg's columns
+            la = legs[ea]
+            ax, ay, az = foot_pos[t, la, 0], foot_pos[t, la, 1], foot_pos[t, la, 2]
+            wx, wy, wz = w[3 * ea], w[3 * ea + 1], w[3 * ea + 2]
+            rfree[t, 0] -= wx
+            rfree[t, 1] -= wy
+            rfree[t, 2] -= wz
+            rfree[t, 3] -= ay * wz - az * wy
+            rfree[t, 4] -= az * wx - ax * wz
+            rfree[t, 5] -= ax * wy - ay * wx
+            for k in range(3):
+                rfree[t, leg_cols[la, k]] -= leg_jac[t, la, 0, k] * wx + leg_jac[t, la, 1, k] * wy \
+                    + leg_jac[t, la, 2, k] * wz
+    return 0
 
 
 def stance_projection(

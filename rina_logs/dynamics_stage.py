@@ -8,12 +8,12 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.dynamics import DAMPING
-from rina_logs.dynamics_batch import BatchDynamics, pinocchio_accelerations, solve_in_chunks
+from rina_logs.dynamics_batch import BatchDynamics, pinocchio_accelerations
 from rina_logs.dynamics_wrench import base_wrench_from_residual
 from rina_logs.errors import ConfigError, MissingField
 from rina_logs.estimation.kinematics import LegKinematics, leg_kinematics
 from rina_logs.estimation.orientation import rotation_matrices
-from rina_logs.estimation.pipeline import contact_points
+from rina_logs.estimation.pipeline import contact_point_offset
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS, WRENCH, JSONValue, Run, StageInfo, columns
 
@@ -39,6 +39,17 @@ def _next_or_same(arr: FloatArray) -> FloatArray:
     return nxt
 
 
+def _interval_mean(arr: FloatArray) -> FloatArray:
+    """Return ``½ (row + successor)``, the same as ``0.5 * (arr + _next_or_same(arr))`` without the copies."""
+    out = np.empty_like(arr)
+    np.add(arr[:-1], arr[1:], out=out[:-1])
+    out[:-1] *= 0.5
+    out[-1] = arr[-1]
+    bad = np.flatnonzero(~np.isfinite(arr[1:]).all(axis=1))  # no successor: the row itself
+    out[bad] = arr[bad]
+    return out
+
+
 def zoh_interval(arrays: dict[str, FloatArray], shift_contact: bool) -> dict[str, FloatArray]:
     """Return the inputs re-timed to the middle of each sample interval [t_k, t_k+1).
 
@@ -50,7 +61,7 @@ def zoh_interval(arrays: dict[str, FloatArray], shift_contact: bool) -> dict[str
     """
     out = dict(arrays)
     for g in MOTION:
-        out[g] = 0.5 * (arrays[g] + _next_or_same(arrays[g]))
+        out[g] = _interval_mean(arrays[g])
     out["est_quat"] = out["est_quat"] / np.linalg.norm(out["est_quat"], axis=1, keepdims=True)
     if shift_contact:
         out["contact"] = _next_or_same(arrays["contact"])
@@ -107,15 +118,16 @@ def dynamics_inputs(run: Run, robot: RobotModel, *, foot_radius_m: float | None 
         arrays = zoh_interval(arrays, shift_contact=params_in.get("contact_source") != "torque")
     ok = np.all([np.isfinite(a).all(axis=1) for a in arrays.values()], axis=0)
     rows = np.flatnonzero(ok)
-    sel = {g: a[rows] for g, a in arrays.items()}
+    everything = rows.size == ok.size
+    sel = arrays if everything else {g: a[rows] for g, a in arrays.items()}
     rot = rotation_matrices(sel["est_quat"])
-    kin = contact_points(leg_kinematics(robot, sel["q"]), rot, foot_radius_m)
+    kin = leg_kinematics(robot, sel["q"], contact_point_offset(rot, foot_radius_m))
     prior = None
     if stance_prior == "foot_force":
         force = run.array("foot_force")
         if alignment == "zoh":  # a force sensed at t_k+1 acted during [t_k, t_k+1), like the contact flags
             force = np.vstack([force[1:], force[-1:]])
-        prior = sensed_forces(force[rows], rot)
+        prior = sensed_forces(force if everything else force[rows], rot)
     return DynamicsInputs(rows=rows, arrays=sel, rot=rot, kin=kin, contact=sel["contact"] > 0.5,
                           foot_radius_m=foot_radius_m, alignment=alignment, prior=prior)  # fmt: skip
 
@@ -144,10 +156,12 @@ def dynamics_run(run: Run, robot: RobotModel, *, foot_radius_m: float | None = N
     v_body, vdot_lin = pinocchio_accelerations(rot, sel["est_linvel"], sel["est_angvel"], sel["est_linacc"])
     tau_id = dyn.inverse_dynamics(rot, sel["q"], np.hstack([v_body, sel["est_angvel"]]), sel["dq"],
                                   np.hstack([vdot_lin, sel["est_angacc"]]), sel["ddq"])  # fmt: skip
-    result = solve_in_chunks(dyn, tau_id, inp.kin, inp.contact, rot, sel.get("tau_cmd"), prior=inp.prior)
+    result = dyn.solve(tau_id, inp.kin, inp.contact, rot, sel.get("tau_cmd"), prior=inp.prior)
     n = len(run)
 
     def full(arr: FloatArray) -> FloatArray:
+        if inp.rows.size == n:
+            return arr
         out = np.full((n, arr.shape[1]), np.nan)
         out[inp.rows] = arr
         return out

@@ -125,21 +125,31 @@ def _axis_noise(cfg: KalmanConfig, inp: FilterInputs, with_height: bool) -> tupl
     q = np.empty((n, 6))
     q[:, 0] = cfg.pos_noise**2 * dt
     q[:, 1] = (cfg.accel_noise * dt) ** 2
-    planted = trust > 0
-    q[:, 2:] = np.where(planted, cfg.foot_noise_stance**2, cfg.foot_noise_swing**2) * dt
+    q[:, 2:] = np.where(trust > 0, cfg.foot_noise_stance**2, cfg.foot_noise_swing**2) * dt
     scale = 1.0 + (1.0 - trust) * (cfg.swing_scale - 1.0)
-    parts = [cfg.foot_pos_noise**2 * scale, cfg.foot_vel_noise**2 * scale]
+    r = np.empty((n, 12 if with_height else 8))
+    np.multiply(cfg.foot_pos_noise**2, scale, out=r[:, :4])
+    np.multiply(cfg.foot_vel_noise**2, scale, out=r[:, 4:8])
     if with_height:
-        parts.append(cfg.foot_height_noise**2 * scale)
-    return q, np.concatenate(parts, axis=1)
+        np.multiply(cfg.foot_height_noise**2, scale, out=r[:, 8:])
+    return q, r
 
 
 def _axis_measurements(inp: FilterInputs, axis: int, with_height: bool) -> FloatArray:
     """Return the per-axis measurement vectors (N, m)."""
-    parts = [inp.foot_rel[:, :, axis], inp.foot_vel[:, :, axis]]
+    return _measurements(inp, [axis], with_height)[:, :, 0]
+
+
+def _measurements(inp: FilterInputs, axes: list[int], with_height: bool) -> FloatArray:
+    """Return the measurement vectors (N, m, k) of the k axes ``axes`` (consecutive): feet positions, velocities, 0."""
+    n = inp.foot_rel.shape[0]
+    sl = slice(axes[0], axes[-1] + 1)
+    y = np.empty((n, 12 if with_height else 8, len(axes)))
+    y[:, :4] = inp.foot_rel[:, :, sl]
+    y[:, 4:8] = inp.foot_vel[:, :, sl]
     if with_height:
-        parts.append(np.zeros_like(inp.foot_rel[:, :, axis]))
-    return np.concatenate(parts, axis=1)
+        y[:, 8:] = 0.0
+    return y
 
 
 def initial_state(inp: FilterInputs, cfg: KalmanConfig) -> tuple[FloatArray, FloatArray]:
@@ -307,19 +317,18 @@ def run_per_axis(inp: FilterInputs, cfg: KalmanConfig, solve: AxisSolver) -> Fil
     """
     n = inp.acc.shape[0]
     x0, var0 = initial_state(inp, cfg)
-    filtered, smoothed = np.zeros((n, 18)), np.zeros((n, 18))
+    filtered, smoothed = np.empty((n, 18)), np.empty((n, 18))
     groups = [[0, 1, 2]] if not cfg.use_foot_height else [[0, 1], [2]]
     for axes in groups:
         with_h = cfg.use_foot_height and axes == [2]
         f, b, h = _axis_model(cfg, inp.dt, with_h)
         q, r = _axis_noise(cfg, inp, with_h)
-        y = np.stack([_axis_measurements(inp, a, with_h) for a in axes], axis=-1)
         idx = np.stack([_axis_states(a) for a in axes], axis=-1)  # (6, k)
         p0 = np.diag(var0[_axis_states(axes[0])])
-        filt, smooth = solve(f, b, h, q, r, y, inp.acc[:, axes], x0[idx], p0)
-        for k, a in enumerate(axes):
-            filtered[:, _axis_states(a)] = filt[:, :, k]
-            smoothed[:, _axis_states(a)] = smooth[:, :, k]
+        filt, smooth = solve(f, b, h, q, r, _measurements(inp, axes, with_h), inp.acc[:, axes], x0[idx], p0)
+        sl = slice(axes[0], axes[-1] + 1)  # state 3 s + axis: the (n, 6, 3) view puts the axis last
+        filtered.reshape(n, 6, 3)[:, :, sl] = filt
+        smoothed.reshape(n, 6, 3)[:, :, sl] = smooth
     return FilterResult(filtered=filtered, smoothed=smoothed)
 
 

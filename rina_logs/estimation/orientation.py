@@ -7,6 +7,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from rina_logs.estimation.jit import kernel
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -71,3 +73,30 @@ def integrate_gyro(gyro: FloatArray, dt: float, q0_wxyz: FloatArray) -> FloatArr
         w, x, y, z = w / norm, x / norm, y / norm, z / norm
         out[k] = (w, x, y, z)
     return out
+
+
+@kernel
+def _rotate_into(rot: FloatArray, vec: FloatArray, inverse: bool, out: FloatArray) -> None:  # pragma: no cover
+    """Write ``R_n v_nl`` (or ``R_nᵀ v_nl``) for rotations (N, 3, 3) and vectors (N, L, 3) into ``out``."""
+    for t in range(vec.shape[0]):
+        for leg in range(vec.shape[1]):
+            x, y, z = vec[t, leg, 0], vec[t, leg, 1], vec[t, leg, 2]
+            for i in range(3):
+                if inverse:
+                    out[t, leg, i] = rot[t, 0, i] * x + rot[t, 1, i] * y + rot[t, 2, i] * z
+                else:
+                    out[t, leg, i] = rot[t, i, 0] * x + rot[t, i, 1] * y + rot[t, i, 2] * z
+
+
+def rotate(rot: FloatArray, vec: FloatArray, *, inverse: bool = False) -> FloatArray:
+    """Return ``R v`` (``Rᵀ v`` with ``inverse``) per sample: rotations (N, 3, 3), vectors (N, 3) or (N, L, 3).
+
+    (numpy's einsum and stacked matmul loop over the tiny products; this compiled loop is ~10× faster.)
+    """
+    v = np.ascontiguousarray(vec, dtype=np.float64)
+    if v.shape[0] != rot.shape[0] or v.shape[-1] != 3 or rot.shape[1:] != (3, 3):  # the compiled loop does not check
+        raise ValueError(f"rotate needs rotations (N, 3, 3) and vectors (N, ..., 3), got {rot.shape} and {v.shape}")
+    v3 = v.reshape(v.shape[0], -1, 3)
+    out = np.empty_like(v3)
+    _rotate_into(np.ascontiguousarray(rot, dtype=np.float64), v3, inverse, out)
+    return out.reshape(v.shape)

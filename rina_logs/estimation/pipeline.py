@@ -29,8 +29,14 @@ from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
-from rina_logs.estimation.kinematics import LegKinematics, leg_kinematics
-from rina_logs.estimation.orientation import integrate_gyro, normalize_quaternions, rotation_matrices, tilt_from_gravity
+from rina_logs.estimation.kinematics import LegKinematics, foot_measurements, leg_kinematics
+from rina_logs.estimation.orientation import (
+    integrate_gyro,
+    normalize_quaternions,
+    rotate,
+    rotation_matrices,
+    tilt_from_gravity,
+)
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, Run, StageInfo, columns
 
@@ -95,12 +101,19 @@ def _split(start: int, stop: int, breaks: npt.NDArray[np.bool_]) -> list[tuple[i
     return list(itertools.pairwise(cuts))
 
 
+def contact_point_offset(rot: FloatArray, foot_radius: float) -> FloatArray | None:
+    """Return the offset (N, 4, 3, base frame) from each round foot's centre to its ground-contact point,
+    ``foot_radius`` world-vertically below it (``−r Rᵀ e_z``), or None for point feet."""
+    if foot_radius == 0:
+        return None
+    down = -foot_radius * rot[:, 2, :]
+    return np.ascontiguousarray(np.broadcast_to(down[:, None, :], (rot.shape[0], 4, 3)))
+
+
 def contact_points(kin: LegKinematics, rot: FloatArray, foot_radius: float) -> LegKinematics:
     """Return the kinematics of the ground-contact points: ``foot_radius`` below each foot centre, world-vertically."""
-    if foot_radius == 0:
-        return kin
-    down = -foot_radius * rot[:, 2, :]  # −r Rᵀ e_z in the base frame
-    return kin.shifted(np.broadcast_to(down[:, None, :], kin.foot_pos.shape))
+    offset = contact_point_offset(rot, foot_radius)
+    return kin if offset is None else kin.shifted(offset)
 
 
 class Estimator:
@@ -171,13 +184,11 @@ class Estimator:
         rot = rotation_matrices(quat)
         dq = run.array("dq")[sl] if has["dq"] else differentiate(q, dt, win, cfg.sg_order)
         ddq = run.array("ddq")[sl] if has["ddq"] else differentiate(dq, dt, win, cfg.sg_order)
-        kin = contact_points(leg_kinematics(self.robot, q), rot, cfg.foot_radius_m)
+        kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
         motion = {"dq": dq, "ddq": ddq, "gyro": gyro, "f_imu": f_imu}
         contact = self._contacts(run, sl, source, rot, q, kin, motion, dt)
-        foot_rel = np.einsum("nij,nlj->nli", rot, kin.foot_pos)
-        leg_vel = np.einsum("nlij,nlj->nli", kin.leg_jac, dq[:, self._leg_joint_columns(kin)])
-        foot_vel = -np.einsum("nij,nlj->nli", rot, np.cross(gyro[:, None, :], kin.foot_pos) + leg_vel)
-        acc = np.einsum("nij,nj->ni", rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
+        foot_rel, foot_vel = foot_measurements(rot, kin, dq[:, self._leg_joint_columns(kin)], gyro)
+        acc = rotate(rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
         trust = contact_trust(contact, dt, cfg.kalman.trust_ramp_s)
         inputs = FilterInputs(dt=dt, acc=acc, foot_rel=foot_rel, foot_vel=foot_vel, trust=trust)
         result = KALMAN_IMPLEMENTATIONS[self.kalman](inputs, cfg.kalman)
@@ -218,7 +229,7 @@ class Estimator:
                                                            motion["f_imu"], angacc)  # fmt: skip
             force = ct.force_from_torque(tau.reshape(-1, 4, 3), tau_model.reshape(-1, 4, 3), kin.leg_jac, rot)
             return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
-        height = ct.height_signal(np.einsum("nij,nlj->nli", rot, kin.foot_pos))
+        height = ct.height_signal(rotate(rot, kin.foot_pos))
         return ~ct.hysteresis(height, cfg.height_off_m, cfg.height_on_m, start=False)
 
 
