@@ -8,7 +8,9 @@ ground-truth odometry, like the twin's logs) with ``write_log`` into a temporary
 - reports messages/s and MB/s of both and their ratio (goal >= 0.7), by wall time and by the process's
   CPU time (the steadier figure on a shared machine; both loops run interleaved, best of ``--repeats``),
 - measures peak memory of the import in a fresh subprocess, for this bag and one
-  ``--long-factor`` times longer (goal: bounded, not proportional to the log).
+  ``--long-factor`` times longer (goal: bounded, not proportional to the log): the growth of each, their
+  ratio, and what the longer log costs per extra message (the import keeps each message's stamp, 8 bytes,
+  in memory and spills the values to disk; everything else is one window of the clock at a time).
 
 Usage: ``python benchmarks/import_speed.py [--seconds 60] [--rate 500] [--format ros2-sqlite3] [--long-factor 10]``
 """
@@ -81,6 +83,17 @@ def bare_anyreader(path: Path, topics: set[str]) -> int:
             deserialize(raw, conn.msgtype)
             count += 1
     return count
+
+
+def count_messages(path: Path, topics: set[str]) -> int:
+    """Return how many messages of ``topics`` the bag holds (from its index; nothing is read)."""
+    files = [path]
+    if path.is_dir():
+        from rina_logs.importers.rosbag import _storage_files
+
+        files = _storage_files(path)
+    with AnyReader(files, default_typestore=default_typestore(ros1=path.suffix == ".bag")) as reader:
+        return sum(c.msgcount for c in reader.connections if c.topic in topics)
 
 
 def timed(fn: Any) -> tuple[float, float]:
@@ -165,6 +178,7 @@ def main() -> None:
             root / f"long{suffix}", generate(args.seconds * args.long_factor, args.rate), fmt=args.format
         )
         mem_long = memory(long_bag, root / "mem_long")
+        n_long = count_messages(long_bag, topics)
     result = {
         "bag": {"format": args.format, "seconds": args.seconds, "rate_hz": args.rate, "messages": n_msgs,
                 "mb": round(mb, 2), "write_s": None if args.bag else round(write_s, 2)},
@@ -177,9 +191,12 @@ def main() -> None:
         "ratio_import_to_bare": round(t_bare / t_import, 3),
         "ratio_import_to_bare_cpu": round(c_bare / c_import, 3),
         "goal_ratio": 0.7,
-        "memory": {"short": mem_short, f"long_x{args.long_factor}": mem_long,
+        "memory": {"short": mem_short, f"long_x{args.long_factor}": {**mem_long, "messages": n_long},
                    "rss_growth_ratio_long_to_short": round(mem_long["rss_growth_mb"] / max(mem_short["rss_growth_mb"],
-                                                                                             1e-9), 2)},
+                                                                                             1e-9), 2),
+                   "rss_growth_bytes_per_extra_message": round((mem_long["rss_growth_mb"] - mem_short["rss_growth_mb"])
+                                                               * 2**20 / max(n_long - n_msgs, 1), 1),
+                   "goal": f"bounded: growth ratio far below the x{args.long_factor} length ratio"},
     }  # fmt: skip
     print(json.dumps(result, indent=2))
 

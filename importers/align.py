@@ -9,6 +9,7 @@ sorted, de-duplicated stamps so that counting them is the only thing done about 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,12 +37,16 @@ def clean_stamps(topic: str, t_ns: npt.ArrayLike) -> CleanStamps:
     """Return the topic's stamps sorted and de-duplicated (first arrival kept) with counts of what was fixed."""
     t = np.asarray(t_ns, dtype=np.int64)
     n = len(t)
-    out_of_order = int(np.count_nonzero(t[1:] < np.maximum.accumulate(t)[:-1])) if n > 1 else 0
-    order = np.argsort(t, kind="stable")
-    ts = t[order]
-    dup = np.concatenate([[False], ts[1:] == ts[:-1]]) if n else np.zeros(0, dtype=bool)
-    rows = order[~dup]
-    clean = t[rows]
+    if n > 1 and bool(np.all(t[1:] > t[:-1])):  # in order without duplicates (the usual case): nothing to sort
+        out_of_order, rows, clean, dup = 0, np.arange(n), t, np.zeros(0, dtype=bool)
+    else:
+        out_of_order = int(np.count_nonzero(t[1:] < np.maximum.accumulate(t)[:-1])) if n > 1 else 0
+        order = np.argsort(t, kind="stable")
+        ts = t[order]
+        dup = np.concatenate([[False], ts[1:] == ts[:-1]]) if n else np.zeros(0, dtype=bool)
+        del ts
+        rows = order[~dup]
+        clean = t[rows]
     steps = np.diff(clean)
     period = float(np.median(steps)) if len(steps) else float("inf")
     dropped = int(np.sum(np.maximum(np.rint(steps / period) - 1, 0))) if len(steps) else 0
@@ -83,37 +88,55 @@ def resample(clean: CleanStamps, values: FloatArray, t_dst: IntArray, kind: str,
 
     A destination stamp equal to a source stamp gets that sample bit-exactly, whatever the kind.
     """
-    if kind not in INTERP_KINDS:
-        raise ValueError(f"unknown interpolation {kind!r}; known: {INTERP_KINDS}")
-    src_t = clean.t_ns
     src = np.asarray(values, dtype=np.float64)
     if len(clean.rows) != len(src) or np.any(clean.rows != np.arange(len(src))):
         src = src[clean.rows]
     if src.ndim == 1:
         src = src[:, None]
-    n, k = src.shape
+    return resample_sorted(clean.t_ns, clean.period_ns, lambda lo, hi: src[lo:hi], src.shape[1], t_dst, kind, gaps)
+
+
+Fetch = Callable[[int, int], FloatArray]  # rows lo:hi of a topic's values in clean (sorted) order
+
+
+def resample_sorted(
+    src_t: IntArray, period_ns: float, fetch: Fetch, k: int, t_dst: IntArray, kind: str, gaps: list[GapInfo]
+) -> FloatArray:
+    """Return a topic's values on ``t_dst``, reading through ``fetch`` only the source rows ``t_dst`` needs.
+
+    ``src_t`` and ``period_ns`` are the whole topic's clean stamps and period, so one window of the
+    clock gets exactly the values (bit for bit) that resampling the whole log gives at those stamps.
+    """
+    if kind not in INTERP_KINDS:
+        raise ValueError(f"unknown interpolation {kind!r}; known: {INTERP_KINDS}")
+    n = len(src_t)
     out = np.full((len(t_dst), k), np.nan)
-    if n == 0:
+    if n == 0 or len(t_dst) == 0:
         return out
     if n == 1:
-        out[:] = src[0]
+        out[:] = fetch(0, 1)[0]
         return out
     right = np.searchsorted(src_t, t_dst, side="right")
     prev = np.clip(right - 1, 0, n - 1)
+    i = np.clip(right - 1, 0, n - 2)
+    lo = int(min(prev.min(), i.min()))
+    src = fetch(lo, int(max(prev.max(), i.max() + 1)) + 1)  # the rows this window needs, from row lo on
     if kind == "hold":
-        out = src[prev].copy()
+        out = src[prev - lo].copy()
     else:
-        i = np.clip(right - 1, 0, n - 2)
         u = ((t_dst - src_t[i]) / (src_t[i + 1] - src_t[i]).astype(np.float64)).clip(0.0, 1.0)
-        out = _slerp(src[i], src[i + 1], u) if kind == "slerp" else src[i] + u[:, None] * (src[i + 1] - src[i])
+        a, b = src[i - lo], src[i + 1 - lo]
+        out = _slerp(a, b, u) if kind == "slerp" else a + u[:, None] * (b - a)
     exact = src_t[prev] == t_dst
-    out[exact] = src[prev[exact]]
-    tol = clean.period_ns
+    out[exact] = src[prev[exact] - lo]
+    tol = period_ns
     outside = (t_dst < src_t[0] - tol) | (t_dst > src_t[-1] + tol)
-    before = t_dst < src_t[0]
-    out[before & ~outside] = src[0]
-    after = t_dst > src_t[-1]
-    out[after & ~outside] = src[-1]
+    before = (t_dst < src_t[0]) & ~outside
+    if before.any():  # these stamps have prev == 0, so lo == 0
+        out[before] = src[0]
+    after = (t_dst > src_t[-1]) & ~outside
+    if after.any():  # these have prev == n - 1, the last row fetched
+        out[after] = src[n - 1 - lo]
     out[outside | gap_mask(t_dst, gaps)] = np.nan
     return out
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import BinaryIO, Protocol, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -66,14 +66,70 @@ class LogSummary:
         return next((t for t in self.topics if t.topic == name), None)
 
 
+@dataclass(frozen=True)
+class SpilledGroup:
+    """One group's (n, k) float64 rows in arrival order, kept in a raw file instead of memory.
+
+    ``rina-logs import`` spills what it extracts so that its memory does not grow with the log: only the
+    stamps stay in memory, and the alignment reads back the rows one window of the clock at a time.
+    """
+
+    path: Path
+    n: int
+    k: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Return (rows, columns) like an array's shape."""
+        return (self.n, self.k)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def rows(self, start: int, stop: int) -> FloatArray:
+        """Return rows ``start:stop`` (read from the file; nothing stays mapped)."""
+        with open(self.path, "rb") as fh:
+            return self._read(fh, start, stop)
+
+    def take(self, idx: IntArray, max_step: int = 16) -> FloatArray:
+        """Return the rows at arrival indices ``idx`` (any order), reading each run of nearby rows at once.
+
+        Rows less than ``max_step`` apart are read as one block, so at most ``max_step`` times the rows
+        asked for are ever read; a far-displaced (out-of-order) row costs one small read of its own.
+        """
+        if len(idx) == 0:
+            return np.zeros((0, self.k))
+        order = np.unique(idx)
+        cuts = np.flatnonzero(np.diff(order) > max_step) + 1
+        parts = []
+        with open(self.path, "rb") as fh:
+            for run in np.split(order, cuts) if len(cuts) else [order]:
+                lo, hi = int(run[0]), int(run[-1]) + 1
+                block = self._read(fh, lo, hi)
+                parts.append(block if hi - lo == len(run) else block[run - lo])
+        got = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        return np.asarray(got[np.searchsorted(order, idx)], dtype=np.float64)
+
+    def _read(self, fh: BinaryIO, start: int, stop: int) -> FloatArray:
+        count = max(0, stop - start)
+        fh.seek(start * self.k * 8)
+        out = np.fromfile(fh, dtype=np.float64, count=count * self.k)
+        if len(out) != count * self.k:
+            raise CorruptLog(f"spill file holds {len(out)} values, not rows {start}:{stop} of {self.k}", path=self.path)
+        return out.reshape(count, self.k)
+
+
+GroupData = Union[FloatArray, SpilledGroup]  # noqa: UP007
+
+
 @dataclass
 class Series:
-    """The samples one topic spec produced: arrival-order stamps and one (n, k) array per group."""
+    """The samples one topic spec produced: arrival-order stamps and one (n, k) array (or spill file) per group."""
 
     label: str
     topic: str
     t_ns: IntArray
-    groups: dict[str, FloatArray]
+    groups: dict[str, GroupData]
 
 
 @dataclass
@@ -96,8 +152,8 @@ class LogReader(Protocol):
         """Return what the log holds (topics, types, counts, time span)."""
         ...
 
-    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
-        """Return the per-topic arrays the topic map asks for."""
+    def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
+        """Return the per-topic arrays the topic map asks for (written into folder ``spill`` when given)."""
         ...
 
 

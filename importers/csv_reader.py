@@ -209,8 +209,12 @@ class CsvReader:
             raise CorruptLog(f"time column {col!r} is empty or not finite at data row {row + 1}", path=path)
         return np.rint(values * _UNIT_NS[spec.time_unit]).astype(np.int64)
 
-    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
-        """Return the arrays the map asks for (a map without ``[csv]`` means Run column names)."""
+    def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
+        """Return the arrays the map asks for (a map without ``[csv]`` means Run column names).
+
+        A CSV is read whole with pandas (``spill`` is accepted and unused): CSV logs are small next to bags,
+        and the Run it gives is still aligned and written a window at a time by ``rina-logs import``.
+        """
         df, meta = _read(path, tmap.csv)
         if tmap.csv is None:
             tmap = run_columns_map(df)

@@ -3,7 +3,9 @@
 Field paths are compiled once per topic: ``a.b.c`` is an attribute (or dict key) chain and
 ``motorState[].q`` maps the rest of the path over a sequence. Each message costs one C-level
 getter call (all mapped fields at once) and one list append; every CHUNK messages the tuples are
-packed into float64 blocks, so memory holds at most CHUNK messages as Python objects per topic.
+packed into float64 blocks (joints in Unitree order, scaled), so memory holds at most CHUNK messages as
+Python objects per topic. With a spill folder the blocks go to one raw file per group instead of memory
+(what ``rina-logs import`` does): then only the stamps, 8 bytes per message, grow with the log.
 """
 
 from __future__ import annotations
@@ -11,17 +13,18 @@ from __future__ import annotations
 import json
 import operator
 from collections.abc import Callable, Iterable
-from typing import Any
+from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from rina_logs.errors import CorruptLog, MissingField
-from rina_logs.importers.base import IntArray, Series
+from rina_logs.importers.base import GroupData, IntArray, Series, SpilledGroup
 from rina_logs.importers.topicmap import GROUPS, TopicMap, TopicSpec
 from rina_logs.run import JOINT_NAMES, JSONValue
 
 Getter = Callable[[Any], Any]
-CHUNK = 4096  # messages kept as Python tuples before they are packed into numpy blocks
+CHUNK = 1024  # messages kept as Python tuples before they are packed into numpy blocks
 
 
 def chunk_rows() -> int:
@@ -86,12 +89,16 @@ class TopicExtractor:
     message into a tuple; the tuples are split into per-group float64 blocks every CHUNK messages.
     """
 
-    def __init__(self, spec: TopicSpec) -> None:
+    def __init__(self, spec: TopicSpec, spill: Path | None = None) -> None:
         self.spec = spec
+        self.spill = spill  # a file prefix: each group's rows go to <spill>.<group>.f64 instead of memory
         self.rows: list[tuple[Any, ...]] = []
         self.log_t: list[int] = []
         self.stamp_blocks: list[np.ndarray] = []
         self.blocks: dict[str, list[np.ndarray]] = {g: [] for g in spec.fields}
+        self.widths: dict[str, set[int]] = {g: set() for g in spec.fields}  # raw widths seen, per group
+        self.files: dict[str, BinaryIO] = {}
+        self.counts: dict[str, tuple[int, int]] = {}  # group -> (rows, columns) written to its spill file
         self.perm_ids: list[int] = []
         self.perms: list[np.ndarray] = []
         self.perm_cache: dict[tuple[str, ...], int] = {}
@@ -165,17 +172,48 @@ class TopicExtractor:
             header += np.array([r[k + 1] for r in rows], dtype=np.int64)
             t = np.where(header != 0, header, t)  # an unset (zero) stamp falls back to the log time
         self.stamp_blocks.append(t)
-        for g, (a, b, per_column) in self.slots.items():
-            values = [r[a:b] for r in rows] if per_column else [r[a] for r in rows]
-            self.blocks[g].append(_block(values, self.spec.topic, self.spec.fields[g]))
         if self.name_slot is not None:
             k = self.name_slot
-            self.perm_ids.extend([self._perm_id(r[k]) for r in rows])
+            self.perm_ids = [self._perm_id(r[k]) for r in rows]
+        for g, (a, b, per_column) in self.slots.items():
+            values = [r[a:b] for r in rows] if per_column else [r[a] for r in rows]
+            self._store(g, _block(values, self.spec.topic, self.spec.fields[g]))
         rows.clear()
         self.log_t.clear()
 
+    def _store(self, g: str, raw: np.ndarray) -> None:
+        """Keep one chunk of a group in Unitree joint order and scaled (in memory, or appended to its spill file)."""
+        widths = self.widths[g]
+        widths.add(raw.shape[1])
+        if len(widths) > 1:
+            return  # reported by series(), which names every width seen
+        width = GROUPS[g]
+        if width is None:
+            arr = self._joint_block(g, raw)
+        elif raw.shape[1] != width:
+            raise MissingField(f"topic {self.spec.topic!r}: field {self.spec.fields[g]!r} has {raw.shape[1]} "
+                               f"values; group {g!r} needs {width}")  # fmt: skip
+        else:
+            arr = raw
+        arr = arr * self.spec.scale[g] if g in self.spec.scale else arr
+        if self.spill is None:
+            self.blocks[g].append(arr)
+            return
+        fh = self.files.get(g)
+        if fh is None:
+            fh = self.files[g] = open(f"{self.spill}.{g}.f64", "ab")  # noqa: SIM115 (closed by series/close)
+        np.ascontiguousarray(arr, dtype=np.float64).tofile(fh)
+        n, _ = self.counts.get(g, (0, arr.shape[1]))
+        self.counts[g] = (n + len(arr), arr.shape[1])
+
+    def close(self) -> None:
+        """Close the spill files (series() does; readers call it when extraction stops on an error)."""
+        for fh in self.files.values():
+            fh.close()
+        self.files.clear()  # a later chunk reopens its file to append
+
     def _joint_block(self, g: str, arr: np.ndarray) -> np.ndarray:
-        """Return a joint group in Unitree order: by the per-message names, else by the map's positional order."""
+        """Return one chunk of a joint group in Unitree order: by its messages' names, else by the map's order."""
         n = len(JOINT_NAMES)
         if arr.shape[1] == 0:  # the message leaves this field empty (e.g. JointState.position of a command)
             return np.full((len(arr), n), np.nan)
@@ -197,26 +235,24 @@ class TopicExtractor:
     def series(self) -> Series:
         """Return what was collected (joints in Unitree order, scaled as the map says)."""
         self._pack()
-        groups: dict[str, np.ndarray] = {}
+        self.close()
+        groups: dict[str, GroupData] = {}
         for g, blocks in self.blocks.items():
-            width = GROUPS[g]
-            widths = {blk.shape[1] for blk in blocks}
+            widths = self.widths[g]
             if len(widths) > 1:
                 raise MissingField(f"topic {self.spec.topic!r}: field {self.spec.fields[g]!r} changes length "
                                    f"({sorted(widths)})")  # fmt: skip
-            if not blocks:
-                arr = np.zeros((0, width or len(JOINT_NAMES)))
+            if self.spill is not None and g in self.counts:
+                n, k = self.counts[g]
+                groups[g] = SpilledGroup(path=Path(f"{self.spill}.{g}.f64"), n=n, k=k)
+            elif not blocks:
+                groups[g] = np.zeros((0, GROUPS[g] or len(JOINT_NAMES)))
             else:
-                arr = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+                groups[g] = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
             blocks.clear()
-            if width is None:
-                arr = self._joint_block(g, arr) if len(arr) else np.zeros((0, len(JOINT_NAMES)))
-            elif arr.shape[1] != width and len(arr):
-                raise MissingField(f"topic {self.spec.topic!r}: field {self.spec.fields[g]!r} has {arr.shape[1]} "
-                                   f"values; group {g!r} needs {width}")  # fmt: skip
-            groups[g] = arr * self.spec.scale[g] if g in self.spec.scale else arr
         blocks_t = self.stamp_blocks
         t: IntArray = np.concatenate(blocks_t) if blocks_t else np.zeros(0, dtype=np.int64)
+        blocks_t.clear()
         return Series(label=self.spec.label, topic=self.spec.topic, t_ns=t, groups=groups)
 
 
@@ -252,12 +288,13 @@ def _first_attr(obj: Any, names: tuple[str, ...]) -> Any:
 class MapExtractor:
     """Dispatches a message stream to the topic map's extractors and reads the metadata topic."""
 
-    def __init__(self, tmap: TopicMap, path: Any) -> None:
+    def __init__(self, tmap: TopicMap, path: Any, spill: Path | None = None) -> None:
         self.tmap = tmap
         self.path = path
         self.by_topic: dict[str, list[TopicExtractor]] = {}
-        for spec in tmap.topics:
-            self.by_topic.setdefault(spec.topic, []).append(TopicExtractor(spec))
+        for i, spec in enumerate(tmap.topics):  # spill files are named by position: labels are the user's text
+            target = None if spill is None else spill / f"topic{i}"
+            self.by_topic.setdefault(spec.topic, []).append(TopicExtractor(spec, target))
         self.metadata: dict[str, JSONValue] | None = None
 
     @property
@@ -303,3 +340,11 @@ class MapExtractor:
             return {ex.spec.label: ex.series() for exs in self.by_topic.values() for ex in exs}
         except MissingField as err:
             raise MissingField(err.detail, path=self.path) from err
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close every spill file (readers call it when they stop early)."""
+        for exs in self.by_topic.values():
+            for ex in exs:
+                ex.close()

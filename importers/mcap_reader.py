@@ -142,11 +142,11 @@ class McapFileReader:
             notes=notes,
         )
 
-    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
-        """Return the arrays ``tmap`` asks for; undecodable channels are skipped and named in the notes."""
+    def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
+        """Return the arrays ``tmap`` asks for (into folder ``spill`` when given); undecodable channels are skipped."""
         check_magic(path)
         decoders = _Decoders()
-        ex = MapExtractor(tmap, path)
+        ex = MapExtractor(tmap, path, spill)
         wanted = ex.topics
         seen: dict[str, TopicSummary] = {}
         with open(path, "rb") as fh:
@@ -165,6 +165,8 @@ class McapFileReader:
                 raise
             except _ERRORS as err:
                 raise CorruptLog(f"cannot decode MCAP: {err}", path=path) from err
+            finally:
+                ex.close()
         listed = list(seen.values())
         notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
         summary = LogSummary(path=path, format="mcap", topics=listed, notes=notes)

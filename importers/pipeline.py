@@ -1,15 +1,22 @@
-"""Import one log into a canonical Run: read, check topics, align onto the joint clock, derive, fill metadata."""
+"""Import one log into a canonical Run: read, check topics, align onto the joint clock, derive, fill metadata.
+
+Two ways, one result: ``import_log`` returns the Run in memory (library use, tests); ``import_to_file``
+(``rina-logs import``) spills the extracted values to disk and aligns and writes the Run a window of
+clock samples at a time, so its memory does not grow with the log, and writes the same file.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rina_logs.errors import ConfigError, MissingTopic
-from rina_logs.importers.align import clean_stamps, find_gaps, quat_rotate, resample
+from rina_logs.importers.assemble import AlignPlan, align_window, plan_alignment, window_columns
 from rina_logs.importers.base import Extracted, LogSummary, detect_importer, get_importer
 from rina_logs.importers.topicmap import TopicMap
 from rina_logs.run import (
@@ -20,17 +27,17 @@ from rina_logs.run import (
     RobotInfo,
     Run,
     RunMeta,
+    RunWriter,
     SourceInfo,
     StageInfo,
     TopicStats,
-    columns,
     make_run,
     sha256_file,
 )
 
 DEFAULT_MAX_GAP = 10  # samples of the topic's own period
 DEFAULT_CONTACT_THRESHOLD_N = 1.0
-PD_PARTS = ("tau_ff", "q_des", "dq_des", "kp", "kd")
+WINDOW_ROWS = 4096  # clock samples aligned and written at a time by import_to_file (one Parquet row group)
 
 
 def summarize_log(path: str | Path) -> LogSummary:
@@ -51,6 +58,57 @@ def import_log(
     used = extracted.topic_map or tmap
     _check_topics(p, used, extracted, importer.summarize)
     return _assemble(p, used, extracted, robot or RobotInfo(), max_gap)
+
+
+@dataclass
+class Imported:
+    """What ``import_to_file`` wrote: the Run file, its length and span, and its metadata."""
+
+    path: Path
+    samples: int
+    duration_s: float
+    meta: RunMeta
+
+
+def import_to_file(
+    path: str | Path,
+    tmap: TopicMap,
+    out: str | Path,
+    *,
+    robot: RobotInfo | None = None,
+    max_gap: int = DEFAULT_MAX_GAP,
+    overwrite: bool = False,
+    window: int = WINDOW_ROWS,
+) -> Imported:
+    """Return what was written: the log's Run at ``out``, built with memory that does not grow with the log.
+
+    The extracted values go to spill files in a temporary folder beside ``out`` (only the stamps, 8 bytes
+    a message, stay in memory), and the Run is aligned and written ``window`` clock samples at a time, one
+    Parquet row group each. The file reads back equal to ``write_run(import_log(path, tmap), out)``:
+    the same values bit for bit and the same metadata.
+    """
+    if max_gap < 0:
+        raise ConfigError(f"max_gap must be >= 0 samples, got {max_gap}")
+    if window < 1:
+        raise ConfigError(f"window must be >= 1 samples, got {window}")
+    p, target = Path(path), Path(out)
+    robot = robot or RobotInfo()
+    importer = get_importer(detect_importer(p))
+    meta_template = RunMeta(robot=dataclasses.replace(robot, joint_names=list(robot.joint_names)))
+    with RunWriter(target, meta_template, inputs=[p], overwrite=overwrite) as writer:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=f".{target.name}.spill-", dir=target.parent) as spill:
+            extracted = importer.extract(p, tmap, spill=Path(spill))
+            used = extracted.topic_map or tmap
+            _check_topics(p, used, extracted, importer.summarize)
+            plan, meta = _plan(p, used, extracted, robot, max_gap)
+            writer.meta = meta
+            for w0 in range(0, len(plan), window):
+                w1 = min(len(plan), w0 + window)
+                writer.write(plan.t_ns[w0:w1], window_columns(align_window(plan, w0, w1), robot.joint_names))
+        t = plan.t_ns
+        duration = float((t[-1] - t[0]).astype(np.float64) * 1e-9)
+        return Imported(path=writer.close(), samples=len(t), duration_s=duration, meta=meta)
 
 
 def _check_topics(path: Path, tmap: TopicMap, ex: Extracted, summarize: Any) -> None:
@@ -78,53 +136,18 @@ def _check_topics(path: Path, tmap: TopicMap, ex: Extracted, summarize: Any) -> 
         )
 
 
-def _assemble(path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: int) -> Run:
-    clock_series = ex.series[tmap.clock]
-    clock = clean_stamps(clock_series.topic, clock_series.t_ns)
-    t = clock.t_ns
-    values: dict[str, Any] = {}
-    gaps: list[GapInfo] = list(find_gaps(clock_series.topic, clock, max_gap))
-    stats: list[TopicStats] = [clock.stats]
-    in_order = len(clock.rows) == len(clock_series.t_ns)  # no duplicates, so rows is 0..n-1 when sorted
-    in_order = in_order and bool(np.all(clock.rows == np.arange(len(clock.rows))))
-    for g, arr in clock_series.groups.items():
-        values[g] = arr if in_order else arr[clock.rows]
-    del ex.series[tmap.clock], clock_series  # free raw arrays as topics land on the clock: peak memory stays low
-    for spec in tmap.topics:
-        if spec.label == tmap.clock:
-            continue
-        series = ex.series.pop(spec.label)
-        if not len(series.t_ns):
-            continue
-        clean = clean_stamps(series.topic, series.t_ns)
-        topic_gaps = find_gaps(series.topic, clean, max_gap)
-        gaps += topic_gaps
-        stats.append(clean.stats)
-        for g, arr in series.groups.items():
-            values[g] = resample(clean, arr, t, spec.kind(g), topic_gaps)
-        if spec.frame == "child" and "gt_linvel" in values and "gt_quat" in values:
-            values["gt_linvel"] = quat_rotate(values["gt_quat"], values["gt_linvel"])
-    if "tau_cmd" not in values and all(k in values for k in PD_PARTS):
-        # a_ex as the motor applied it: tau + Kp (q_des - q) + Kd (dq_des - dq) (ARCHITECTURE.md)
-        values["tau_cmd"] = (
-            values["tau_ff"]
-            + values["kp"] * (values["q_des"] - values["q"])
-            + values["kd"] * (values["dq_des"] - values["dq"])
-        )
-    meta = _meta(path, tmap, ex, robot, max_gap, clock.period_ns, gaps, stats)
+def _plan(path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: int) -> tuple[AlignPlan, RunMeta]:
+    """Return the alignment plan and the Run's metadata (all but the non-finite counts, known once aligned)."""
     threshold = _contact_threshold(ex.metadata)
-    if ex.metadata is not None and "foot_force" in values and "gt_contact" not in values:
-        force = values["foot_force"]
-        values["gt_contact"] = np.where(np.isnan(force), np.nan, (force > threshold).astype(np.float64))
-    cols: dict[str, Any] = {}
-    for g, arr in values.items():
-        names = columns(g, robot.joint_names) if g in _JOINT_GROUPS else columns(g)
-        cols.update({c: arr[:, i] for i, c in enumerate(names)})  # views: the DataFrame makes the one copy
-    return make_run(t, cols, meta).flag_nonfinite()
+    plan = plan_alignment(tmap, ex, max_gap, threshold if ex.metadata is not None else None)
+    meta = _meta(path, tmap, ex, robot, max_gap, plan.clock.period_ns, plan.gaps, plan.stats)
+    return plan, meta
 
 
-_JOINT_GROUPS = frozenset({"q", "dq", "ddq", "tau_meas", "tau_cmd", "tau_ff", "q_des", "dq_des", "kp", "kd",
-                           "a_act", "res", "rfree", "yhat", "a_rina"})  # fmt: skip
+def _assemble(path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: int) -> Run:
+    plan, meta = _plan(path, tmap, ex, robot, max_gap)
+    cols = window_columns(align_window(plan, 0, len(plan)), robot.joint_names)  # views: the DataFrame copies
+    return make_run(plan.t_ns, cols, meta).flag_nonfinite()
 
 
 def _contact_threshold(meta: dict[str, JSONValue] | None) -> float:

@@ -198,16 +198,16 @@ class RosbagReader:
         finally:
             reader.close()
 
-    def extract(self, path: Path, tmap: TopicMap) -> Extracted:
-        """Return the arrays ``tmap`` asks for, streaming the bag once."""
+    def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
+        """Return the arrays ``tmap`` asks for, streaming the bag once (into folder ``spill`` when given)."""
         reader = _open(path)
+        ex = MapExtractor(tmap, path, spill)
         try:
             per_topic: dict[str, TopicSummary] = {}
             for c in reader.connections:
                 ts = per_topic.setdefault(c.topic, TopicSummary(topic=c.topic, msgtype=c.msgtype, count=0))
                 ts.count += c.msgcount
             summary = LogSummary(path=path, format=format_name(path), topics=list(per_topic.values()))
-            ex = MapExtractor(tmap, path)
             conns = [c for c in reader.connections if c.topic in ex.topics]
             deserialize = _Deserializer(reader, path.suffix.lower() == ".bag")
             decode = deserialize.decode
@@ -235,6 +235,7 @@ class RosbagReader:
         except _READ_ERRORS as err:
             raise CorruptLog(f"cannot decode {format_name(path)}: {_why(err)}", path=path) from err
         finally:
+            ex.close()
             reader.close()
 
 

@@ -8,6 +8,8 @@ in place. This module is the only place that knows the layout.
 
 from __future__ import annotations
 
+import base64
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -142,13 +144,16 @@ def columns(prefix: str, joints: Sequence[str] = JOINT_NAMES) -> list[str]:
 
 def schema_unit(column: str, joints: Sequence[str] = JOINT_NAMES) -> str | None:
     """Return the schema's unit for a column name, or None for a column it does not know."""
-    if column in TIME_COLUMNS:
-        return TIME_COLUMNS[column]
-    best: ColumnGroup | None = None
-    for g in COLUMN_GROUPS:
-        if column in g.columns(joints) and (best is None or len(g.prefix) > len(best.prefix)):
-            best = g
-    return None if best is None else best.unit
+    return schema_units(joints).get(column)
+
+
+def schema_units(joints: Sequence[str] = JOINT_NAMES) -> dict[str, str]:
+    """Return the schema's unit of every column it knows for these joints (the longest matching prefix wins)."""
+    units: dict[str, str] = {}
+    for g in sorted(COLUMN_GROUPS, key=lambda g: len(g.prefix)):  # (prefixes of one length never share a column)
+        units.update(dict.fromkeys(g.columns(joints), g.unit))
+    units.update(TIME_COLUMNS)
+    return units
 
 
 # --- metadata ------------------------------------------------------------------------
@@ -341,7 +346,7 @@ class Run:
         missing = [c for c in cols if c not in self.table.columns]
         if missing:
             raise SchemaError(f"Run has no column(s) {missing[:3]}{'…' if len(missing) > 3 else ''}", path=self.path)
-        return np.array(self.table[cols].to_numpy(dtype=np.float64), dtype=np.float64)  # writable copy
+        return np.asarray(self.table[cols].to_numpy(dtype=np.float64, copy=True), dtype=np.float64)  # writable copy
 
     def with_columns(
         self,
@@ -351,16 +356,21 @@ class Run:
         stage: StageInfo | None = None,
     ) -> Run:
         """Return a new Run with columns added or replaced (this one is left as it is)."""
-        table = self.table.copy()
-        for name, col in values.items():
-            table[name] = np.asarray(col)
+        # one frame of the new columns joined to the old (copy-on-write: the old ones are not copied); a column
+        # inserted at a time costs ~0.3 ms and leaves one block per column for pandas to merge later
+        new = pd.DataFrame({name: np.asarray(col) for name, col in values.items()}, index=self.table.index)
+        replaced = [c for c in self.table.columns if c in new.columns]
+        table = pd.concat([self.table.drop(columns=replaced), new], axis=1)
+        if replaced:  # replaced columns keep their place
+            table = table[[*self.table.columns, *(c for c in new.columns if c not in self.table.columns)]]
         meta = dataclasses.replace(self.meta)
         meta.units = dict(self.meta.units)
         meta.stages = list(self.meta.stages)
         meta.nonfinite = dict(self.meta.nonfinite)
         meta.notes = list(self.meta.notes)
+        known = schema_units(self.joints)
         for name in values:
-            unit = (units or {}).get(name) or schema_unit(name, self.joints)
+            unit = (units or {}).get(name) or known.get(name)
             if unit is None:
                 raise SchemaError(f"column {name!r} is not in the schema; give its unit")
             meta.units[name] = unit
@@ -558,3 +568,149 @@ _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 def run_filename(stem: str) -> str:
     """Return a safe Parquet file name for a Run derived from ``stem``."""
     return _SAFE.sub("_", stem).strip("_") + ".parquet"
+
+
+class RunWriter:
+    """Writes a Run a block of rows at a time, one Parquet row group each, into a temp file beside ``path``.
+
+    For the same rows and metadata the file reads back (``read_run``) exactly as ``write_run``'s does:
+    the same columns, the same checks (time strictly increasing across blocks too, all joints present,
+    declared units that match the schema, numeric columns), and the same Parquet metadata (pandas schema,
+    RunMeta JSON under ``rina_logs``, ``ARROW:schema``), written by ``close()``, which then renames the
+    temp file onto ``path``. Non-finite values are flagged in ``meta.nonfinite`` as ``Run.flag_nonfinite``
+    does. Memory holds one block, never the Run.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        meta: RunMeta,
+        *,
+        inputs: Iterable[str | Path] = (),
+        overwrite: bool = False,
+        units: Mapping[str, str] | None = None,
+    ) -> None:
+        self.target = Path(path)
+        _check_target(self.target, list(inputs), overwrite)
+        self.meta = meta
+        self._units = dict(units or {})
+        self._tmp: Path | None = None
+        self._writer: pq.ParquetWriter | None = None
+        self._schema: pa.Schema | None = None
+        self._names: list[str] = []
+        self._t0 = 0
+        self._last: int | None = None
+        self.rows = 0
+        self._nonfinite: dict[str, int] = {}
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def write(self, t_ns: npt.ArrayLike, values: Mapping[str, npt.ArrayLike]) -> None:
+        """Append rows: ``t`` is derived from ``t_ns`` and the first block's first stamp, as make_run does."""
+        t = np.asarray(t_ns)
+        if t.dtype != np.int64:
+            raise SchemaError(f"column 't_ns' must be int64, got {t.dtype}", path=self.target)
+        if not len(t):
+            return
+        if self._schema is None:
+            self._t0 = int(t[0])
+        data: dict[str, npt.NDArray[Any]] = {"t_ns": t, "t": (t - self._t0).astype(np.float64) * 1e-9}
+        data.update({k: np.asarray(v) for k, v in values.items()})
+        self._check_time(t)
+        if self._schema is None:
+            self._open(data)
+        elif list(data) != self._names:
+            raise SchemaError(f"block columns {list(data)[:4]}… differ from the first block's", path=self.target)
+        for name in self._names[2:]:
+            col = data[name]
+            if len(col) != len(t):
+                raise SchemaError(f"column {name!r} has {len(col)} rows in a block of {len(t)}", path=self.target)
+            if col.dtype.kind == "f":
+                bad = int(np.count_nonzero(~np.isfinite(col)))
+                if bad:
+                    self._nonfinite[name] = self._nonfinite.get(name, 0) + bad
+        assert self._writer is not None and self._schema is not None
+        arrays = [pa.array(np.ascontiguousarray(data[n])) for n in self._names]
+        try:
+            self._writer.write_table(pa.Table.from_arrays(arrays, schema=self._schema))
+        except (pa.ArrowException, ValueError, TypeError) as err:
+            raise SchemaError(f"block does not fit the first block's column types: {err}", path=self.target) from err
+        self.rows += len(t)
+        self._last = int(t[-1])
+
+    def _check_time(self, t: npt.NDArray[np.int64]) -> None:
+        full = t if self._last is None else np.concatenate([[self._last], t])
+        steps = np.diff(full)
+        bad = np.flatnonzero(steps <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            row = self.rows + i - (0 if self._last is None else 1)
+            what = "duplicate timestamp" if steps[i - 1] == 0 else "time goes backwards"
+            raise SchemaError(f"column 't_ns': {what} at row {row}: {int(full[i])} after {int(full[i - 1])}",
+                              path=self.target)  # fmt: skip
+
+    def _open(self, data: dict[str, npt.NDArray[Any]]) -> None:
+        joints = self.meta.robot.joint_names
+        for name, col in data.items():
+            unit = self._units.get(name) or self.meta.units.get(name) or schema_unit(name, joints)
+            if unit is None:
+                raise SchemaError(f"column {name!r} is not in the schema; give its unit", path=self.target)
+            expected = schema_unit(name, joints)
+            if expected is not None and unit != expected:
+                raise SchemaError(f"column {name!r} declares unit {unit!r}, the schema says {expected!r}",
+                                  path=self.target)  # fmt: skip
+            if col.dtype.kind not in "fiub":
+                raise SchemaError(f"column {name!r} is not numeric ({col.dtype})", path=self.target)
+            self.meta.units[name] = unit
+        missing = [f"q_{j}" for j in joints if f"q_{j}" not in data]
+        if missing:
+            have = sorted(c[2:] for c in data if c.startswith("q_") and not c.startswith("q_des"))
+            raise SchemaError(f"joint position column(s) {missing} missing; the Run has joints {have}",
+                              path=self.target)  # fmt: skip
+        self._names = list(data)
+        self._schema = pa.Schema.from_pandas(pd.DataFrame(data), preserve_index=False)  # write_run's pandas metadata
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent)
+        os.close(fd)
+        self._tmp = Path(name)
+        # the Arrow schema (which carries the metadata readers see) is stored by close(), once the metadata is known;
+        # no dictionary pages: sensor floats rarely repeat, and without them the file is smaller and written faster
+        self._writer = pq.ParquetWriter(self._tmp, self._schema, compression="zstd", store_schema=False,
+                                        use_dictionary=False)  # fmt: skip
+
+    def close(self) -> Path:
+        """Finish the file (metadata with the non-finite counts), rename it onto the target and return that."""
+        if self._writer is None or self._schema is None or self._tmp is None:
+            self.abort()
+            raise SchemaError("the Run has no samples", path=self.target)
+        self.meta.nonfinite = {n: self._nonfinite[n] for n in self._names if n in self._nonfinite}
+        base = dict(self._schema.metadata or {})
+        base[PARQUET_META_KEY] = self.meta.to_json().encode()
+        arrow_schema = base64.b64encode(self._schema.with_metadata(base).serialize().to_pybytes())
+        kv = {k.decode(): v.decode() for k, v in base.items()}
+        try:
+            self._writer.add_key_value_metadata({"ARROW:schema": arrow_schema.decode(), **kv})
+            self._writer.close()
+            self._writer = None
+            os.chmod(self._tmp, _umask_mode())
+            os.replace(self._tmp, self.target)
+        except BaseException:
+            self.abort()
+            raise
+        self._tmp = None
+        return self.target
+
+    def abort(self) -> None:
+        """Drop the temp file (the target is left as it was)."""
+        if self._writer is not None:
+            with contextlib.suppress(pa.ArrowException, OSError):
+                self._writer.close()
+            self._writer = None
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
+            self._tmp = None

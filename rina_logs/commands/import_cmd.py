@@ -11,11 +11,11 @@ from tqdm import tqdm
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL
 from rina_logs.errors import ConfigError, RinaLogsError
 from rina_logs.importers.base import LOG_SUFFIXES, orphan_storage
-from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_log
+from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
 from rina_logs.robots.model import load_robot
-from rina_logs.run import RobotInfo, run_filename, write_run
+from rina_logs.run import RobotInfo, run_filename
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -118,9 +118,8 @@ def run(args: argparse.Namespace) -> int:
     ok = 0
     for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
                           disable=None, leave=False):  # fmt: skip
-        try:
-            run_ = import_log(log, tmap, robot=robot, max_gap=args.max_gap)
-            target = write_run(run_, args.out / name, inputs=[log], overwrite=args.force)
+        try:  # streamed: memory stays bounded however long the log (import_log gives the same Run in memory)
+            done = import_to_file(log, tmap, args.out / name, robot=robot, max_gap=args.max_gap, overwrite=args.force)
         except RinaLogsError as err:
             errors.append(str(err))
             print(f"error: {err}", file=sys.stderr)
@@ -133,9 +132,9 @@ def run(args: argparse.Namespace) -> int:
             )
             continue
         ok += 1
-        m = run_.meta
+        m = done.meta
         print(
-            f"{target}: {len(run_)} samples, {run_.t[-1]:.3f} s at {m.sample_rate_hz:.1f} Hz, "
+            f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
             f"{len(m.gaps)} gap(s), payload {m.payload.label}"
         )
     if not errors:

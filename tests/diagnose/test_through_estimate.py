@@ -40,7 +40,7 @@ def estimated(diagnose_twin: Maker, robot: RobotModel) -> Callable[[str], tuple[
 
 @pytest.mark.parametrize("case", ["payload", "friction_FR", "motor_RL_thigh", "delay_4ms"])
 def test_effect_found_through_estimate(estimated: Maker, case: str) -> None:
-    run, rd = estimated(case)
+    _, rd = estimated(case)
     assert rd.motion.sources["base_linvel"] == "est_linvel" and rd.motion.sources["contact"] == "contact"
     truth = CASES[case].truth
     found = {f.label: f.params for f in rd.diagnosis.found}

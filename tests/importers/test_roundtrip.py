@@ -8,14 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from ruamel.yaml import YAML
 
 from rina_logs.errors import MissingField, MissingTopic
 from rina_logs.importers.align import quat_rotate
 from rina_logs.importers.pipeline import import_log
-from rina_logs.importers.presets import bundled_msg_types, get_preset
+from rina_logs.importers.presets import get_preset
 from rina_logs.importers.topicmap import parse_topic_map
 from rina_logs.importers.writers import LogStreams, write_log
 from rina_logs.run import JOINT_NAMES, read_run, sha256_file, write_run
@@ -146,104 +145,12 @@ def test_split_ros2_bag_imports_as_one_log(tmp_path: Path, make_streams) -> None
 # --- unitree-sdk: custom types, LowState/LowCmd -------------------------------------------------------------
 
 
-def _unitree_messages(store, n: int, ros1: bool):  # type: ignore[no-untyped-def]
-    rng = np.random.default_rng(7)
-    t = store.types
-    f32 = np.float32
-    vals = {k: rng.normal(0, 1, (n, 12)).astype(f32) for k in ("q", "dq", "tau", "qd", "dqd", "ff")}
-    vals["kp"] = rng.uniform(10, 40, (n, 12)).astype(f32)
-    vals["kd"] = rng.uniform(0.5, 2, (n, 12)).astype(f32)
-    quat = np.tile(np.array([0.9, 0.1, 0.3, 0.3], dtype=f32), (n, 1))
-
-    def motor_state(i: int, j: int):  # type: ignore[no-untyped-def]
-        on = j < 12
-        return t["unitree_legged_msgs/msg/MotorState"](
-            mode=10,
-            q=f32(vals["q"][i, j] if on else 0),
-            dq=f32(vals["dq"][i, j] if on else 0),
-            ddq=f32(0),
-            tauEst=f32(vals["tau"][i, j] if on else 0),
-            q_raw=f32(0),
-            dq_raw=f32(0),
-            ddq_raw=f32(0),
-            temperature=30,
-            reserve=np.zeros(2, np.uint32),
-        )
-
-    def motor_cmd(i: int, j: int):  # type: ignore[no-untyped-def]
-        on = j < 12
-        return t["unitree_legged_msgs/msg/MotorCmd"](
-            mode=10,
-            q=f32(vals["qd"][i, j] if on else 0),
-            dq=f32(vals["dqd"][i, j] if on else 0),
-            tau=f32(vals["ff"][i, j] if on else 0),
-            Kp=f32(vals["kp"][i, j] if on else 0),
-            Kd=f32(vals["kd"][i, j] if on else 0),
-            reserve=np.zeros(3, np.uint32),
-        )
-
-    bms = t["unitree_legged_msgs/msg/BmsState"](version_h=1, version_l=0, bms_status=0, SOC=90, current=0, cycle=1,
-                                                 BQ_NTC=np.zeros(2, np.int8), MCU_NTC=np.zeros(2, np.int8),
-                                                 cell_vol=np.zeros(10, np.uint16))  # fmt: skip
-    common = {"head": np.zeros(2, np.uint8), "levelFlag": 0xFF, "frameReserve": 0, "SN": np.zeros(2, np.uint32),
-              "version": np.zeros(2, np.uint32), "bandWidth": 0, "wirelessRemote": np.zeros(40, np.uint8),
-              "reserve": 0, "crc": 0}  # fmt: skip
-    states, cmds = [], []
-    for i in range(n):
-        imu = t["unitree_legged_msgs/msg/IMU"](quaternion=quat[i], gyroscope=np.zeros(3, f32),
-                                               accelerometer=np.array([0, 0, 9.81], f32), rpy=np.zeros(3, f32),
-                                               temperature=30)  # fmt: skip
-        states.append(
-            t["unitree_legged_msgs/msg/LowState"](
-                imu=imu,
-                motorState=[motor_state(i, j) for j in range(20)],
-                bms=bms,
-                footForce=np.zeros(4, np.int16),
-                footForceEst=np.zeros(4, np.int16),
-                tick=i,
-                **common,
-            )
-        )
-        cmds.append(
-            t["unitree_legged_msgs/msg/LowCmd"](
-                motorCmd=[motor_cmd(i, j) for j in range(20)],
-                bms=t["unitree_legged_msgs/msg/BmsCmd"](off=0, reserve=np.zeros(3, np.uint8)),
-                **common,
-            )
-        )
-    return vals, quat, states, cmds
-
-
 @pytest.mark.parametrize(("ros1", "strip"), [(True, False), (False, False), (False, True)],
                          ids=["ros1-bag", "ros2-sqlite3", "ros2-without-definitions"])  # fmt: skip
-def test_unitree_sdk_lowstate_lowcmd(tmp_path: Path, ros1: bool, strip: bool) -> None:
+def test_unitree_sdk_lowstate_lowcmd(tmp_path: Path, unitree_log, ros1: bool, strip: bool) -> None:
     """Types from the definitions the log embeds, or from the bundled .msg files when it embeds none."""
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    store.register(bundled_msg_types())
-    n = 60
-    vals, quat, states, cmds = _unitree_messages(store, n, ros1)
-    t0 = 1_650_000_000_000_000_000
-    stamps = t0 + np.arange(n, dtype=np.int64) * 2_000_000
-    twist = store.types["geometry_msgs/msg/Twist"]
-    vec = store.types["geometry_msgs/msg/Vector3"]
-    path = tmp_path / ("unitree.bag" if ros1 else "unitree")
-    writer = Writer1(path) if ros1 else Writer2(path, version=9)
-    ser = store.serialize_ros1 if ros1 else store.serialize_cdr
-    with writer:
-        c_state = writer.add_connection("/low_state", "unitree_legged_msgs/msg/LowState", typestore=store)
-        c_cmd = writer.add_connection("/low_cmd", "unitree_legged_msgs/msg/LowCmd", typestore=store)
-        c_vel = writer.add_connection("/cmd_vel", "geometry_msgs/msg/Twist", typestore=store)
-        for i in range(n):
-            writer.write(c_state, int(stamps[i]), ser(states[i], "unitree_legged_msgs/msg/LowState"))
-            writer.write(c_cmd, int(stamps[i]), ser(cmds[i], "unitree_legged_msgs/msg/LowCmd"))
-            if i % 5 == 0:
-                msg = twist(linear=vec(x=0.5, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.2))
-                writer.write(c_vel, int(stamps[i]), ser(msg, "geometry_msgs/msg/Twist"))
-    if strip:  # a recorder that stored no definitions: only the bundled .msg files can decode it
-        import sqlite3
-
-        with sqlite3.connect(path / "unitree.db3") as db:
-            db.execute("DELETE FROM message_definitions")
+    path, vals, quat, stamps = unitree_log(tmp_path, ros1=ros1, strip=strip)
+    n = len(stamps)
     run = import_log(path, get_preset("unitree-sdk"))
     as64 = {k: v.astype(np.float64) for k, v in vals.items()}
     np.testing.assert_array_equal(run.t_ns, stamps)
