@@ -5,7 +5,7 @@ Runs come from the synthetic generator (rina_logs.models.synthetic), or with ``-
 `rina-logs twin run` (realistic sensors, indoor operator mix + forward/lateral/yaw profiles, several seeds),
 `rina-logs import` and `rina-logs estimate`, cached under OUT/twin/{train,ood}/.
 
-    .venv/bin/python benchmarks/train_speed.py --out outputs/bench_train [--steps 3000] [--threads 2] [--twin]
+    .venv/bin/python benchmarks/train_speed.py --out outputs/bench_train [--steps N] [--threads 2] [--twin] [--seed 0]
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=200.0, help="synthetic sample rate in Hz (200)")
     p.add_argument("--steps", type=int, default=TrainConfig().steps)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0, help="training seed of both models (0)")
     p.add_argument("--features", default="paper")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -121,10 +122,11 @@ def main() -> int:
     }
     models = []
     for kind in ("rina", "mlp"):
-        result = train(ds_train, TrainConfig(kind=kind, steps=args.steps), progress=False)
+        result = train(ds_train, TrainConfig(kind=kind, steps=args.steps, seed=args.seed), progress=False)
         save_model(result, ds_train, args.out / f"model_{kind}", overwrite=True)
         models.append(load_model(args.out / f"model_{kind}"))
-        figures[kind] = {k: result.summary[k] for k in ("seconds", "cpu_seconds", "samples_per_s", "steps", "device")}
+        keys = ("seconds", "cpu_seconds", "samples_per_s", "steps", "device", "clipped_fraction")
+        figures[kind] = {k: result.summary[k] for k in keys if kind == "rina" or k != "clipped_fraction"}
     x = ds_test.arrays("train")[0][:2000]
     for model in models:
         one = model.basis_one if model.kind == "rina" else model.predict_one

@@ -7,7 +7,7 @@ from typing import Any
 
 from rina_logs.datasets import load_dataset
 from rina_logs.errors import ConfigError
-from rina_logs.models.train import KINDS, TrainConfig
+from rina_logs.models.train import ADAPT_SAMPLING, KINDS, TrainConfig
 
 _DEFAULTS = TrainConfig()
 
@@ -46,6 +46,11 @@ def register(sub: Any) -> None:
             default=default,
             help=f"{help_text} ({default})",
         )
+    p.add_argument(
+        "--adapt-sampling", dest="adapt_sampling", choices=ADAPT_SAMPLING, default=_DEFAULTS.adapt_sampling,
+        help=f"how B_A is drawn from the condition (rina): random rows, or one time window of consecutive rows "
+             f"({_DEFAULTS.adapt_sampling})",
+    )  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing model folder")
     p.set_defaults(func=run)
 
@@ -74,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         "lam",
         "disc_prob",
         "ridge",
+        "adapt_sampling",
         "eval_every",
     )
     cfg = TrainConfig(kind=args.kind, **{k: getattr(args, k) for k in keys})
@@ -81,9 +87,14 @@ def run(args: argparse.Namespace) -> int:
     result = train(ds, cfg)
     out = save_model(result, ds, args.out, overwrite=args.force)
     s = result.summary
+    small = {k: v for k, v in s["adapt_batch_used"].items() if v < cfg.adapt_batch}
+    if small:
+        print(f"note: B_A capped at half the train rows of short conditions: {small} (adapt_batch {cfg.adapt_batch})")
     print(
         f"{args.kind}: {s['steps']} steps in {s['seconds']:.1f} s on {s['device']} "
         f"({s['samples_per_s']:.0f} samples/s); final train {s['final']['mse']:.4f}, "
-        f"val {s['final']['val_mse']:.4f} (normalised y); wrote {out}"
+        f"val {s['final']['val_mse']:.4f} (normalised y); "
+        + (f"M* clipped at gamma in {100 * s['clipped_fraction']:.0f} % of steps; " if args.kind == "rina" else "")
+        + f"wrote {out}"
     )
     return 0

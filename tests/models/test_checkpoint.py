@@ -30,7 +30,8 @@ def test_folder_contents_and_config(models: dict[str, TrainedModel]) -> None:
     assert cfg["kind"] == "rina" and cfg["features"] == "paper" and len(cfg["robot"]["model_sha256"]) == 64
     assert cfg["hyperparameters"]["lam"] == pytest.approx(0.048) and cfg["hyperparameters"]["gamma"] == 10.0
     curves = pd.read_csv(root / "loss.csv")
-    assert list(curves.columns) == ["step", "loss", "mse", "ce", "val_mse"] and curves["step"].iloc[-1] == 80
+    assert list(curves.columns) == ["step", "loss", "mse", "ce", "clipped", "m_norm", "val_mse"]
+    assert curves["step"].iloc[-1] == 80 and curves["clipped"].between(0, 1).all() and (curves["m_norm"] > 0).all()
     assert (root / "loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -99,3 +99,44 @@ def test_cuda_request_without_cuda_is_a_clear_error(dataset: Dataset) -> None:
         pytest.skip("this machine has CUDA")
     with pytest.raises(ConfigError, match="device 'cuda' asked for but torch sees no CUDA device"):
         train(dataset, TrainConfig(kind="mlp", steps=1, device="cuda"), progress=False)
+
+
+def test_window_sampling_takes_consecutive_rows_of_one_run_disjoint_from_b_t() -> None:
+    from rina_logs.models.train import _sample_window, _window_starts
+
+    run = torch.tensor([0] * 8 + [1] * 12)
+    idx = torch.arange(20) + 100
+    starts = _window_starts(run, 5)
+    assert starts.tolist() == [0, 1, 2, 3, *range(8, 16)]  # a window never straddles two Runs
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(50):
+        b_a, b_t = _sample_window(idx, starts, 5, 30, gen)
+        assert torch.equal(torch.diff(b_a), torch.ones(4, dtype=b_a.dtype))
+        assert len(set(run[b_a - 100].tolist())) == 1
+        assert len(b_t) == 15 and not set(b_t.tolist()) & set(b_a.tolist())
+    assert len(_window_starts(run, 21)) == 0
+
+
+def test_clip_share_of_m_star_is_logged(dataset: Dataset, tiny: dict[str, object]) -> None:
+    base = {**tiny, "kind": "rina", "steps": 6, "eval_every": 3}
+    tight = train(dataset, TrainConfig(gamma=1e-3, **base), progress=False)  # type: ignore[arg-type]
+    assert tight.summary["clipped_fraction"] == 1.0
+    assert all(row["clipped"] == 1.0 and row["m_norm"] > 1e-3 for row in tight.curves)
+    loose = train(dataset, TrainConfig(gamma=1e6, adapt_sampling="window", **base), progress=False)  # type: ignore[arg-type]
+    assert loose.summary["clipped_fraction"] == 0.0 and np.isfinite(loose.curves[-1]["val_mse"])
+
+
+def test_adapt_sampling_is_validated() -> None:
+    with pytest.raises(ConfigError, match="adapt_sampling = 'block' is invalid"):
+        TrainConfig(adapt_sampling="block")
+
+
+def test_b_a_is_capped_at_half_of_a_short_condition(dataset: Dataset, tiny: dict[str, object]) -> None:
+    from rina_logs.models.train import adapt_size
+
+    assert adapt_size(TrainConfig(adapt_batch=500), 225) == 112 and adapt_size(TrainConfig(), 5000) == 500
+    cfg = TrainConfig(kind="rina", steps=2, **{**tiny, "adapt_batch": 100_000})  # type: ignore[arg-type]
+    result = train(dataset, cfg, progress=False)
+    rows = {label: info["train"] for label, info in dataset.meta.condition_info.items()}
+    assert result.summary["adapt_batch_used"] == {label: n // 2 for label, n in rows.items()}
+    assert np.isfinite(result.curves[-1]["val_mse"])
