@@ -7,7 +7,7 @@
    method over them (``rina-logs replay``).
 4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
 
-    .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps 3000]
+    .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
         [--duration 20] [--seeds 0 1] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...]
 """
 
@@ -47,7 +47,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--work", type=Path, default=Path("outputs/replay_acceptance"))
     p.add_argument("--train-s", type=float, default=60.0, help="simulated seconds per training condition")
-    p.add_argument("--steps", type=int, default=3000, help="training steps per model")
+    p.add_argument("--steps", type=int, default=None, help="training steps per model (default: train's)")
     p.add_argument("--duration", type=float, default=20.0, help="seconds per comparison run")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--jobs", type=int, default=2)
@@ -73,7 +73,8 @@ def main() -> int:
         ds = build_dataset_from_paths(paths, work / "dataset", DatasetOptions(features="paper"), overwrite=True)
         for kind in ("rina", "mlp"):
             t1 = time.perf_counter()
-            res = train(ds, TrainConfig(kind=kind, steps=a.steps, device="cpu"), progress=False)
+            steps = TrainConfig().steps if a.steps is None else a.steps
+            res = train(ds, TrainConfig(kind=kind, steps=steps, device="cpu"), progress=False)
             save_model(res, ds, work / f"model_{kind}", overwrite=True)
             figures[f"train_{kind}_s"] = time.perf_counter() - t1
     from rina_logs.cli import main as cli
