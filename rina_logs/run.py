@@ -426,6 +426,35 @@ def make_run(
 # --- validation ----------------------------------------------------------------------
 
 
+def _check_increasing(t_ns: npt.NDArray[np.int64], where: str | Path | None, *, first_row: int = 0,
+                     previous: int | None = None) -> None:
+    """Raise SchemaError at the first stamp not after the one before (``previous``: the stamp before the block)."""
+    full = t_ns if previous is None else np.concatenate([[previous], t_ns])
+    steps = np.diff(full)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        row = first_row + i - (0 if previous is None else 1)
+        what = "duplicate timestamp" if steps[i - 1] == 0 else "time goes backwards"
+        raise SchemaError(f"column 't_ns': {what} at row {row}: {int(full[i])} after {int(full[i - 1])}", path=where)
+
+
+def _check_joints(names: Sequence[str], joints: Sequence[str], where: str | Path | None) -> None:
+    """Raise SchemaError naming the joints whose position column is missing, and the joints there are."""
+    present = set(names)
+    missing = [f"q_{j}" for j in joints if f"q_{j}" not in present]
+    if missing:
+        have = sorted(c[2:] for c in names if c.startswith("q_") and not c.startswith("q_des"))
+        raise SchemaError(f"joint position column(s) {missing} missing; the Run has joints {have}", path=where)
+
+
+def _check_unit(name: str, declared: str, joints: Sequence[str], where: str | Path | None) -> None:
+    """Raise SchemaError if a column declares a unit other than the schema's."""
+    expected = schema_unit(name, joints)
+    if expected is not None and declared != expected:
+        raise SchemaError(f"column {name!r} declares unit {declared!r}, the schema says {expected!r}", path=where)
+
+
 def validate(run: Run, path: str | Path | None = None) -> None:
     """Raise SchemaError naming the column and first bad value if the Run breaks the schema."""
     where = path if path is not None else run.path
@@ -438,24 +467,14 @@ def validate(run: Run, path: str | Path | None = None) -> None:
         raise SchemaError(f"column 't_ns' must be int64, got {t_ns.dtype}", path=where)
     if len(t_ns) == 0:
         raise SchemaError("the Run has no samples", path=where)
-    steps = np.diff(t_ns)
-    bad = np.flatnonzero(steps <= 0)
-    if bad.size:
-        i = int(bad[0]) + 1
-        what = "duplicate timestamp" if steps[i - 1] == 0 else "time goes backwards"
-        raise SchemaError(f"column 't_ns': {what} at row {i}: {int(t_ns[i])} after {int(t_ns[i - 1])}", path=where)
+    _check_increasing(t_ns, where)
     joints = run.joints
-    missing = [f"q_{j}" for j in joints if f"q_{j}" not in table.columns]
-    if missing:
-        have = sorted(c[2:] for c in table.columns if c.startswith("q_") and not c.startswith("q_des"))
-        raise SchemaError(f"joint position column(s) {missing} missing; the Run has joints {have}", path=where)
+    _check_joints(list(table.columns), joints, where)
     for name in table.columns:
         declared = run.meta.units.get(name)
-        expected = schema_unit(name, joints)
         if declared is None:
             raise SchemaError(f"column {name!r} has no declared unit", path=where)
-        if expected is not None and declared != expected:
-            raise SchemaError(f"column {name!r} declares unit {declared!r}, the schema says {expected!r}", path=where)
+        _check_unit(name, declared, joints, where)
         if name in TIME_COLUMNS or name in run.meta.nonfinite:
             continue
         values = table[name].to_numpy()
@@ -621,7 +640,7 @@ class RunWriter:
             self._t0 = int(t[0])
         data: dict[str, npt.NDArray[Any]] = {"t_ns": t, "t": (t - self._t0).astype(np.float64) * 1e-9}
         data.update({k: np.asarray(v) for k, v in values.items()})
-        self._check_time(t)
+        _check_increasing(t, self.target, first_row=self.rows, previous=self._last)
         if self._schema is None:
             self._open(data)
         elif list(data) != self._names:
@@ -643,16 +662,6 @@ class RunWriter:
         self.rows += len(t)
         self._last = int(t[-1])
 
-    def _check_time(self, t: npt.NDArray[np.int64]) -> None:
-        full = t if self._last is None else np.concatenate([[self._last], t])
-        steps = np.diff(full)
-        bad = np.flatnonzero(steps <= 0)
-        if bad.size:
-            i = int(bad[0]) + 1
-            row = self.rows + i - (0 if self._last is None else 1)
-            what = "duplicate timestamp" if steps[i - 1] == 0 else "time goes backwards"
-            raise SchemaError(f"column 't_ns': {what} at row {row}: {int(full[i])} after {int(full[i - 1])}",
-                              path=self.target)  # fmt: skip
 
     def _open(self, data: dict[str, npt.NDArray[Any]]) -> None:
         joints = self.meta.robot.joint_names
@@ -660,18 +669,11 @@ class RunWriter:
             unit = self._units.get(name) or self.meta.units.get(name) or schema_unit(name, joints)
             if unit is None:
                 raise SchemaError(f"column {name!r} is not in the schema; give its unit", path=self.target)
-            expected = schema_unit(name, joints)
-            if expected is not None and unit != expected:
-                raise SchemaError(f"column {name!r} declares unit {unit!r}, the schema says {expected!r}",
-                                  path=self.target)  # fmt: skip
+            _check_unit(name, unit, joints, self.target)
             if col.dtype.kind not in "fiub":
                 raise SchemaError(f"column {name!r} is not numeric ({col.dtype})", path=self.target)
             self.meta.units[name] = unit
-        missing = [f"q_{j}" for j in joints if f"q_{j}" not in data]
-        if missing:
-            have = sorted(c[2:] for c in data if c.startswith("q_") and not c.startswith("q_des"))
-            raise SchemaError(f"joint position column(s) {missing} missing; the Run has joints {have}",
-                              path=self.target)  # fmt: skip
+        _check_joints(list(data), joints, self.target)
         self._names = list(data)
         self._schema = pa.Schema.from_pandas(pd.DataFrame(data), preserve_index=False)  # write_run's pandas metadata
         self.target.parent.mkdir(parents=True, exist_ok=True)
