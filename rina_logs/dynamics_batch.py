@@ -191,6 +191,18 @@ def _cholesky_solve(a: FloatArray, b: FloatArray, size: int) -> bool:  # pragma:
 
 
 @kernel
+def _subtract_wrench(w: FloatArray, px: float, py: float, pz: float, fx: float, fy: float,
+                     fz: float) -> None:  # pragma: no cover - compiled
+    """Subtract the base wrench [f; p × f] of a force f at p from w[0:6] (in place)."""
+    w[0] -= fx
+    w[1] -= fy
+    w[2] -= fz
+    w[3] -= py * fz - pz * fy
+    w[4] -= pz * fx - px * fz
+    w[5] -= px * fy - py * fx
+
+
+@kernel
 def _stance_solve(
     tau_id: FloatArray, foot_pos: FloatArray, leg_jac: FloatArray, leg_cols: IntArray, contact: npt.NDArray[np.bool_],
     rot: FloatArray, v_index: IntArray, tau_cmd: FloatArray, prior: FloatArray, damping: float,
@@ -244,13 +256,7 @@ def _stance_solve(
             gram[5, 3] -= pz * px
             gram[5, 4] -= pz * py
             if with_prior:
-                fx, fy, fz = prior[t, legs[e], 0], prior[t, legs[e], 1], prior[t, legs[e], 2]
-                rhs[0] -= fx
-                rhs[1] -= fy
-                rhs[2] -= fz
-                rhs[3] -= py * fz - pz * fy
-                rhs[4] -= pz * fx - px * fz
-                rhs[5] -= px * fy - py * fx
+                _subtract_wrench(rhs, px, py, pz, prior[t, legs[e], 0], prior[t, legs[e], 1], prior[t, legs[e], 2])
         if not _cholesky_solve(gram, rhs, 6):
             return t + 1
         for j in range(nv):
@@ -269,12 +275,7 @@ def _stance_solve(
                 for c in range(3):
                     force[leg, c] += prior[t, leg, c]
             fx, fy, fz = force[leg, 0], force[leg, 1], force[leg, 2]
-            full[0] -= fx
-            full[1] -= fy
-            full[2] -= fz
-            full[3] -= py * fz - pz * fy
-            full[4] -= pz * fx - px * fz
-            full[5] -= px * fy - py * fx
+            _subtract_wrench(full, px, py, pz, fx, fy, fz)
             for k in range(3):
                 col = leg_cols[leg, k]
                 full[col] -= leg_jac[t, leg, 0, k] * fx + leg_jac[t, leg, 1, k] * fy + leg_jac[t, leg, 2, k] * fz
