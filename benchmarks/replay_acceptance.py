@@ -5,10 +5,11 @@
 2. Build the dataset and train RINA (Algorithm 1) and the MLP baseline (``rina_logs.models``).
 3. Open loop: record two held-out runs (5 lb centred seed 7, 7.5 lb front seed 8, 15 s) and replay every
    method over them (``rina-logs replay``).
-4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman) with a payload drop.
+4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman, and the Oracle: the controller given the
+   true payload, the bound of what payload compensation can gain) with a payload drop.
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
-        [--duration 20] [--seeds 0 1] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...]
+        [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]
 """
 
 from __future__ import annotations
@@ -48,13 +49,15 @@ def main() -> int:
     p.add_argument("--work", type=Path, default=Path("outputs/replay_acceptance"))
     p.add_argument("--train-s", type=float, default=60.0, help="simulated seconds per training condition")
     p.add_argument("--steps", type=int, default=None, help="training steps per model (default: train's)")
-    p.add_argument("--duration", type=float, default=20.0, help="seconds per comparison run")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--duration", type=float, default=63.0,
+                   help="seconds per comparison run (default 63: the whole indoor profile, the paper's run length)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--drop-at", type=float, default=8.0)
     p.add_argument("--skip-train", action="store_true", help="reuse the models already in --work")
     p.add_argument("--realism", default="ideal", help="twin realism preset for training data and comparison")
     p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
+    p.add_argument("--no-oracle", action="store_true", help="leave out the payload-aware controller (Oracle)")
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     work: Path = a.work
@@ -91,6 +94,8 @@ def main() -> int:
             "--force"]  # fmt: skip
     if a.conditions:
         argv += ["--conditions", *a.conditions]
+    if not a.no_oracle:
+        argv.append("--oracle")
     t2 = time.perf_counter()
     rc = cli(argv)
     figures["compare_s"] = time.perf_counter() - t2

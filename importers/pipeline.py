@@ -216,6 +216,7 @@ def _meta(
     if scenario is not None:
         notes.append(f"scenario: {scenario}")  # the twin's tests read this repr
     terrain = md.get("terrain")
+    twin = md.get("twin_version")  # a log the twin wrote: which twin code recorded it
     return RunMeta(
         robot=dataclasses.replace(robot, joint_names=list(robot.joint_names)), sources=[source],
         topic_map=tmap.to_json(), payload=_payload(md.get("payload"), path),
@@ -224,7 +225,8 @@ def _meta(
         gaps=gaps, topic_stats=stats, effects=_effects(md.get("effects"), path), notes=notes,
         stages=[StageInfo("import", {"topic_map": tmap.name, "max_gap_samples": max_gap,
                                      "contact_threshold_n": _contact_threshold(ex.metadata),
-                                     "format": ex.summary.format})],
+                                     "format": ex.summary.format,
+                                     **({"twin_version": twin} if isinstance(twin, str) else {})})],
     )  # fmt: skip
 
 

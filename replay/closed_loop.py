@@ -176,7 +176,10 @@ class RecordingCompensator:
         ):
             values.update({c: arr[:n, i] for i, c in enumerate(columns(prefix))})
         meta = meta or RunMeta()
-        meta.stages.append(StageInfo("twin-record", {"note": "features and residual as the closed loop saw them"}))
+        from rina_logs.replay.twin.twinlog import twin_version
+
+        meta.stages.append(StageInfo("twin-record", {"note": "features and residual as the closed loop saw them",
+                                                     "twin_version": twin_version()}))  # fmt: skip
         meta.sample_rate_hz = 1.0 / float(np.median(np.diff(t)))
         return make_run(np.round(t[:n] * 1e9).astype(np.int64), values, meta)
 

@@ -47,7 +47,9 @@ SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5
 # The recovery metric's trailing window spans one trot cycle (~0.5 s): over 0.1 s the error swings with the
 # gait phase by more than the 20 % tolerance, so it would never "settle" however fast M adapts.
 DROP_WINDOW_S = 0.5
-LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman"}
+LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "oracle": "Oracle"}
+# "oracle": no compensator; the controller is given the true payload (replay.twin.oracle), which bounds what
+# compensating the payload can gain.
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,9 @@ class MethodSpec:
         from rina_logs.replay.compensators import KINDS, build_compensator
         from rina_logs.replay.twin.compensator import make_compensator
 
-        if self.kind == "none":
+        if self.kind in ("none", "oracle"):
+            if self.spec.partition(":")[2]:
+                raise ConfigError(f"method {self.kind!r} takes no argument, got {self.spec!r}")
             return None
         if self.kind in KINDS:
             return build_compensator(self.kind, self.spec.partition(":")[2] or None, config)
@@ -141,7 +145,12 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         seed=trial.seed,
     )
     rec = RecordingCompensator(inner=trial.method.build(config), name=trial.method.spec)
-    log = simulate(scenario, duration=trial.duration, compensator=rec, seed=trial.seed)
+    controller = None
+    if trial.method.kind == "oracle":
+        from rina_logs.replay.twin.oracle import oracle_controller
+
+        controller = oracle_controller(scenario)
+    log = simulate(scenario, duration=trial.duration, compensator=rec, seed=trial.seed, controller=controller)
     rmse = log.tracking_rmse(skip_s=SKIP_S)
     lin_axes, ang_axes = axis_rmse(log.t, log.b_ex, log.body_linvel(), log.gt_angvel)
     y = np.array([r[1][-12:] for r in rec.rows[1:]])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,12 @@ from rina_logs.replay.report import command_line, fmt, markdown_table, write_jso
 from rina_logs.replay.tables import FELL, table_data, table_markdown
 from rina_logs.run import atomic_write_bytes
 
+ORACLE_NOTE = (
+    "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model. No payload "
+    "compensator can be expected to beat it; the error it keeps comes from the gait and the heavier body, not from "
+    "a model error."
+)
+
 
 def _labels(methods: list[MethodSpec]) -> list[str]:
     seen: list[str] = []
@@ -46,6 +53,11 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     methods = [MethodSpec(s) for s in specs]
     for m in methods:  # build once now so a bad spec or model fails before any simulation
         m.build(config)
+    from rina_logs.replay.compensators import stale_twin_models
+
+    stale = stale_twin_models(specs)
+    for warning in stale:
+        print(f"warning: {warning}", file=sys.stderr)
     trials = plan_trials(
         conditions, terrains, methods, args.seeds, profile=profile, realism=args.realism, duration=args.duration
     )
@@ -84,6 +96,7 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
         "duration_s": args.duration,
         "realism": args.realism,
         "methods": specs,
+        "stale_models": stale,
     }
     write_json(
         out / "results.json",
@@ -102,6 +115,8 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
         + (" and terrains" if len(terrains) > 1 else "")
         + f". {FELL}: at least one run fell (RMSE up to the fall).",
         "% Im. is the improvement over the uncompensated controller (WBIC). OOD = off-centre payloads (F, L, FL).",
+        *([ORACLE_NOTE] if any(m.kind == "oracle" for m in methods) else []),
+        *(f"**Warning:** {w}" for w in stale),
         "",
         md_table,
         "",

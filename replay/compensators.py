@@ -48,5 +48,26 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     return RinaCompensator(model, name, cfg, init_from_training=init_from_training)
 
 
+def stale_twin_models(specs: list[str]) -> list[str]:
+    """Return one warning per model in ``specs`` that was trained on data recorded by another twin than this one.
+
+    Models trained on field logs (no recorded twin version) are never flagged.
+    """
+    from rina_logs.replay.twin.twinlog import twin_version
+
+    current = twin_version()
+    out: list[str] = []
+    for spec in specs:
+        kind, _, path = spec.partition(":")
+        if kind not in KINDS or not path:
+            continue
+        versions = getattr(_load(str(Path(path))), "config", {}).get("twin_versions") or []
+        if versions and current not in versions:
+            out.append(f"{path}: trained on twin data recorded by twin {', '.join(versions)}, but this twin is "
+                       f"{current} (controller, probe or plant changed); re-record and retrain for numbers that "
+                       "hold")  # fmt: skip
+    return out
+
+
 for _kind in KINDS:
     register_compensator(_kind, lambda arg, _k=_kind: build_compensator(_k, arg))

@@ -75,6 +75,15 @@ class DatasetMeta:
     version: str = __version__
 
 
+def recorded_twin_version(run: Run) -> str | None:
+    """Return the twin code version that recorded ``run`` (a twin log or a closed-loop recording), None for others."""
+    for stage in run.meta.stages:
+        value = stage.params.get("twin_version")
+        if isinstance(value, str):
+            return value
+    return None
+
+
 @dataclass
 class Dataset:
     """A loaded dataset: metadata plus the train and validation tables."""
@@ -203,6 +212,7 @@ def build_dataset(
             "path": str(run.path) if run.path else "", "sha256": sha256_file(run.path) if run.path else "",
             "condition": label, "samples": len(run), "seconds": float(run.t[-1]),
             "train": len(rows["train"]), "val": len(rows["val"]), "sources": feature_sources(run, options.features),
+            **({"twin_version": v} if (v := recorded_twin_version(run)) else {}),
         })  # fmt: skip
         info = cond_info.setdefault(
             label,

@@ -115,7 +115,8 @@ def _add_body(trunk: ET.Element, name: str, mass: float, com: np.ndarray, inerti
                                      "mass": "0", "rgba": "0.8 0.5 0.2 1"})
 
 
-def _absolute_dirs(root: ET.Element, folder: Path) -> None:
+def absolute_asset_dirs(root: ET.Element, folder: Path) -> None:
+    """Make the compiler's asset folders of an MJCF tree absolute (relative to ``folder``) so it loads anywhere."""
     compiler = root.find("compiler")
     if compiler is None:
         compiler = ET.SubElement(root, "compiler")
@@ -178,7 +179,7 @@ def build_plant(scenario: Scenario, plant_path: str | Path | None = None, *, see
         root = ET.fromstring(_COMMENT.sub("", path.read_text()))
     except (ET.ParseError, OSError, UnicodeDecodeError) as err:
         raise ModelError(f"plant MJCF is not valid XML: {err}", path=path) from err
-    _absolute_dirs(root, path.parent.resolve())
+    absolute_asset_dirs(root, path.parent.resolve())
     world = root.find("worldbody")
     if world is None:
         raise ModelError("plant MJCF has no <worldbody>", path=path)

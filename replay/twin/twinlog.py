@@ -6,6 +6,8 @@ Kept apart from the loop (sim.py) so that readers of twin results need neither M
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -24,6 +26,20 @@ if TYPE_CHECKING:
 
 T0_NS = 1_700_000_000_000_000_000  # log clock at t = 0 (a fixed epoch keeps logs reproducible)
 CMD_VEL_EVERY = 10  # /cmd_vel is written at 1/10 of the control rate (50 Hz), as a joystick driver would
+
+
+@functools.cache
+def twin_version() -> str:
+    """Return a short hash of the twin's code (replay/twin/*.py and the closed loop's recording, closed_loop.py).
+
+    Training data recorded in the twin carries it, so a model trained on data from another twin (other controller,
+    probe or plant) can be told apart from one that matches the loop it is put in.
+    """
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted([*here.glob("*.py"), here.parent / "closed_loop.py"]):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:12]
 
 
 class TrackingRMSE(NamedTuple):
@@ -192,6 +208,7 @@ def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: floa
             "fell_at_s": fell_at, "fall_reason": fall_reason, "mujoco_warnings": dict(warnings or {}),
         },
         "gt_contact_threshold_n": contact_threshold,
+        "twin_version": twin_version(),
     }  # fmt: skip
     if scenario.declare_payload:
         meta["payload"] = declared

@@ -35,6 +35,9 @@ def register(sub: Any) -> None:
         metavar="SPEC",
         help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json)",
     )
+    p.add_argument("--oracle", action="store_true",
+                   help="add the Oracle column: the same controller with the true payload in its model, which bounds "
+                   "what any payload compensator can gain (closed loop only)")  # fmt: skip
     p.add_argument("--conditions", nargs="+", default=None, help="payload conditions (default: the table's)")
     p.add_argument("--terrains", nargs="+", default=None, help="terrains (default: the table's)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")
@@ -70,6 +73,8 @@ def _method_specs(args: argparse.Namespace) -> list[str]:
     from rina_logs.models import load_model
 
     specs = ["none"]
+    if getattr(args, "oracle", False):
+        specs.append("oracle")
     for path in args.model:
         kind = load_model(path).kind
         if kind == "mlp":
@@ -89,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     for law in args.law:
         adaptation_from_args(args, law)
     if args.open_loop is not None:
+        if args.oracle:
+            raise ConfigError("--oracle needs the twin's closed loop; it has no meaning with --open-loop")
         from rina_logs.replay.compare_report import open_loop_compare
 
         return int(open_loop_compare(args, config))

@@ -25,7 +25,7 @@ def parse_mjcf(path: str | Path) -> ET.Element:
 
 
 def _fmt(values: Sequence[float]) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
+    return " ".join(f"{v:.10g}" for v in values)
 
 
 def find(root: ET.Element, tag: str, name: str) -> ET.Element:
@@ -41,7 +41,7 @@ def add_point_mass(root: ET.Element, parent_body: str, name: str, mass: float, c
     parent = find(root, "body", parent_body)
     body = ET.SubElement(parent, "body", {"name": name, "pos": _fmt(com)})
     inertia = mass * 2.0 * POINT_MASS_EDGE_M**2 / 12.0
-    ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": f"{mass:.6g}", "diaginertia": _fmt([inertia] * 3)})
+    ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": f"{mass:.10g}", "diaginertia": _fmt([inertia] * 3)})
     parent.remove(body)
     # a new child body goes before the parent's child bodies so the parent's kinematic chain keeps its order
     children = list(parent)
@@ -66,12 +66,12 @@ def add_rigid_body(root: ET.Element, parent_body: str, name: str, mass: float, c
 def add_to_joint(root: ET.Element, joint: str, attribute: str, value: float) -> None:
     """Add ``value`` to a numeric joint attribute (damping, frictionloss, stiffness)."""
     el = find(root, "joint", joint)
-    el.set(attribute, f"{float(el.get(attribute, '0')) + value:.6g}")
+    el.set(attribute, f"{float(el.get(attribute, '0')) + value:.10g}")
 
 
 def set_joint(root: ET.Element, joint: str, attribute: str, value: float) -> None:
     """Set a joint attribute (e.g. springref)."""
-    find(root, "joint", joint).set(attribute, f"{value:.6g}")
+    find(root, "joint", joint).set(attribute, f"{value:.10g}")
 
 
 def scale_motor(root: ET.Element, joint: str, scale: float) -> None:
@@ -79,6 +79,6 @@ def scale_motor(root: ET.Element, joint: str, scale: float) -> None:
     for el in root.iter("motor"):
         if el.get("joint") == joint:
             gear = float(str(el.get("gear", "1")).split()[0])
-            el.set("gear", f"{gear * scale:.6g}")
+            el.set("gear", f"{gear * scale:.10g}")
             return
     raise ModelError(f"the robot MJCF has no <motor joint={joint!r}>")

@@ -80,6 +80,8 @@ def save_model(result: TrainResult, ds: Dataset, out: str | Path, *, overwrite: 
         "conditions": ds.meta.conditions, "robot": ds.meta.robot, "dataset_hash": ds.meta.dataset_hash,
         "dataset_path": str(ds.path), "normalisation": norm,
         "hyperparameters": dataclasses.asdict(result.config), "training": result.summary,
+        # twin code that recorded the training runs (none for field data): a closed loop in another twin warns
+        "twin_versions": sorted({str(r["twin_version"]) for r in ds.meta.runs if r.get("twin_version")}),
     }  # fmt: skip
     atomic_write_bytes(target / WEIGHTS, blob)
     atomic_write_bytes(target / "mixing.safetensors", st_save(extra))
