@@ -5,11 +5,14 @@
 2. Build the dataset and train RINA (Algorithm 1) and the MLP baseline (``rina_logs.models``).
 3. Open loop: record two held-out runs (5 lb centred seed 7, 7.5 lb front seed 8, 15 s) and replay every
    method over them (``rina-logs replay``).
-4. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman, and the Oracle: the controller given the
-   true payload, the bound of what payload compensation can gain) with a payload drop.
+4. Physics: for every table condition, a 15 s twin log with the payload undeclared (other seed) goes through
+   ``import``, ``estimate`` and ``diagnose``; the identified model drives that condition's ``physics:`` compensator.
+5. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman, Physics, and the Oracle: the controller
+   given the true payload, the bound of what payload compensation can gain) with a payload drop.
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
         [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]
+        [--no-physics]
 """
 
 from __future__ import annotations
@@ -43,6 +46,33 @@ def record(args: tuple[str, float, int, str, str]) -> str:
     return str(write_run(run, Path(folder) / f"train_{cond}.parquet", overwrite=True))
 
 
+def _identified(params: Path) -> list[object]:
+    """Return what a diagnosis found: each effect's label and parameters."""
+    doc = json.loads(params.read_text())
+    effects = doc.get("effects", [])
+    return [{"effect": f"{e.get('effect')}[{e.get('target')}]", "params": e.get("params")} for e in effects]
+
+
+def identify(args: tuple[str, float, int, str, str]) -> str:
+    """Log ``cond`` in the twin with its payload undeclared, import, estimate and diagnose it; return params.json."""
+    from rina_logs.cli import main as cli
+
+    cond, seconds, seed, folder, realism = args
+    root = Path(folder)
+    log = root / "logs" / f"{cond}.mcap"
+    steps = [
+        ["twin", "run", "--scenario", cond, "--realism", realism, "--undeclared-payload", "--duration", str(seconds),
+         "--seed", str(seed), "--no-progress", "--out", str(log), "--force"],
+        ["import", str(log), "--out", str(root / "runs"), "--force"],
+        ["estimate", str(root / "runs" / f"{cond}.parquet"), "--out", str(root / "est"), "--force"],
+        ["diagnose", str(root / "est" / f"{cond}.parquet"), "--out", str(root / "diag" / cond), "--force"],
+    ]  # fmt: skip
+    for argv in steps:
+        if cli(argv) != 0:
+            raise SystemExit(f"identify {cond}: `rina-logs {' '.join(argv)}` failed")
+    return str(root / "diag" / cond / cond / "params.json")
+
+
 def main() -> int:
     """Run the three steps and print the figures as JSON."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -58,6 +88,7 @@ def main() -> int:
     p.add_argument("--realism", default="ideal", help="twin realism preset for training data and comparison")
     p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
     p.add_argument("--no-oracle", action="store_true", help="leave out the payload-aware controller (Oracle)")
+    p.add_argument("--no-physics", action="store_true", help="leave out the diagnosed physics compensator")
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     work: Path = a.work
@@ -96,6 +127,17 @@ def main() -> int:
         argv += ["--conditions", *a.conditions]
     if not a.no_oracle:
         argv.append("--oracle")
+    if not a.no_physics:
+        from rina_logs.replay.compare import TABLES
+
+        t3 = time.perf_counter()
+        ident = work / "physics"
+        conds = a.conditions or TABLES["indoor"][0]
+        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
+            found = list(pool.map(identify, [(c, 15.0, 300 + i, str(ident), a.realism) for i, c in enumerate(conds)]))
+        figures["identify_s"] = time.perf_counter() - t3
+        figures["identified"] = {c: _identified(Path(f)) for c, f in zip(conds, found, strict=True)}
+        argv += ["--methods", f"physics:{ident}/diag/{{condition}}/{{condition}}/params.json"]
     t2 = time.perf_counter()
     rc = cli(argv)
     figures["compare_s"] = time.perf_counter() - t2

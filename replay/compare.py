@@ -47,7 +47,9 @@ SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5
 # The recovery metric's trailing window spans one trot cycle (~0.5 s): over 0.1 s the error swings with the
 # gait phase by more than the 20 % tolerance, so it would never "settle" however fast M adapts.
 DROP_WINDOW_S = 0.5
-LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "oracle": "Oracle"}
+LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "oracle": "Oracle",
+          "physics": "Physics"}
+CONDITION_FIELD = "{condition}"  # in a method spec: replaced by each trial's payload condition
 # "oracle": no compensator; the controller is given the true payload (replay.twin.oracle), which bounds what
 # compensating the payload can gain.
 
@@ -68,18 +70,30 @@ class MethodSpec:
         """Return the column label (WBIC, MLP, RINA, RINA-Kalman, or the spec)."""
         return LABELS.get(self.kind, self.spec)
 
-    def build(self, config: AdaptationConfig) -> Compensator | None:
-        """Return a fresh compensator (None for the uncompensated controller)."""
+    def for_condition(self, condition: str) -> str:
+        """Return the spec with ``{condition}`` replaced by ``condition`` (one identified model per payload)."""
+        return self.spec.replace(CONDITION_FIELD, condition)
+
+    def build(self, config: AdaptationConfig, condition: str | None = None) -> Compensator | None:
+        """Return a fresh compensator for a trial of ``condition`` (None for the uncompensated controller).
+
+        A spec holding ``{condition}`` (e.g. ``physics:ids/{condition}/params.json``) needs the condition.
+        """
         from rina_logs.replay.compensators import KINDS, build_compensator
         from rina_logs.replay.twin.compensator import make_compensator
 
+        spec = self.spec
+        if CONDITION_FIELD in spec:
+            if condition is None:
+                raise ConfigError(f"method {spec!r} names {CONDITION_FIELD}: it needs a payload condition")
+            spec = self.for_condition(condition)
         if self.kind in ("none", "oracle"):
-            if self.spec.partition(":")[2]:
-                raise ConfigError(f"method {self.kind!r} takes no argument, got {self.spec!r}")
+            if spec.partition(":")[2]:
+                raise ConfigError(f"method {self.kind!r} takes no argument, got {spec!r}")
             return None
         if self.kind in KINDS:
-            return build_compensator(self.kind, self.spec.partition(":")[2] or None, config)
-        return make_compensator(self.spec)
+            return build_compensator(self.kind, spec.partition(":")[2] or None, config)
+        return make_compensator(spec)
 
 
 @dataclass(frozen=True)
@@ -144,7 +158,7 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         realism=trial.realism,
         seed=trial.seed,
     )
-    rec = RecordingCompensator(inner=trial.method.build(config), name=trial.method.spec)
+    rec = RecordingCompensator(inner=trial.method.build(config, trial.condition), name=trial.method.spec)
     controller = None
     if trial.method.kind == "oracle":
         from rina_logs.replay.twin.oracle import oracle_controller
@@ -289,7 +303,7 @@ def run_drop_trial(
         seed=seed,
         payload_events=(PayloadEvent(t_drop, "drop"),),
     )
-    rec = RecordingCompensator(inner=method.build(config), name=method.spec)
+    rec = RecordingCompensator(inner=method.build(config, payload), name=method.spec)
     log = simulate(scenario, duration=duration, compensator=rec, seed=seed)
     if log.fell:
         return {"method": method.spec, "label": method.label, "fell_at": log.fell_at, "recovery_s": None}

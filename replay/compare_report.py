@@ -14,6 +14,7 @@ import numpy as np
 from rina_logs.errors import RinaLogsError
 from rina_logs.replay.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
+    CONDITION_FIELD,
     DROP_WINDOW_S,
     TABLES,
     MethodSpec,
@@ -52,7 +53,8 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     terrains = tuple(args.terrains or terrains)
     methods = [MethodSpec(s) for s in specs]
     for m in methods:  # build once now so a bad spec or model fails before any simulation
-        m.build(config)
+        for cond in conditions if CONDITION_FIELD in m.spec else conditions[:1]:
+            m.build(config, cond)
     from rina_logs.replay.compensators import stale_twin_models
 
     stale = stale_twin_models(specs)

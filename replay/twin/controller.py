@@ -49,6 +49,7 @@ class ControllerObs:
     base_angvel_body: Vec  # (3,)
     q: Vec  # (12,) Unitree order (rina_logs.run.JOINT_NAMES)
     dq: Vec  # (12,)
+    foot_force: Vec | None = None  # (4,) FR FL RR RL sensed normal foot forces (N), None without foot sensors
 
 
 @dataclass

@@ -233,10 +233,10 @@ def simulate(
             gyro += nz["gyro"][k]
             acc += nz["acc"][k]
         quat_meas = _noisy_quat(quat, nz["quat"][k]) if noise.quat > 0 else quat
-        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel,
-                            base_angvel_body=gyro, q=q_meas, dq=dq_meas)
-        log.record_state(k, obs, quat, angvel, acc)
         _foot_normal_forces(m, d, foot_of_geom, elliptic, log.foot_force[k])
+        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel,
+                            base_angvel_body=gyro, q=q_meas, dq=dq_meas, foot_force=log.foot_force[k])
+        log.record_state(k, obs, quat, angvel, acc)
         t1 = time.perf_counter()
         if k == 0:
             controller.reset(obs)

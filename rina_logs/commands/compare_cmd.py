@@ -33,7 +33,8 @@ def register(sub: Any) -> None:
         nargs="*",
         default=[],
         metavar="SPEC",
-        help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json)",
+        help="extra compensator specs as the twin names them (e.g. physics:PARAMS.json); {condition} in a spec "
+        "is replaced by each run's payload condition (physics:ids/{condition}/params.json: one diagnosis each)",
     )
     p.add_argument("--oracle", action="store_true",
                    help="add the Oracle column: the same controller with the true payload in its model, which bounds "

@@ -20,6 +20,7 @@ import pinocchio as pin
 from rina_logs.diagnose.augment import ModelEffect, load_params
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.errors import ConfigError
+from rina_logs.estimation.config import EstimateConfig
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS
 
@@ -28,7 +29,7 @@ if TYPE_CHECKING:
 
 FloatArray = npt.NDArray[np.float64]
 INERTIAL = ("payload", "link_mass")
-STANCE_HEIGHT_M = 0.015  # a foot within this height of the lowest foot is taken to be in stance
+STANCE_HEIGHT_M = 0.015  # without foot sensors: a foot within this height of the lowest foot is taken to be in stance
 
 
 class PhysicsCompensator:
@@ -53,10 +54,14 @@ class PhysicsCompensator:
             self._data_nom, self._data_aug = self.nominal.new_data(), self.augmented.new_data()
         self._prev_v: FloatArray | None = None
         self._prev_t = 0.0
+        est = EstimateConfig()
+        self._force_on, self._force_off = est.force_on_n, est.force_off_n  # the estimator's contact hysteresis
+        self._contact = np.ones(4, dtype=bool)
 
     def reset(self) -> None:
-        """Forget the previous velocity (used for the acceleration of the inertial part)."""
+        """Forget the previous velocity (used for the acceleration of the inertial part) and the stance flags."""
         self._prev_v, self._prev_t = None, 0.0
+        self._contact = np.ones(4, dtype=bool)
 
     def update(self, obs: ControllerObs, a_ex: np.ndarray, y_prev: np.ndarray | None) -> np.ndarray:
         """Return ŷ_t (12,) for the command ``a_ex``."""
@@ -71,6 +76,25 @@ class PhysicsCompensator:
         command = (a_ex + extra - passive[0]) / self.scale
         return np.asarray(a_ex - command, dtype=np.float64)
 
+    def _stance(self, obs: ControllerObs, q_pin: FloatArray) -> npt.NDArray[np.bool_]:
+        """Return the legs that carry load: foot-force sensors with hysteresis, else the feet nearest the ground.
+
+        The load the payload adds goes to the stance legs only, so a swing leg taken for stance gets a torque
+        that kicks it; foot heights alone mistake a swing foot near lift-off or touchdown for stance, and in the
+        loop that doubled the tracking error (7.5 lb F: 0.068 against 0.038 m/s uncompensated; 0.033 with the
+        sensors).
+        """
+        force = getattr(obs, "foot_force", None)
+        if force is not None and np.all(np.isfinite(force)):
+            f = np.asarray(force, dtype=np.float64)
+            self._contact = (f > self._force_on) | (self._contact & (f >= self._force_off))
+            return self._contact.copy()
+        robot = self.nominal
+        assert robot is not None
+        pin.framesForwardKinematics(robot.model, self._data_nom, q_pin)
+        heights = np.array([self._data_nom.oMf[robot.foot_frames[leg]].translation[2] for leg in LEGS])
+        return np.asarray(heights < heights.min() + STANCE_HEIGHT_M)
+
     def _inertial_extra(self, obs: ControllerObs) -> FloatArray:
         """Return a_act(augmented) − a_act(nominal) (12,) at this state, stance from the feet's heights."""
         from rina_logs.dynamics import actual_torque_sample
@@ -84,9 +108,7 @@ class PhysicsCompensator:
         if self._prev_v is not None and obs.t > self._prev_t:
             vdot = (v_pin - self._prev_v) / (obs.t - self._prev_t)
         self._prev_v, self._prev_t = v_pin, float(obs.t)
-        pin.framesForwardKinematics(robot.model, self._data_nom, q_pin)
-        heights = np.array([self._data_nom.oMf[robot.foot_frames[leg]].translation[2] for leg in LEGS])
-        contact = heights < heights.min() + STANCE_HEIGHT_M
+        contact = self._stance(obs, q_pin)
         nominal = actual_torque_sample(robot, self._data_nom, q_pin, v_pin, vdot, contact)
         augmented = actual_torque_sample(self.augmented, self._data_aug, q_pin, v_pin, vdot, contact)
         return np.asarray(augmented - nominal, dtype=np.float64)

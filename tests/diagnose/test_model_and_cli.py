@@ -86,6 +86,32 @@ def test_physics_compensator_inverts_the_motor_side_effects(tmp_path: Path) -> N
         make_compensator("physics")
 
 
+def test_physics_compensator_loads_only_the_legs_its_foot_sensors_see_in_stance(tmp_path: Path) -> None:
+    from rina_logs.replay.twin.compensator import make_compensator
+    from rina_logs.replay.twin.controller import ControllerObs
+
+    _, params, _ = write_augmented(tmp_path, _effects()[:1], base_model=default_model_path(), command_shift_s=0.0,
+                                   payload=PayloadInfo())
+    comp = make_compensator(f"physics:{params}")
+    assert isinstance(comp, PhysicsCompensator)
+    q = np.tile([0.0, 0.8, -1.6], 4)  # all four feet at the same height: heights cannot tell stance from swing
+    legs = {leg: slice(3 * i, 3 * i + 3) for i, leg in enumerate(("FR", "FL", "RR", "RL"))}
+
+    def yhat(t: float, force: list[float]) -> np.ndarray:
+        obs = ControllerObs(t=t, base_pos=np.array([0, 0, 0.3]), base_quat_wxyz=np.array([1.0, 0, 0, 0]),
+                            base_linvel_world=np.zeros(3), base_angvel_body=np.zeros(3), q=q, dq=np.zeros(12),
+                            foot_force=np.array(force))  # fmt: skip
+        return np.asarray(comp.update(obs, np.zeros(12), None))
+
+    comp.reset()
+    first = yhat(0.0, [60.0, 0.0, 0.0, 60.0])  # trot diagonal FR + RL on the ground
+    assert np.allclose(first[legs["FL"]], 0.0, atol=1e-9) and np.allclose(first[legs["RR"]], 0.0, atol=1e-9)
+    assert np.abs(first[legs["FR"]]).max() > 0.5 and np.abs(first[legs["RL"]]).max() > 0.5
+    # hysteresis: 8 N keeps a stance foot in stance (off below 6 N) but does not put a swing foot down (on at 12 N)
+    second = yhat(0.002, [8.0, 8.0, 0.0, 60.0])
+    assert np.abs(second[legs["FR"]]).max() > 0.5 and np.allclose(second[legs["FL"]], 0.0, atol=1e-9)
+
+
 def test_every_effect_lists_consistent_parameters(robot: RobotModel) -> None:
     for name, eff in EFFECTS.items():
         cands = eff.candidates(0.002)
