@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ from rina_logs.replay.compare import (
     DROP_WINDOW_S,
     TABLES,
     MethodSpec,
+    TrialResult,
     plan_trials,
     results_json,
     run_drop_trial,
@@ -33,6 +35,22 @@ ORACLE_NOTE = (
     "compensator can be expected to beat it; the error it keeps comes from the gait and the heavier body, not from "
     "a model error."
 )
+
+
+SEEDS_NOTE = (
+    "**Seeds {seeds} gave identical runs**: with realism {realism!r} on these terrains nothing in the twin is random "
+    "(no sensor noise, flat ground), so every cell is one run, repeated. `--realism realistic` or a rough terrain "
+    "makes seeds differ."
+)
+
+
+def seeds_repeat(results: Sequence[TrialResult]) -> bool:
+    """Return True when several seeds were run and every (condition, terrain, method) gave the same numbers."""
+    groups: dict[tuple[str, str, str], set[tuple[float, float]]] = {}
+    for r in results:
+        groups.setdefault((r.condition, r.terrain, r.method), set()).add((r.linear, r.angular))
+    several = len({r.seed for r in results}) > 1
+    return several and all(len(v) == 1 for v in groups.values())
 
 
 def _labels(methods: list[MethodSpec]) -> list[str]:
@@ -100,11 +118,13 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
         "methods": specs,
         "stale_models": stale,
     }
+    repeated = seeds_repeat(results)
     write_json(
         out / "results.json",
-        {"command": cmd, "parameters": params, "table": table, "trials": results_json(results), "payload_drop": drops},
+        {"command": cmd, "parameters": params, "table": table, "trials": results_json(results), "payload_drop": drops,
+         "seeds_repeat_exactly": repeated},
         overwrite=True,
-    )
+    )  # fmt: skip
     errors = [r for r in results if r.error]
     roman = "I" if args.table == "indoor" else "II"
     lines = [
@@ -119,6 +139,7 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
         "% Im. is the improvement over the uncompensated controller (WBIC). OOD = off-centre payloads (F, L, FL).",
         *([ORACLE_NOTE] if any(m.kind == "oracle" for m in methods) else []),
         *(f"**Warning:** {w}" for w in stale),
+        *([SEEDS_NOTE.format(seeds=", ".join(map(str, args.seeds)), realism=args.realism)] if repeated else []),
         "",
         md_table,
         "",

@@ -31,6 +31,8 @@ class Cell:
     n: int
     fell: int
     failed: int
+    linear_3d: float = math.nan  # RMSE of the whole (vx, vy, vz) error: the paper's b = [ṗ, Θ̇] in full
+    angular_3d: float = math.nan  # RMSE of the whole (roll, pitch, yaw rate) error
 
     def mark(self) -> str:
         """Return the failure mark of the cell."""
@@ -46,8 +48,14 @@ def cells(results: Sequence[TrialResult]) -> dict[tuple[str, str], Cell]:
         ok = [r for r in rs if math.isfinite(r.linear)]
         lin = float(np.mean([r.linear for r in ok])) if ok else math.nan
         ang = float(np.mean([r.angular for r in ok])) if ok else math.nan
-        out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok))
+        # per-axis RMSEs over the same samples: the RMSE of the 3-vector is the root of their squares' sum
+        lin3 = float(np.mean([math.hypot(*r.linear_axes) for r in ok])) if ok else math.nan
+        ang3 = float(np.mean([math.hypot(*r.angular_axes) for r in ok])) if ok else math.nan
+        out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok), lin3, ang3)
     return out
+
+
+METRICS = ("linear", "angular", "linear_3d", "angular_3d")
 
 
 def improvement(method: float, base: float) -> float:
@@ -70,14 +78,15 @@ def table_data(results: Sequence[TrialResult], conditions: Sequence[str], labels
         for lab in labels:
             vals = [c[(k, lab)] for k in subset if (k, lab) in c and c[(k, lab)].n]
             if vals:
-                avg[lab] = {"linear": float(np.mean([v.linear for v in vals])),
-                            "angular": float(np.mean([v.angular for v in vals])), "conditions": len(vals)}  # fmt: skip
+                entry: dict[str, JSONValue] = {k: float(np.mean([getattr(v, k) for v in vals])) for k in METRICS}
+                entry["conditions"] = len(vals)
+                avg[lab] = entry
         if baseline in avg:
             base: Any = avg[baseline]
             v: Any
             for v in avg.values():
-                v["linear_improvement_pct"] = improvement(float(v["linear"]), float(base["linear"]))
-                v["angular_improvement_pct"] = improvement(float(v["angular"]), float(base["angular"]))
+                for k in METRICS:
+                    v[f"{k}_improvement_pct"] = improvement(float(v[k]), float(base[k]))
         averages[name] = avg
     return {"rows": rows, "averages": averages, "baseline": baseline}
 
@@ -116,4 +125,19 @@ def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], la
                 for lab in labels
             ]
         )
-    return str(markdown_table(header, rows))
+    three = [["average", *(f"{lab} lin3 (m/s)" for lab in labels), *(f"{lab} ang3 (rad/s)" for lab in labels)]]
+    for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
+        avg = averages.get(name) or {}
+        if not avg:
+            continue
+        three.append([title] + [f"{avg[lab][k]:.3f}" if lab in avg else "–"
+                                for k in ("linear_3d", "angular_3d") for lab in labels])  # fmt: skip
+        three.append([f"% Im. ({title})"] + [
+            "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{k}_improvement_pct']:.2f}%"
+            for k in ("linear_3d", "angular_3d") for lab in labels])  # fmt: skip
+    return "\n\n".join([
+        str(markdown_table(header, rows)),
+        "All three axes (x, y, z / roll, pitch, yaw rate; what the paper's b = [ṗ, Θ̇] holds in full; the "
+        "uncommanded axes count as errors from zero):",
+        str(markdown_table(three[0], three[1:])),
+    ])

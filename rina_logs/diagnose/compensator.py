@@ -5,7 +5,9 @@ With the effects of a diagnosis, the joints receive ``s ⊙ u + b + τ_passive(q
 ``a_ex + Δ`` where Δ is what the extra inertia (payload, link masses) adds to a_act. The compensator
 returns ŷ so that the motors, given ``a_ex − ŷ``, deliver exactly that:
 ``ŷ = a_ex − (a_ex + Δ − b − τ_passive) / s``. A command delay cannot be undone by a causal
-feed-forward and is left out (the report still names it).
+feed-forward and is left out (the report still names it). Δ puts the extra load on the legs in stance:
+those the foot-force sensors report (``ControllerObs.foot_force``, with the estimator's on/off
+hysteresis), or without sensors the feet nearest the ground.
 """
 
 from __future__ import annotations

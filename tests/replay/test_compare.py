@@ -41,6 +41,12 @@ def test_table_averages_improvement_and_failure_marks() -> None:
     md = table_markdown(res, ["5lb", "5lb-F"], ["WBIC", "RINA", "MLP"])
     assert "| 5lb-F | 0.120 | 0.100† | ✗ (fell < 1 s) |" in md
     assert "% Im. (OOD avg.)" in md and "16.67%" in md
+    # three-axis figures: the RMSE of the error vector, from the per-axis RMSEs (x, y, z = lin, lin/2, 0.01)
+    five_lb = data["averages"]["all"]["WBIC"]
+    assert everything["RINA"]["linear_3d"] == pytest.approx(
+        (math.hypot(0.08, 0.04, 0.01) + (math.hypot(0.09, 0.045, 0.01) + math.hypot(0.11, 0.055, 0.01)) / 2) / 2)
+    assert five_lb["angular_3d"] == pytest.approx((math.hypot(0.1, 0.1, 0.4) + math.hypot(0.1, 0.1, 0.5)) / 2)
+    assert "All three axes" in md and "RINA lin3 (m/s)" in md
 
 
 def test_radar_png_is_an_image() -> None:
@@ -88,3 +94,12 @@ def test_compare_closed_loop_cli_tiny(replay_files: dict[str, Path], tmp_path: P
     assert all(math.isfinite(t["linear"]) and t["sim_seconds"] == pytest.approx(1.3) for t in res["trials"])
     assert "WBIC lin (m/s)" in (out / "report.md").read_text() and (out / "radar.png").stat().st_size > 10_000
     assert main(argv) == 2  # the report exists: refuses without --force
+
+
+def test_seeds_that_repeat_each_other_are_detected() -> None:
+    from rina_logs.replay.compare_report import seeds_repeat
+
+    same = [_result("5lb", "WBIC", 0.10, 0.40, seed=s) for s in (0, 1)]
+    assert seeds_repeat(same)
+    assert not seeds_repeat(same[:1])  # one seed: nothing to compare
+    assert not seeds_repeat([*same, _result("5lb", "RINA", 0.08, 0.3), _result("5lb", "RINA", 0.09, 0.3, seed=1)])
