@@ -8,7 +8,7 @@
 4. Physics: for every table condition, a 15 s twin log with the payload undeclared (other seed) goes through
    ``import``, ``estimate`` and ``diagnose``; the identified model drives that condition's ``physics:`` compensator.
 5. ``rina-logs compare`` on the indoor table (WBIC, MLP, RINA, RINA-Kalman, Physics, and the Oracle: the controller
-   given the true payload, the bound of what payload compensation can gain) with a payload drop.
+   given the true payload: what knowing it exactly does for this controller) with a payload drop.
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
         [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]

@@ -47,11 +47,11 @@ SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5
 # The recovery metric's trailing window spans one trot cycle (~0.5 s): over 0.1 s the error swings with the
 # gait phase by more than the 20 % tolerance, so it would never "settle" however fast M adapts.
 DROP_WINDOW_S = 0.5
+# "oracle": no compensator; the controller is given the true payload (replay.twin.oracle): what knowing the payload
+# exactly does for this controller.
 LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "oracle": "Oracle",
           "physics": "Physics"}
 CONDITION_FIELD = "{condition}"  # in a method spec: replaced by each trial's payload condition
-# "oracle": no compensator; the controller is given the true payload (replay.twin.oracle), which bounds what
-# compensating the payload can gain.
 
 
 @dataclass(frozen=True)

@@ -31,9 +31,9 @@ from rina_logs.replay.tables import FELL, table_data, table_markdown
 from rina_logs.run import atomic_write_bytes
 
 ORACLE_NOTE = (
-    "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model. No payload "
-    "compensator can be expected to beat it; the error it keeps comes from the gait and the heavier body, not from "
-    "a model error."
+    "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model: what knowing "
+    "the payload exactly does for this controller. A reference, not a strict bound: its force plan changes the gait, "
+    "so a compensator can beat it on some axes."
 )
 
 

@@ -1,12 +1,13 @@
 """The payload-aware reference ("Oracle"): the twin's WBIC controller given a model that carries the true payload.
 
 Every compensator in the comparison tries to make up, in joint torque, for a payload the controller does not know.
-None can do better at that than the controller itself would if the payload were written into its model: same gait,
-gains and QPs, but the mount and plates (mass, centre of mass, inertia; ``PayloadSpec.combined``) added to the trunk
-of the nominal model, so the single-rigid-body force plan and the whole-body dynamics both include them. Its
-tracking error bounds what payload compensation can gain; the part of the error it keeps comes from the gait and
-the heavier body, not from a model error. It knows nothing else: realism effects (friction, delay, noise) stay
-unknown to it, as to the nominal controller. A payload that is dropped or attached mid-run is not followed.
+The Oracle shows what knowing it exactly does for this controller: same gait, gains and QPs, but the mount and plates
+(mass, centre of mass, inertia; ``PayloadSpec.combined``) added to the trunk of the nominal model, so the
+single-rigid-body force plan and the whole-body dynamics both include them. It is a reference, not a strict bound: its
+force plan shifts the load between the legs, which changes the gait (with lateral payloads its linear tracking is
+worse than the nominal controller's), and a compensator can beat it on some axes. It knows nothing else: realism
+effects (friction, delay, noise) stay unknown to it, as to the nominal controller. A payload that is dropped or
+attached mid-run is not followed.
 """
 
 from __future__ import annotations

@@ -37,8 +37,8 @@ def register(sub: Any) -> None:
         "is replaced by each run's payload condition (physics:ids/{condition}/params.json: one diagnosis each)",
     )
     p.add_argument("--oracle", action="store_true",
-                   help="add the Oracle column: the same controller with the true payload in its model, which bounds "
-                   "what any payload compensator can gain (closed loop only)")  # fmt: skip
+                   help="add the Oracle column: the same controller with the true payload in its model, what knowing "
+                   "the payload exactly does for it (closed loop only)")  # fmt: skip
     p.add_argument("--conditions", nargs="+", default=None, help="payload conditions (default: the table's)")
     p.add_argument("--terrains", nargs="+", default=None, help="terrains (default: the table's)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")

@@ -86,9 +86,8 @@ class PhysicsCompensator:
         loop that doubled the tracking error (7.5 lb F: 0.068 against 0.038 m/s uncompensated; 0.033 with the
         sensors).
         """
-        force = getattr(obs, "foot_force", None)
-        if force is not None and np.all(np.isfinite(force)):
-            f = np.asarray(force, dtype=np.float64)
+        if obs.foot_force is not None and np.all(np.isfinite(obs.foot_force)):
+            f = np.asarray(obs.foot_force, dtype=np.float64)
             self._contact = (f > self._force_on) | (self._contact & (f >= self._force_off))
             return self._contact.copy()
         robot = self.nominal
@@ -98,7 +97,7 @@ class PhysicsCompensator:
         return np.asarray(heights < heights.min() + STANCE_HEIGHT_M)
 
     def _inertial_extra(self, obs: ControllerObs) -> FloatArray:
-        """Return a_act(augmented) − a_act(nominal) (12,) at this state, stance from the feet's heights."""
+        """Return a_act(augmented) − a_act(nominal) (12,) at this state, over the legs :meth:`_stance` names."""
         from rina_logs.dynamics import actual_torque_sample
 
         assert self.nominal is not None and self.augmented is not None
