@@ -91,6 +91,20 @@ def table_data(results: Sequence[TrialResult], conditions: Sequence[str], labels
     return {"rows": rows, "averages": averages, "baseline": baseline}
 
 
+def _average_rows(averages: Any, keys: Sequence[str], labels: Sequence[str], baseline: str) -> list[list[str]]:
+    """Return the Avg. / OOD avg. rows and their % improvement rows for the metrics ``keys``."""
+    rows: list[list[str]] = []
+    for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
+        avg: dict[str, Any] = averages.get(name) or {}
+        if not avg:
+            continue
+        rows.append([title] + [f"{avg[lab][k]:.3f}" if lab in avg else "–" for k in keys for lab in labels])
+        rows.append([f"% Im. ({title})"] + [
+            "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{k}_improvement_pct']:.2f}%"
+            for k in keys for lab in labels])  # fmt: skip
+    return rows
+
+
 def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], labels: Sequence[str],
                    baseline: str = "WBIC") -> str:  # fmt: skip
     """Return the Markdown table in the paper's layout (linear block, then angular block)."""
@@ -111,33 +125,12 @@ def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], la
                     row.append(f"{getattr(cell, key):.3f}{cell.mark()}")
         rows.append(row)
     averages: Any = data["averages"]
-    for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
-        avg: dict[str, Any] = averages.get(name) or {}
-        if not avg:
-            continue
-        keys = ("linear", "angular")
-        rows.append([title] + [f"{avg[lab][k]:.3f}" if lab in avg else "–" for k in keys for lab in labels])
-        rows.append(
-            [f"% Im. ({title})"]
-            + [
-                "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{k}_improvement_pct']:.2f}%"
-                for k in keys
-                for lab in labels
-            ]
-        )
-    three = [["average", *(f"{lab} lin3 (m/s)" for lab in labels), *(f"{lab} ang3 (rad/s)" for lab in labels)]]
-    for name, title in (("all", "Avg."), ("ood", "OOD avg.")):
-        avg = averages.get(name) or {}
-        if not avg:
-            continue
-        three.append([title] + [f"{avg[lab][k]:.3f}" if lab in avg else "–"
-                                for k in ("linear_3d", "angular_3d") for lab in labels])  # fmt: skip
-        three.append([f"% Im. ({title})"] + [
-            "-" if lab == baseline or lab not in avg else f"{avg[lab][f'{k}_improvement_pct']:.2f}%"
-            for k in ("linear_3d", "angular_3d") for lab in labels])  # fmt: skip
+    rows += _average_rows(averages, ("linear", "angular"), labels, baseline)
+    three_header = ["average", *(f"{lab} lin3 (m/s)" for lab in labels), *(f"{lab} ang3 (rad/s)" for lab in labels)]
+    three = _average_rows(averages, ("linear_3d", "angular_3d"), labels, baseline)
     return "\n\n".join([
         str(markdown_table(header, rows)),
         "All three axes (x, y, z / roll, pitch, yaw rate; what the paper's b = [ṗ, Θ̇] holds in full; the "
         "uncommanded axes count as errors from zero):",
-        str(markdown_table(three[0], three[1:])),
+        str(markdown_table(three_header, three)),
     ])

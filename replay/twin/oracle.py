@@ -19,23 +19,12 @@ from pathlib import Path
 from rina_logs.diagnose.mjcf import add_rigid_body, parse_mjcf
 from rina_logs.errors import ModelError
 from rina_logs.replay.twin.controller import WBICController
-from rina_logs.replay.twin.plant import absolute_asset_dirs
+from rina_logs.replay.twin.plant import absolute_asset_dirs, trunk_body
 from rina_logs.replay.twin.scenarios import PayloadSpec, Scenario
 from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 
 ORACLE_BODY = "oracle_payload"
 _CACHE: dict[tuple[str, PayloadSpec], RobotModel] = {}
-
-
-def _root_body(root: ET.Element, path: Path) -> str:
-    """Return the name of the floating base body (the one with a free joint) of an MJCF tree."""
-    world = root.find("worldbody")
-    for body in [] if world is None else world.iter("body"):
-        if body.find("freejoint") is not None or any(j.get("type") == "free" for j in body.findall("joint")):
-            name = body.get("name")
-            if name:
-                return name
-    raise ModelError("the robot MJCF has no named body with a free joint (the trunk)", path=path)
 
 
 def payload_aware_robot(payload: PayloadSpec, base_model: str | Path | None = None) -> RobotModel:
@@ -49,7 +38,11 @@ def payload_aware_robot(payload: PayloadSpec, base_model: str | Path | None = No
     root = parse_mjcf(path)
     absolute_asset_dirs(root, path.parent.resolve())
     mass, com, inertia = payload.combined()
-    add_rigid_body(root, _root_body(root, path), ORACLE_BODY, mass, com.tolist(), inertia.tolist())
+    world = root.find("worldbody")
+    trunk = trunk_body(world if world is not None else root, path).get("name")
+    if not trunk:
+        raise ModelError("the robot MJCF's trunk (the body with a free joint) has no name", path=path)
+    add_rigid_body(root, trunk, ORACLE_BODY, mass, com.tolist(), inertia.tolist())
     with tempfile.TemporaryDirectory(prefix="rina-oracle-") as tmp:
         aware = Path(tmp) / path.name
         ET.ElementTree(root).write(aware, encoding="unicode")

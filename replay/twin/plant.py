@@ -92,7 +92,8 @@ class Plant:
         return lifted
 
 
-def _trunk(world: ET.Element, path: Path) -> ET.Element:
+def trunk_body(world: ET.Element, path: Path) -> ET.Element:
+    """Return the floating base body (the one with a free joint) under ``world``; ModelError naming ``path`` if none."""
     for body in world.iter("body"):
         if body.find("freejoint") is not None or any(j.get("type") == "free" for j in body.findall("joint")):
             return body
@@ -183,7 +184,7 @@ def build_plant(scenario: Scenario, plant_path: str | Path | None = None, *, see
     world = root.find("worldbody")
     if world is None:
         raise ModelError("plant MJCF has no <worldbody>", path=path)
-    trunk = _trunk(world, path)
+    trunk = trunk_body(world, path)
     payload: PayloadSpec = scenario.payload_spec
     mount_mass, mount_com, mount_inertia = payload.combined(include_plates=False)
     _add_body(trunk, MOUNT_BODY, mount_mass, mount_com, mount_inertia, payload.bodies()[0][2])
