@@ -1,4 +1,6 @@
 # Two commands do all set-up: `make demo` and `make test` (see README.md).
+SHELL := bash
+.SHELLFLAGS := -o pipefail -c
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -6,16 +8,39 @@ STAMP := $(VENV)/.installed
 export RERUN_ANALYTICS := 0
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test test-slow lint bench acceptance clean
+.PHONY: setup demo test test-slow test-latest upgrade lint bench acceptance clean
 
-$(STAMP): pyproject.toml
+LOCK := requirements.lock
+# the CPU torch wheel lies on these machines' disk (/opt/wheels); pip finds it there by its exact version
+FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
+
+# The set-up installs the lock exactly (every transitive package, exact versions, hashes), then the
+# project itself without touching the dependency set. `make upgrade` refreshes the lock.
+$(STAMP): pyproject.toml $(LOCK)
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	# torch: the CPU wheel that lies on this machine's disk; the library itself only asks torch>=2.2
-	$(BIN)/python -m pip install -q "torch==2.13.0"
-	$(BIN)/python -m pip install -q -e ".[dev]"
+	$(BIN)/python -m pip install -q $(FIND_LINKS) --require-hashes --no-deps -r $(LOCK) 2>&1 | { grep -v 'is ignored: it is neither a file nor a directory' || true; }
+	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip check
 	$(BIN)/rerun analytics disable >/dev/null 2>&1 || true
 	@touch $(STAMP)
+
+# Re-resolve the lock to the newest versions pyproject.toml allows (torch stays on requirements-pins.txt).
+upgrade: $(STAMP)
+	$(BIN)/uv pip compile pyproject.toml --extra dev -c requirements-pins.txt $(FIND_LINKS) --generate-hashes \
+		--python-version 3.11 --upgrade -q -o $(LOCK)
+	@echo "lock refreshed: review 'git diff $(LOCK)', then 'make test' (the set-up reinstalls from it)"
+
+# The suite against the newest allowed versions, in a scratch environment: see an upstream break before users do.
+LATEST := $(or $(TMPDIR),/tmp)/rina-logs-latest
+test-latest: $(STAMP)
+	rm -rf $(LATEST) && mkdir -p $(LATEST)
+	$(BIN)/uv pip compile pyproject.toml --extra dev -c requirements-pins.txt $(FIND_LINKS) --python-version 3.11 \
+		--upgrade -q -o $(LATEST)/latest.txt
+	$(BIN)/uv venv -q -p $(BIN)/python $(LATEST)/venv
+	VIRTUAL_ENV=$(LATEST)/venv $(BIN)/uv pip install -q $(FIND_LINKS) -r $(LATEST)/latest.txt
+	VIRTUAL_ENV=$(LATEST)/venv $(BIN)/uv pip install -q --no-deps -e .
+	@$(BIN)/python scripts/lock_diff.py $(LOCK) $(LATEST)/latest.txt
+	$(LATEST)/venv/bin/python -m pytest -q -x
 
 setup: $(STAMP)
 

@@ -245,7 +245,7 @@ def view_blueprint(layouts: list[SourceLayout], *, diagnosis: bool) -> rrb.Bluep
         if present:
             tabs.append(rrb.Grid(*present, grid_columns=2, name=f"{leg} leg"))
     # open on the shared `t` timeline so Runs from different clocks play side by side
-    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline=TIMELINE, expanded=True), collapse_panels=False)
+    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline=TIMELINE, state="expanded"), collapse_panels=False)
 
 
 def log_runs(
