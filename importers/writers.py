@@ -132,7 +132,7 @@ def write_log(path: Path, streams: LogStreams, *, fmt: str | None = None, overwr
     target = Path(path)
     kind = resolve_format(target, fmt)
     if target.exists() and not overwrite:
-        raise OutputExists("output exists; pass overwrite=True (--force) to replace it", path=target)
+        raise OutputExists(path=target)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmpdir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from rina_logs import __version__
-from rina_logs.commands import COMMAND_MODULES, EXIT_BAD_INPUT
+from rina_logs.commands import COMMAND_MODULES, EXIT_BAD_INPUT, error_line
 from rina_logs.errors import RinaLogsError
 
 
@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(func(args))
     except RinaLogsError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {error_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

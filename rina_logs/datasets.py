@@ -197,7 +197,7 @@ def build_dataset(
         raise ConfigError("no Runs given")
     target = Path(out)
     if target.exists() and any(target.iterdir()) and not overwrite:
-        raise OutputExists("dataset folder exists and is not empty; pass --force to replace it", path=target)
+        raise OutputExists("dataset folder exists and is not empty", path=target)
     robot = _check_runs(runs)
     conditions = sorted({r.meta.payload.label for r in runs})
     parts: dict[str, list[pd.DataFrame]] = {s: [] for s in SPLITS}

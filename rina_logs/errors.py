@@ -47,4 +47,21 @@ class ConfigError(RinaLogsError):
 
 
 class OutputExists(RinaLogsError):
-    """Writing would overwrite an input or an existing output."""
+    """Writing would overwrite an input or an existing output.
+
+    ``replaceable`` says whether asking to overwrite (``overwrite=True``, the CLI's ``--force``) would allow the
+    write; it is False where nothing may (an input file, a model folder that is its dataset folder).
+    """
+
+    def __init__(self, message: str = "output exists", *, path: str | Path | None = None,
+                 replaceable: bool = True) -> None:  # fmt: skip
+        super().__init__(message, path=path)
+        self.replaceable = replaceable
+
+
+class RobotModelMissing(ModelError):
+    """A Run names a robot whose model file is not here and that is not the bundled one."""
+
+
+class RinaLogsWarning(UserWarning):
+    """Something the user should know about a result that is still valid (e.g. a stage skipped for lack of data)."""

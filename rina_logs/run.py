@@ -563,9 +563,9 @@ def _check_target(target: Path, inputs: Iterable[str | Path], overwrite: bool) -
     resolved = target.resolve()
     for inp in inputs:
         if Path(inp).resolve() == resolved:
-            raise OutputExists("refusing to overwrite an input file", path=target)
+            raise OutputExists("refusing to overwrite an input file", path=target, replaceable=False)
     if target.exists() and not overwrite:
-        raise OutputExists("output exists; pass --force to replace it", path=target)
+        raise OutputExists(path=target)
 
 
 def write_run(run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), overwrite: bool = False) -> Path:

@@ -21,3 +21,17 @@ COMMAND_MODULES: tuple[str, ...] = (
     "view_cmd",
     "demo_cmd",
 )
+
+
+def error_line(err: Exception) -> str:
+    """Return the text after ``error: `` for ``err``: the library's message plus the flag that fixes it, if any.
+
+    The library says what is wrong; only the CLI knows which of its options changes that.
+    """
+    from rina_logs.errors import OutputExists, RobotModelMissing
+
+    if isinstance(err, OutputExists) and err.replaceable:
+        return f"{err}; pass --force to replace it"
+    if isinstance(err, RobotModelMissing):
+        return f"{err}; pass --robot PATH (MJCF or URDF)"
+    return str(err)

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     report = out / "report.md"
     if report.exists() and not args.force:
-        raise OutputExists("output exists; pass --force to replace it", path=report)
+        raise OutputExists(path=report)
     config = adaptation_from_args(args)
     for law in args.law:
         adaptation_from_args(args, law)

@@ -7,6 +7,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from rina_logs._api import load_for_diagnosis
+from rina_logs.commands import error_line
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
@@ -14,8 +16,7 @@ from rina_logs.diagnose.output import check_output_folder, diagnose_to_folder, r
 from rina_logs.diagnose.pipeline import DiagnoseConfig
 from rina_logs.diagnose.report import RunReport
 from rina_logs.errors import ConfigError, RinaLogsError
-from rina_logs.robots.model import load_robot
-from rina_logs.run import Run, read_run
+from rina_logs.robots.model import RobotModel, load_robot, robot_for
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -60,16 +61,6 @@ def _list_effects() -> int:
     return 0
 
 
-def _load(path: Path) -> Run:
-    if path.suffix == ".parquet":
-        return read_run(path)
-    from rina_logs.importers.pipeline import import_log
-    from rina_logs.importers.presets import get_preset
-
-    run_: Run = import_log(path, get_preset("ros2-standard"))
-    return run_
-
-
 def _config(args: argparse.Namespace) -> DiagnoseConfig:
     effects = tuple(EFFECTS) if not args.effects else tuple(e.strip() for e in args.effects.split(",") if e.strip())
     selection = SelectionConfig(min_gain=args.min_gain, min_torque_rms=args.min_torque, n_bootstrap=args.bootstrap,
@@ -87,7 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.runs or args.out is None:
         raise ConfigError("give at least one RUN and --out DIR (or --list-effects)")
     config = _config(args)
-    robot = load_robot(args.robot)
+    if args.robot is not None:
+        load_robot(args.robot)  # a bad --robot fails before any Run is read
+    cache: dict[str, RobotModel] = {}
     out: Path = args.out
     check_output_folder(out, args.force)
     command = reproducing_command(args)
@@ -95,12 +88,13 @@ def run(args: argparse.Namespace) -> int:
     failures: list[str] = []
     for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True):
         try:
-            rep = diagnose_to_folder(_load(path), robot, config, out / name, name=name, source=str(path),
-                                     overwrite=args.force)
+            run_ = load_for_diagnosis(path)
+            rep = diagnose_to_folder(run_, robot_for(run_, args.robot, cache), config, out / name, name=name,
+                                     source=str(path), overwrite=args.force)
         except RinaLogsError as err:
             if len(args.runs) == 1:
                 raise
-            failures.append(str(err) if err.path is not None else f"{path}: {err}")
+            failures.append(error_line(err) if err.path is not None else f"{path}: {error_line(err)}")
             print(f"error: {failures[-1]}", file=sys.stderr)
             continue
         reports.append(rep)

@@ -7,13 +7,14 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL
-from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS, dynamics_run
-from rina_logs.errors import ModelError, OutputExists, RinaLogsError
+from rina_logs._api import estimate_with_notes
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
+from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
+from rina_logs.errors import OutputExists, RinaLogsError
 from rina_logs.estimation.config import EstimateConfig
-from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS, estimate_run
-from rina_logs.robots.model import RobotModel, default_model_path, load_robot
-from rina_logs.run import Run, read_run, run_filename, write_run
+from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
+from rina_logs.robots.model import RobotModel
+from rina_logs.run import read_run, run_filename, write_run
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -72,33 +73,13 @@ def config_from_args(args: argparse.Namespace) -> EstimateConfig:
     return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
 
 
-def robot_for(run: Run, override: Path | None, cache: dict[str, RobotModel]) -> RobotModel:
-    """Return the robot model for ``run``: ``override``, else the model file its metadata names, else the Go1."""
-    info = run.meta.robot
-    if override is not None:
-        path = override
-    elif info.model_path and Path(info.model_path).is_file():
-        path = Path(info.model_path)
-    elif info.name in ("go1", default_model_path().stem):
-        path = default_model_path()
-    else:
-        raise ModelError(f"the Run names robot {info.name!r} whose model {info.model_path!r} is not here; "
-                         "pass --robot PATH (MJCF or URDF)", path=run.path)  # fmt: skip
-    key = str(path.resolve())
-    if key not in cache:
-        cache[key] = load_robot(path, joint_names=tuple(run.joints))
-    return cache[key]
-
-
 def process(path: Path, args: argparse.Namespace, config: EstimateConfig, cache: dict[str, RobotModel]) -> Path:
     """Estimate one Run and write it; return the output path."""
     target = args.out / run_filename(path.stem)
     if target.exists() and not args.force:
-        raise OutputExists("output exists; pass --force to replace it", path=target)
-    run = read_run(path)
-    robot = robot_for(run, args.robot, cache)
-    estimated = estimate_run(run, robot, config, kalman=args.kalman)
-    result, notes = dynamics_run(estimated, robot, alignment=args.alignment, stance_prior=args.stance_prior)
+        raise OutputExists(path=target)
+    result, notes = estimate_with_notes(read_run(path), robot=args.robot, config=config, kalman=args.kalman,
+                                        alignment=args.alignment, stance_prior=args.stance_prior, cache=cache)
     for note in notes:
         print(f"warning: {path}: {note}", file=sys.stderr)
     return write_run(result, target, inputs=[path], overwrite=args.force)
@@ -114,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             out = process(path, args, config, cache)
         except RinaLogsError as err:
             failed += 1
-            print(f"error: {err}", file=sys.stderr)
+            print(f"error: {error_line(err)}", file=sys.stderr)
             continue
         print(f"{path} -> {out}")
     if failed == 0:

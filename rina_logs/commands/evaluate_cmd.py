@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     names = ("evaluation.md", "evaluation.csv", "summary.csv")
     if not args.force and any((out / n).exists() for n in names):
-        raise OutputExists("evaluation tables exist; pass --force to replace them", path=out)
+        raise OutputExists("evaluation tables exist", path=out)
     result = evaluate(models, ds, adapt_s=args.adapt_s)
     table = summary_table(result)
     note = (

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL
+from rina_logs._api import collect_logs
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
 from rina_logs.errors import ConfigError, RinaLogsError
-from rina_logs.importers.base import LOG_SUFFIXES, orphan_storage
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
@@ -58,34 +58,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=run)
 
 
-def collect_logs(paths: list[Path]) -> tuple[list[Path], list[str]]:
-    """Return the logs named by ``paths`` (folders expanded) and one error line per path that names none."""
-    logs: list[Path] = []
-    errors: list[str] = []
-    for path in paths:
-        if not path.exists():
-            errors.append(f"{path}: no such file or folder")
-        elif path.is_dir() and not (path / "metadata.yaml").is_file():
-            if orphan_storage(path):
-                logs.append(path)  # a bag folder that lost metadata.yaml: the importer reports it
-                continue
-            found = sorted(
-                c
-                for c in path.iterdir()
-                if (c.is_file() and c.suffix.lower() in LOG_SUFFIXES)
-                or (c.is_dir() and (c / "metadata.yaml").is_file())
-            )
-            if not found:
-                errors.append(
-                    f"{path}: folder holds no logs ({', '.join(LOG_SUFFIXES)} files or ROS 2 bag folders "
-                    "with metadata.yaml)"
-                )
-            logs.extend(found)
-        else:
-            logs.append(path)
-    return logs, errors
-
-
 def _out_names(logs: list[Path]) -> list[str]:
     stems = [log.stem if log.is_file() else log.name for log in logs]
     clash = {s for s in stems if stems.count(s) > 1}
@@ -122,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             done = import_to_file(log, tmap, args.out / name, robot=robot, max_gap=args.max_gap, overwrite=args.force)
         except RinaLogsError as err:
             errors.append(str(err))
-            print(f"error: {err}", file=sys.stderr)
+            print(f"error: {error_line(err)}", file=sys.stderr)
             continue
         except Exception as err:  # a decoder failing on a damaged file must not stop the other logs
             errors.append(f"{log}: {type(err).__name__}: {err}")

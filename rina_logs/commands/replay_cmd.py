@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
+from rina_logs.commands import error_line
 from rina_logs.errors import OutputExists, RinaLogsError
 from rina_logs.replay.adaptation import LAWS, AdaptationConfig
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
@@ -91,6 +93,13 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _number(value: JSONValue) -> float:
+    """Return a metric as a float (metrics are JSON values; these ones are numbers)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"metric {value!r} is not a number")
+    return float(value)
+
+
 def run(args: argparse.Namespace) -> int:
     """Replay every model over every Run; return 0, or 1 when some Runs failed."""
     import sys
@@ -109,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.force:
         for pth in (metrics_path, md_path):
             if pth.exists():
-                raise OutputExists("output exists; pass --force to replace it", path=pth)
+                raise OutputExists(path=pth)
     per_run: dict[str, dict[str, JSONValue]] = {}
     params: dict[str, JSONValue] = {}
     failed = 0
@@ -128,21 +137,22 @@ def run(args: argparse.Namespace) -> int:
                     target = out / run_filename(f"{path.stem}.{slug}")
                     write_run(compensated_run(r, res), target, inputs=args.runs, overwrite=args.force)
             per_run[path.name] = entry
-            best = min(results, key=lambda x: float(x.metrics["rmse"]))
+            best = min(results, key=lambda x: _number(x.metrics["rmse"]))
             print(
                 f"{path.name}: {len(r)} steps; best {best.method.name} "
-                f"RMSE {float(best.metrics['rmse']):.3f} N*m, removes "
-                f"{100 * float(best.metrics['share_removed']):.1f}% of the residual"
+                f"RMSE {_number(best.metrics['rmse']):.3f} N*m, removes "
+                f"{100 * _number(best.metrics['share_removed']):.1f}% of the residual"
             )
         except RinaLogsError as err:
             failed += 1
-            print(f"error: {err}", file=sys.stderr)
+            print(f"error: {error_line(err)}", file=sys.stderr)
             if len(args.runs) == 1:
                 raise
     if not per_run:
         return 2
     cmd = command_line("replay", args, ["runs"], skip=["force"])
-    write_json(metrics_path, {"command": cmd, "runs": per_run, "parameters": params}, overwrite=True)
-    write_text(md_path, open_loop_markdown(per_run, joints, cmd, params), overwrite=True)
+    write_json(metrics_path, {"command": cmd, "runs": cast("JSONValue", per_run), "parameters": params}, overwrite=True)
+    table = cast("Mapping[str, Mapping[str, Mapping[str, JSONValue]]]", per_run)
+    write_text(md_path, open_loop_markdown(table, joints, cmd, params), overwrite=True)
     print(f"wrote {md_path}")
     return 1 if failed else 0

@@ -59,8 +59,7 @@ def run(args: argparse.Namespace) -> int:
     """Train, save and print a summary; return the exit code."""
     import torch
 
-    from rina_logs.models.checkpoint import save_model
-    from rina_logs.models.train import train
+    from rina_logs._api import train_to_folder
 
     if args.threads < 0:
         raise ConfigError(f"--threads must be >= 0, got {args.threads}")
@@ -84,8 +83,7 @@ def run(args: argparse.Namespace) -> int:
     )
     cfg = TrainConfig(kind=args.kind, **{k: getattr(args, k) for k in keys})
     ds = load_dataset(args.dataset)
-    result = train(ds, cfg)
-    out = save_model(result, ds, args.out, overwrite=args.force)
+    result, out = train_to_folder(ds, args.out, cfg, overwrite=args.force)
     s = result.summary
     small = {k: v for k, v in s["adapt_batch_used"].items() if v < cfg.adapt_batch}
     if small:

@@ -95,7 +95,7 @@ def run_sim(args: argparse.Namespace) -> int:
     out: Path = args.out
     resolve_format(out, None)
     if out.exists() and not args.force:
-        raise OutputExists("output exists; pass --force to replace it", path=out)
+        raise OutputExists(path=out)
     scenario = get_scenario(args.scenario, load_scenarios(args.scenarios) if args.scenarios else None)
     changes: dict[str, object] = {k: getattr(args, k) for k in ("payload", "terrain", "profile", "realism")
                                   if getattr(args, k) is not None}

@@ -8,8 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rina_logs.export.rerun_view import export_rrd, spawn_view
-from rina_logs.robots.model import load_robot
+from rina_logs._api import view
 from rina_logs.run import read_run
 
 DESCRIPTION = """\
@@ -52,11 +51,10 @@ def run(args: argparse.Namespace) -> int:
     """Read the Runs, then save or stream the recording; return the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     runs = [read_run(path) for path in args.runs]
-    robot = load_robot(args.model)
-    if args.spawn:
-        spawn_view(runs, diagnosis=args.diagnosis, names=args.names, robot=robot)
+    out = view(runs, None if args.spawn else args.save, diagnosis=args.diagnosis, names=args.names, robot=args.model,
+               overwrite=args.force)  # fmt: skip
+    if out is None:
         print(f"streamed {len(runs)} Run(s) to the rerun viewer")
         return 0
-    out = export_rrd(runs, args.save, diagnosis=args.diagnosis, names=args.names, robot=robot, overwrite=args.force)
     print(f"wrote {out} ({len(runs)} Run(s)); open it with: rerun {out}", file=sys.stdout)
     return 0

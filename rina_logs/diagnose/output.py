@@ -61,7 +61,7 @@ def write_summary(out: Path, reports: list[RunReport], failures: list[str], conf
 def check_output_folder(out: Path, overwrite: bool) -> None:
     """Raise OutputExists if ``out`` already holds a report and ``overwrite`` is off."""
     if not overwrite and ((out / "report.md").exists() or (out / "results.json").exists()):
-        raise OutputExists("the output folder already holds a diagnosis; pass --force to replace it", path=out)
+        raise OutputExists("the output folder already holds a diagnosis", path=out)
 
 
 __all__ = ["RinaLogsError", "check_output_folder", "diagnose_to_folder", "run_names", "write_summary"]

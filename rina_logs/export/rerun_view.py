@@ -304,8 +304,9 @@ def export_rrd(
     try:
         return atomic_write(target, write, inputs=inputs, overwrite=overwrite)
     except OutputExists as err:
-        if "input" in err.detail:
-            raise OutputExists("refusing to overwrite an input Run with the recording", path=target) from err
+        if not err.replaceable:  # the target is one of the input Runs
+            msg = "refusing to overwrite an input Run with the recording"
+            raise OutputExists(msg, path=target, replaceable=False) from err
         raise
 
 

@@ -65,9 +65,9 @@ def save_model(result: TrainResult, ds: Dataset, out: str | Path, *, overwrite: 
     """Write the checkpoint folder ``out`` (weights, config, loss curves CSV/PNG) and return it."""
     target = Path(out)
     if target.exists() and any(target.iterdir()) and not overwrite:
-        raise OutputExists("model folder exists and is not empty; pass --force to replace it", path=target)
+        raise OutputExists("model folder exists and is not empty", path=target)
     if target.resolve() == ds.path.resolve():
-        raise OutputExists("refusing to write a model into its dataset folder", path=target)
+        raise OutputExists("refusing to write a model into its dataset folder", path=target, replaceable=False)
     tensors = {f"{name}.{k}": v.detach().contiguous() for name, net in result.nets.items()
                for k, v in net.state_dict().items()}  # fmt: skip
     blob = st_save_torch(tensors)

@@ -10,8 +10,8 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from rina_logs.errors import ModelError
-from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, model_joint_name, sha256_file
+from rina_logs.errors import ModelError, RobotModelMissing
+from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, Run, model_joint_name, sha256_file
 
 
 def default_model_path() -> Path:
@@ -107,3 +107,35 @@ def load_robot(path: str | Path | None = None, *, joint_names: tuple[str, ...] =
         foot_frames=foot_frames,
         total_mass=mass,
     )
+
+
+def robot_path_for(run: Run, override: str | Path | None = None) -> Path:
+    """Return the robot model file for ``run``: ``override``, else the file its metadata names, else the Go1.
+
+    The one rule every stage uses (``estimate``, ``diagnose``, the Python API). A Run that names another
+    robot whose model file is not here is a :class:`RobotModelMissing` error rather than a silent Go1.
+    """
+    info = run.meta.robot
+    if override is not None:
+        return Path(override)
+    if info.model_path and Path(info.model_path).is_file():
+        return Path(info.model_path)
+    if info.name in ("go1", default_model_path().stem):
+        return default_model_path()
+    raise RobotModelMissing(f"the Run names robot {info.name!r} whose model {info.model_path!r} is not here",
+                            path=run.path)  # fmt: skip
+
+
+def robot_for(run: Run, override: str | Path | None = None, cache: dict[str, RobotModel] | None = None) -> RobotModel:
+    """Return the robot model for ``run`` (see :func:`robot_path_for`), its joints in the Run's order.
+
+    ``cache`` (resolved path -> model) lets a batch load each model file once.
+    """
+    path = robot_path_for(run, override)
+    key = f"{path.resolve()}|{','.join(run.joints)}"
+    if cache is not None and key in cache:
+        return cache[key]
+    model = load_robot(path, joint_names=tuple(run.joints))
+    if cache is not None:
+        cache[key] = model
+    return model

@@ -199,8 +199,9 @@ def test_output_is_written_atomically_and_never_over_an_input(run_file: Path, tm
         export_rrd([read_run(twin)], twin, overwrite=True)
     target = tmp_path / "out.rrd"
     target.write_bytes(b"old")
-    with pytest.raises(OutputExists, match="output exists; pass --force"):
+    with pytest.raises(OutputExists, match=r": output exists$") as exc:  # the CLI adds "pass --force"
         export_rrd([run], target)
+    assert exc.value.replaceable
     bad_diag = tmp_path / "results.json"
     bad_diag.write_text("{not json")
     with pytest.raises(SchemaError, match="diagnosis file is not JSON"):

@@ -168,7 +168,7 @@ def test_existing_output_refused_before_reading_and_nothing_left_behind(tmp_path
     target = out / "run.parquet"
     import_to_file(log, get_preset("ros2-standard"), target)
     before = target.read_bytes()
-    with pytest.raises(OutputExists, match="output exists; pass --force"):
+    with pytest.raises(OutputExists, match=r": output exists$"):  # the library names no CLI flag
         import_to_file(log, get_preset("ros2-standard"), target)
     assert target.read_bytes() == before
     cut = tmp_path / "cut.db3"

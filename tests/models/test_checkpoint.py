@@ -95,7 +95,7 @@ def test_bad_folders_are_model_errors(tmp_path: Path, models: dict[str, TrainedM
     with pytest.raises(ModelError, match="cannot load model"):
         load_model(tmp_path)
     result = train(dataset, TrainConfig(kind="mlp", steps=1, hidden=(8,), batch=16), progress=False)
-    with pytest.raises(OutputExists, match="pass --force"):
+    with pytest.raises(OutputExists, match=r"model folder exists and is not empty$"):
         save_model(result, dataset, src)
 
 

@@ -84,7 +84,7 @@ def test_run_without_residual_is_refused(train_runs: list[Run], tmp_path: Path) 
 
 
 def test_existing_output_and_tampering(dataset: Dataset, train_runs: list[Run], tmp_path: Path) -> None:
-    with pytest.raises(OutputExists, match="pass --force"):
+    with pytest.raises(OutputExists, match=r"dataset folder exists and is not empty$"):
         build_dataset(train_runs[:1], dataset.path)
     copy = tmp_path / "copy"
     copy.mkdir()
