@@ -22,7 +22,7 @@ from rina_logs.run import GapInfo, TopicStats, columns
 
 PD_PARTS = ("tau_ff", "q_des", "dq_des", "kp", "kd")
 JOINT_GROUPS = frozenset({"q", "dq", "ddq", "tau_meas", "tau_cmd", "tau_ff", "q_des", "dq_des", "kp", "kd",
-                          "a_act", "res", "rfree", "yhat", "a_rina"})  # fmt: skip
+                          "tau_cart", "a_act", "res", "rfree", "yhat", "a_rina"})  # fmt: skip
 
 
 @dataclass
@@ -48,6 +48,7 @@ class AlignPlan:
     gaps: list[GapInfo] = field(default_factory=list)
     stats: list[TopicStats] = field(default_factory=list)
     contact_threshold_n: float | None = None  # derive gt_contact from foot_force (logs that carry metadata)
+    robot_model_path: str = ""  # the model whose foot Jacobians turn a commanded foot force into torque ("" Go1)
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -117,13 +118,20 @@ def align_window(plan: AlignPlan, w0: int, w1: int) -> dict[str, FloatArray]:
                                         topic.gaps)  # fmt: skip
         if spec.frame == "child" and "gt_linvel" in values and "gt_quat" in values:
             values["gt_linvel"] = quat_rotate(values["gt_quat"], values["gt_linvel"])
+    if "f_cart" in values and "q" in values and "tau_cart" not in values:
+        from rina_logs.importers.lcm_cartesian import cartesian_torque  # Pinocchio only for cartesian commands
+
+        values["tau_cart"] = cartesian_torque(plan.robot_model_path, values["q"], values["f_cart"])
     if "tau_cmd" not in values and all(k in values for k in PD_PARTS):
-        # a_ex as the motor applied it: tau + Kp (q_des - q) + Kd (dq_des - dq) (ARCHITECTURE.md)
+        # a_ex as the motor applied it: tau + Kp (q_des - q) + Kd (dq_des - dq) (ARCHITECTURE.md), plus J^T f
+        # of a commanded foot force when the log has one (Cheetah-software leg commands)
         values["tau_cmd"] = (
             values["tau_ff"]
             + values["kp"] * (values["q_des"] - values["q"])
             + values["kd"] * (values["dq_des"] - values["dq"])
         )
+        if "tau_cart" in values:
+            values["tau_cmd"] = values["tau_cmd"] + values["tau_cart"]
     threshold = plan.contact_threshold_n
     if threshold is not None and "foot_force" in values and "gt_contact" not in values:
         force = values["foot_force"]

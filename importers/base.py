@@ -19,7 +19,7 @@ from rina_logs.run import JSONValue
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
-LOG_SUFFIXES = (".bag", ".mcap", ".db3", ".csv")
+LOG_SUFFIXES = (".bag", ".mcap", ".db3", ".csv", ".lcm")
 
 
 @dataclass
@@ -141,6 +141,7 @@ class Extracted:
     summary: LogSummary
     notes: list[str] = field(default_factory=list)
     topic_map: TopicMap | None = None  # the map actually used, when the reader chose it (CSV in Run columns)
+    damage: dict[str, JSONValue] | None = None  # what a damaged log lost (recorded in the import stage)
 
 
 class LogReader(Protocol):
@@ -159,10 +160,11 @@ class LogReader(Protocol):
 
 def _registry() -> dict[str, LogReader]:
     from rina_logs.importers.csv_reader import CSV_READER
+    from rina_logs.importers.lcm_reader import LCM_READER
     from rina_logs.importers.mcap_reader import MCAP_READER
     from rina_logs.importers.rosbag import ROSBAG_READER
 
-    return {"rosbag": ROSBAG_READER, "mcap": MCAP_READER, "csv": CSV_READER}
+    return {"rosbag": ROSBAG_READER, "mcap": MCAP_READER, "csv": CSV_READER, "lcm": LCM_READER}
 
 
 IMPORTERS: dict[str, LogReader] = {}
@@ -199,11 +201,24 @@ def detect_importer(path: Path) -> str:
         return "mcap"
     if suffix == ".csv":
         return "csv"
+    if suffix == ".lcm" or path.name.startswith("lcmlog") or _starts_with(path, LCM_MAGIC):
+        return "lcm"  # lcm-logger names its files lcmlog-YYYY-MM-DD.NN: the extension is a counter
     raise UnsupportedFormat(
         f"unsupported extension {path.suffix or '(none)'!r}; rina-logs reads "
         f"{', '.join(LOG_SUFFIXES)} files and ROS 2 bag folders",
         path=path,
     )
+
+
+LCM_MAGIC = b"\xed\xa1\xda\x01"  # the sync word every LCM log event starts with
+
+
+def _starts_with(path: Path, magic: bytes) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(magic)) == magic
+    except OSError:
+        return False
 
 
 def orphan_storage(folder: Path) -> list[str]:
@@ -220,7 +235,7 @@ def orphan_storage(folder: Path) -> list[str]:
 
 def check_magic(path: Path) -> None:
     """Raise if the file's first bytes contradict its extension (a renamed or truncated file)."""
-    expected = {".bag": b"#ROSBAG V2.0\n", ".mcap": b"\x89MCAP0\r\n", ".db3": b"SQLite format 3\x00"}
+    expected = {".bag": b"#ROSBAG V2.0\n", ".mcap": b"\x89MCAP0\r\n", ".db3": b"SQLite format 3\x00", ".lcm": LCM_MAGIC}
     magic = expected.get(path.suffix.lower())
     if magic is None or path.is_dir():
         return

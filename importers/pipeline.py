@@ -140,6 +140,7 @@ def _plan(path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: 
     """Return the alignment plan and the Run's metadata (all but the non-finite counts, known once aligned)."""
     threshold = _contact_threshold(ex.metadata)
     plan = plan_alignment(tmap, ex, max_gap, threshold if ex.metadata is not None else None)
+    plan.robot_model_path = robot.model_path
     meta = _meta(path, tmap, ex, robot, max_gap, plan.clock.period_ns, plan.gaps, plan.stats)
     return plan, meta
 
@@ -226,6 +227,7 @@ def _meta(
         stages=[StageInfo("import", {"topic_map": tmap.name, "max_gap_samples": max_gap,
                                      "contact_threshold_n": _contact_threshold(ex.metadata),
                                      "format": ex.summary.format,
+                                     **({"damaged": ex.damage} if ex.damage else {}),
                                      **({"twin_version": twin} if isinstance(twin, str) else {})})],
     )  # fmt: skip
 

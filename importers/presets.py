@@ -1,4 +1,4 @@
-"""Built-in topic maps: ``ros2-standard`` (what the twin writes) and ``unitree-sdk`` (unitree_legged_msgs).
+"""Built-in topic maps: ``ros2-standard`` (what the twin writes), ``unitree-sdk``, ``cheetah-lcm`` (LCM logs).
 
 Each preset is an ordinary topic map (see topicmap.py), so a user's TOML map and a preset
 go through the same code. The unitree-sdk preset ships the unitree_legged_msgs .msg files
@@ -63,7 +63,36 @@ UNITREE_SDK: dict[str, Any] = {
     },
 }  # fmt: skip
 
-PRESETS: dict[str, dict[str, Any]] = {"ros2-standard": ROS2_STANDARD, "unitree-sdk": UNITREE_SDK}
+# MIT Cheetah-software LCM channels (types in importers/lcm_types/, matched by fingerprint). Arrays are leg-major
+# FR, FL, HR, HL x (abad, hip, knee): the Unitree order FR, FL, RR, RL x (hip, thigh, calf), taken positionally
+# (LCM messages carry no joint names). The signs are taken as the robot model's (a Go1 running Cheetah-style
+# control); a Mini Cheetah log with its own sign conventions needs a topic map with "joints" and "scale".
+CHEETAH_LCM: dict[str, Any] = {
+    "name": "cheetah-lcm",
+    "clock": "leg_control_data",
+    "metadata_topic": "rina_logs/metadata",
+    "msg_dirs": ["<bundled>"],
+    "topics": {
+        "leg_control_data": {"topic": "leg_control_data", "stamp": "log", "q": "q", "dq": "qd",
+                             "tau_meas": "tau_est"},
+        # tau_cmd is derived: tau_ff + kp (q_des - q) + kd (qd_des - qd) + J^T f_cart; f_cart (the commanded foot
+        # force with its cartesian PD, from the leg data of the same tick) is computed by the LCM reader
+        "leg_control_command": {"topic": "leg_control_command", "stamp": "log", "tau_ff": "tau_ff",
+                                "q_des": "q_des", "dq_des": "qd_des", "kp": "kp_joint", "kd": "kd_joint",
+                                "f_cart": "f_cart"},
+        "imu": {"topic": "microstrain", "stamp": "log", "imu_quat": "quat", "imu_gyro": "omega", "imu_acc": "acc"},
+        "state_estimator": {"topic": "state_estimator", "stamp": "log", "optional": True, "est_pos": "p",
+                            "est_linvel": "vWorld", "est_quat": "quat", "est_angvel": "omegaBody"},
+        # rina-logs' own channels (rina_logs_lcmt.lcm): what the twin writes beside the Cheetah ones
+        "cmd_vel": {"topic": "cmd_vel", "stamp": "log", "optional": True, "cmd": "twist"},
+        "foot_contacts": {"topic": "foot_contacts", "stamp": "log", "optional": True, "foot_force": "force"},
+        "ground_truth": {"topic": "ground_truth", "stamp": "log", "optional": True, "frame": "child",
+                         "gt_pos": "p", "gt_quat": "quat", "gt_linvel": "v_body", "gt_angvel": "omega_body"},
+    },
+}  # fmt: skip
+
+PRESETS: dict[str, dict[str, Any]] = {"ros2-standard": ROS2_STANDARD, "unitree-sdk": UNITREE_SDK,
+                                      "cheetah-lcm": CHEETAH_LCM}  # fmt: skip
 
 
 def get_preset(name: str) -> TopicMap:

@@ -19,7 +19,7 @@ from rina_logs.run import COLUMN_GROUPS, JOINT, JOINT_NAMES, JSONValue
 GROUPS: dict[str, int | None] = {
     g.prefix: (None if g.suffixes == JOINT else len(g.suffixes)) for g in COLUMN_GROUPS
 }  # prefix -> column count (None: one per joint)
-HOLD_GROUPS = frozenset({"tau_cmd", "tau_ff", "q_des", "dq_des", "kp", "kd", "cmd"})
+HOLD_GROUPS = frozenset({"tau_cmd", "tau_ff", "q_des", "dq_des", "kp", "kd", "f_cart", "cmd"})
 SLERP_GROUPS = frozenset({"imu_quat", "gt_quat", "est_quat"})
 TOPIC_KEYS = frozenset({"topic", "stamp", "names", "joints", "interp", "optional", "frame", "scale"})
 STAMPS = ("header", "log")

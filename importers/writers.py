@@ -8,6 +8,7 @@ importers as a robot's. Formats, chosen by ``fmt`` or by the path's extension:
 - ``ros2-mcap`` (a path without extension): a ROS 2 bag folder with MCAP storage.
 - ``db3`` (``.db3``): a bare ROS 2 sqlite3 storage file; ``ros2-sqlite3``: a bag folder with it.
 - ``bag`` (``.bag``): a ROS 1 bag (``bag-bz2`` / ``bag-lz4`` for compressed chunks).
+- ``lcm`` (``.lcm``): an LCM event log in the cheetah-lcm layout (importers/lcm_writer.py).
 - ``csv`` (``.csv``): one wide CSV on the joint-state clock whose columns are the Run's
   column names, first line ``# rina_logs: {json metadata}``.
 
@@ -37,6 +38,7 @@ from rosbags.typesys.store import Typestore
 
 from rina_logs.errors import ConfigError, OutputExists
 from rina_logs.importers.csv_writer import write_csv
+from rina_logs.importers.lcm_writer import write_lcm
 from rina_logs.run import JSONValue
 
 FORMATS: dict[str, str] = {
@@ -48,8 +50,9 @@ FORMATS: dict[str, str] = {
     "bag-bz2": "ROS 1 bag, bz2 chunks",
     "bag-lz4": "ROS 1 bag, lz4 chunks",
     "csv": "wide CSV on the joint-state clock",
+    "lcm": "LCM event log, cheetah-lcm channels (lcm_writer.py)",
 }
-_BY_SUFFIX = {".mcap": "mcap", ".db3": "db3", ".bag": "bag", ".csv": "csv"}
+_BY_SUFFIX = {".mcap": "mcap", ".db3": "db3", ".bag": "bag", ".csv": "csv", ".lcm": "lcm"}
 METADATA_TOPIC = "/rina_logs/metadata"
 
 IntArray = npt.NDArray[np.int64]
@@ -145,6 +148,9 @@ def write_log(path: Path, streams: LogStreams, *, fmt: str | None = None, overwr
         elif kind == "mcap":
             produced = tmpdir / "log.mcap"
             _write_mcap(produced, streams)
+        elif kind == "lcm":
+            produced = tmpdir / "log.lcm"
+            write_lcm(produced, streams)
         else:
             bagdir = tmpdir / target.stem
             _write_ros2(bagdir, streams, StoragePlugin.MCAP if "mcap" in kind else StoragePlugin.SQLITE3)

@@ -65,3 +65,7 @@ class RobotModelMissing(ModelError):
 
 class RinaLogsWarning(UserWarning):
     """Something the user should know about a result that is still valid (e.g. a stage skipped for lack of data)."""
+
+
+class DamagedLogWarning(RinaLogsWarning):
+    """A damaged log was read as far as it is readable (what was lost is in the message and the Run's notes)."""

@@ -88,6 +88,9 @@ COLUMN_GROUPS: tuple[ColumnGroup, ...] = (
     ColumnGroup("dq_des", "rad/s", JOINT, "commanded joint velocity (PD part)"),
     ColumnGroup("kp", "N*m/rad", JOINT, "commanded position gain"),
     ColumnGroup("kd", "N*m*s/rad", JOINT, "commanded velocity gain"),
+    ColumnGroup("f_cart", "N", tuple(f"{leg}_{a}" for leg in LEGS for a in XYZ),
+                "commanded foot force f_ff + Kp_cart (p_des - p) + Kd_cart (v_des - v), leg frame (Cheetah LCM)"),
+    ColumnGroup("tau_cart", "N*m", JOINT, "joint torque of the commanded foot force, J^T f_cart (part of a_ex)"),
     # IMU (body frame; acc is specific force, +9.81 on z at rest)
     ColumnGroup("imu_quat", "1", WXYZ, "IMU orientation, world from base, (w, x, y, z)"),
     ColumnGroup("imu_gyro", "rad/s", XYZ, "IMU angular velocity, base frame"),

@@ -1,0 +1,1 @@
+"""Bundled LCM type definitions (.lcm files) for the LCM importer and writer; see SOURCES.md."""
