@@ -137,6 +137,9 @@ def _parse_struct(name: str, package: str, body: str, where: str) -> LcmStruct:
     ctx = f"{where}: struct {name}"
     members: list[Member] = []
     seen: dict[str, Member] = {}
+    tail = body.rsplit(";", 1)[-1].strip()
+    if tail:
+        raise ConfigError(f"{ctx}: member {' '.join(tail.split())!r} must end with ';'")
     for raw in body.split(";"):
         decl = " ".join(raw.split())
         if not decl:

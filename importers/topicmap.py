@@ -95,7 +95,10 @@ def load_topic_map(path: str | Path) -> TopicMap:
         raise ConfigError(f"cannot read topic map: {err.strerror}", path=p) from err
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"topic map is not valid TOML: {err}", path=p) from err
-    return parse_topic_map(raw, where=str(p))
+    tmap = parse_topic_map(raw, where=str(p))
+    # type folders named in the map are relative to the map file, not to where the command runs
+    dirs = [d if d == "<bundled>" or Path(d).is_absolute() else str(p.parent / d) for d in tmap.msg_dirs]
+    return TopicMap(**{**tmap.__dict__, "msg_dirs": dirs}) if dirs != tmap.msg_dirs else tmap
 
 
 def parse_topic_map(raw: dict[str, Any], *, where: str = "topic map") -> TopicMap:

@@ -66,6 +66,15 @@ def _topic_map(preset: str | TopicMap | None, topic_map: PathLike | None) -> Top
     return preset
 
 
+def _is_lcm(path: Path) -> bool:
+    from rina_logs.importers.base import detect_importer
+
+    try:
+        return path.is_file() and detect_importer(path) == "lcm"
+    except RinaLogsError:
+        return False  # the import reports it with the log's own error
+
+
 def import_log(
     path: PathLike,
     preset: str | TopicMap | None = None,
@@ -74,9 +83,9 @@ def import_log(
     robot: PathLike | None = None,
     max_gap: int | None = None,
 ) -> Run:
-    """Return the canonical Run of one log (a ROS 1 bag, ROS 2 bag folder or .db3/.mcap, MCAP or CSV file).
+    """Return the canonical Run of one log (a ROS 1 bag, ROS 2 bag folder or .db3/.mcap, MCAP, CSV or LCM file).
 
-    ``preset`` names a topic preset (default ``ros2-standard``) or is a TopicMap; ``topic_map`` is a TOML
+    ``preset`` names a topic preset (default ``ros2-standard``; ``cheetah-lcm`` for an LCM log) or is a TopicMap; ``topic_map`` is a TOML
     topic map file instead. ``robot`` is the model file recorded in the Run (default: the bundled Go1).
     Nothing is written: :func:`write_run` saves the Run.
     """
@@ -85,6 +94,8 @@ def import_log(
     from rina_logs.robots.model import load_robot
 
     tmap = _topic_map(preset, topic_map)
+    if preset is None and topic_map is None and _is_lcm(Path(path)):
+        tmap = _topic_map("cheetah-lcm", None)  # an LCM log cannot be ros2-standard: its own preset
     info = load_robot(robot).info()
     run: Run = _import(Path(path), tmap, robot=info, max_gap=DEFAULT_MAX_GAP if max_gap is None else max_gap)
     return run
@@ -107,6 +118,7 @@ def collect_logs(paths: Sequence[PathLike]) -> tuple[list[Path], list[str]]:
                 c
                 for c in path.iterdir()
                 if (c.is_file() and c.suffix.lower() in LOG_SUFFIXES)
+                or (c.is_file() and c.name.startswith("lcmlog"))  # lcm-logger's lcmlog-YYYY-MM-DD.NN
                 or (c.is_dir() and (c / "metadata.yaml").is_file())
             )
             if not found:

@@ -1,16 +1,19 @@
-"""``rina-logs import``: field logs (ROS 1/2 bags, MCAP, CSV) -> canonical Runs, one Parquet file per log."""
+"""``rina-logs import``: field logs (ROS 1/2 bags, MCAP, CSV, LCM) -> canonical Runs, one Parquet file per log."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+import warnings
 from pathlib import Path
 
 from tqdm import tqdm
 
 from rina_logs._api import collect_logs
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
-from rina_logs.errors import ConfigError, RinaLogsError
+from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
+from rina_logs.importers.base import detect_importer
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
@@ -24,7 +27,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "import",
         help="import field logs into canonical Runs (Parquet)",
         description="Import ROS 1 bags (.bag, plain/bz2/lz4), ROS 2 bags (folders with metadata.yaml, sqlite3 or "
-        "MCAP storage, split), bare .mcap/.db3 files and CSV into canonical Runs, one DIR/<stem>.parquet per log. "
+        "MCAP storage, split), bare .mcap/.db3 files, CSV and LCM event logs (.lcm, lcmlog-*) into canonical Runs, "
+        "one DIR/<stem>.parquet per log. "
         "A folder argument imports every log in it. Topics are resampled onto the joint-state clock; gaps longer "
         "than --max-gap samples are recorded and left as NaN. Exit code 0: all imported; 1: some failed; "
         "2: all failed or bad usage.",
@@ -44,6 +48,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         type=Path,
         metavar="FILE",
         help="TOML topic map for any other layout (see the README, section Topic maps)",
+    )
+    p.add_argument(
+        "--lcm-types",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder of .lcm type files for LCM logs, matched by fingerprint (repeatable; bundled: Cheetah-software "
+        "leg, estimator and IMU types). LCM logs use the cheetah-lcm preset unless --preset/--map says otherwise",
     )
     p.add_argument("--robot", type=Path, metavar="PATH", help="robot model (MJCF or URDF); default the bundled Go1")
     p.add_argument(
@@ -71,11 +84,23 @@ def _out_names(logs: list[Path]) -> list[str]:
     return unique
 
 
-def _topic_map(args: argparse.Namespace) -> TopicMap:
+def _topic_map(args: argparse.Namespace, preset: str = "ros2-standard") -> TopicMap:
     # a CSV is read through a map only if the map has a [csv] table; otherwise it must use Run column names
-    if args.map is not None:
-        return load_topic_map(args.map)
-    return get_preset(args.preset or "ros2-standard")
+    tmap = load_topic_map(args.map) if args.map is not None else get_preset(args.preset or preset)
+    if args.lcm_types:
+        tmap = dataclasses.replace(tmap, msg_dirs=[*tmap.msg_dirs, *(str(d) for d in args.lcm_types)])
+    return tmap
+
+
+def _map_for(log: Path, args: argparse.Namespace, default: TopicMap, lcm: TopicMap | None) -> TopicMap:
+    """Return the map a log is read through: an LCM log without --preset/--map gets cheetah-lcm."""
+    if lcm is not None and args.preset is None and args.map is None:
+        try:
+            if detect_importer(log) == "lcm":
+                return lcm
+        except RinaLogsError:
+            pass  # the importer reports it with the log's own error
+    return default
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,6 +108,11 @@ def run(args: argparse.Namespace) -> int:
     if args.max_gap < 0:
         raise ConfigError(f"--max-gap must be >= 0, got {args.max_gap}")
     tmap = _topic_map(args)
+    lcm_map = _topic_map(args, "cheetah-lcm") if args.preset is None and args.map is None else None
+    if args.lcm_types:
+        from rina_logs.importers.lcm_reader import type_registry
+
+        type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()
     logs, errors = collect_logs(list(args.paths))
     for line in errors:
@@ -91,7 +121,15 @@ def run(args: argparse.Namespace) -> int:
     for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
                           disable=None, leave=False):  # fmt: skip
         try:  # streamed: memory stays bounded however long the log (import_log gives the same Run in memory)
-            done = import_to_file(log, tmap, args.out / name, robot=robot, max_gap=args.max_gap, overwrite=args.force)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DamagedLogWarning)
+                done = import_to_file(log, _map_for(log, args, tmap, lcm_map), args.out / name, robot=robot,
+                                      max_gap=args.max_gap, overwrite=args.force)  # fmt: skip
+            for w in caught:  # a damaged log's warning as one line; any other warning as Python shows it
+                if issubclass(w.category, DamagedLogWarning):
+                    print(f"warning: {w.message}", file=sys.stderr)
+                else:
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         except RinaLogsError as err:
             errors.append(str(err))
             print(f"error: {error_line(err)}", file=sys.stderr)
