@@ -30,6 +30,7 @@ from rina_logs.importers.topicmap import TopicMap
 BUNDLED_TYPES = Path(__file__).parent / "lcm_types"
 BUNDLED = "<bundled>"
 _HEADER = 28  # sync word, event number, utime, channel length, data length
+MAX_UTIME = (2**63 - 1) // 1000  # µs stamps beyond this do not fit the Run's int64 ns clock: a damaged stamp
 
 
 def is_lcm_name(path: Path) -> bool:
@@ -80,7 +81,8 @@ class Damage:
                        f"({self.size - self.stop_offset} bytes unreadable); {self.events_read} events recovered "
                        f"before it ({kept:.1f} % of the file)")  # fmt: skip
         for ch, n in sorted(self.bad_events.items()):
-            out.append(f"damaged: channel {ch!r}: {n} event(s) do not decode as their type and were dropped"
+            out.append(f"damaged: channel {ch!r}: {n} event(s) do not decode as their type (or carry an impossible "
+                       "stamp) and were dropped"
                        + (f" (first: {self.first_bad})" if self.first_bad and ch in self.first_bad else ""))
         return out
 
@@ -161,6 +163,9 @@ class LcmLogReader:
         topics: dict[str, TopicSummary] = {}
         damage = Damage()
         for channel, utime, data in _events(path, damage):
+            if not 0 <= utime <= MAX_UTIME:
+                _bad(damage, channel, f"event {damage.events_read - 1} has an impossible stamp ({utime} µs)")
+                continue
             ts = topics.get(channel)
             if ts is None:
                 fp = int.from_bytes(data[:8], "big") if len(data) >= 8 else None
@@ -196,6 +201,9 @@ class LcmLogReader:
         try:
             for channel, utime, data in _events(path, damage):
                 if channel not in wanted:
+                    continue
+                if not 0 <= utime <= MAX_UTIME:
+                    _bad(damage, channel, f"event {damage.events_read - 1} has an impossible stamp ({utime} µs)")
                     continue
                 codec = _codec_for(data, codecs, by_fp, reg)
                 ts = seen.get(channel)

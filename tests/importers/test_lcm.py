@@ -17,12 +17,12 @@ from rina_logs.importers.lcm_schema import MessageCodec, TypeRegistry, parse_lcm
 from rina_logs.importers.pipeline import import_log, summarize_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.importers.writers import write_log
-from rina_logs.run import read_run
+from rina_logs.run import Run, read_run
 
 from .conftest import synthetic_streams
 from .lcm_helpers import BUNDLED, lcm_gen_classes, write_events
 
-FLOAT32 = {"rtol": 1e-6, "atol": 1e-6}  # Cheetah types hold float32
+RTOL = ATOL = 1e-6  # Cheetah types hold float32
 
 
 # --- types: fingerprints and codec ---------------------------------------------------------------------------
@@ -117,7 +117,7 @@ def test_parse_keeps_member_order_and_dims() -> None:
 # --- the twin's LCM log against the same run's MCAP log ------------------------------------------------------
 
 
-def _compare_to_mcap(mcap_run, lcm_run) -> set[str]:  # type: ignore[no-untyped-def]
+def _compare_to_mcap(mcap_run: Run, lcm_run: Run) -> set[str]:
     """Assert every column of the MCAP import is in the LCM import with equal values; return the extra columns."""
     tm, tl = mcap_run.table, lcm_run.table
     assert len(tm) == len(tl) > 0
@@ -125,7 +125,7 @@ def _compare_to_mcap(mcap_run, lcm_run) -> set[str]:  # type: ignore[no-untyped-
     missing = set(tm.columns) - set(tl.columns)
     assert not missing
     for c in tm.columns:
-        np.testing.assert_allclose(tl[c].to_numpy(), tm[c].to_numpy(), equal_nan=True, err_msg=c, **FLOAT32)
+        np.testing.assert_allclose(tl[c].to_numpy(), tm[c].to_numpy(), equal_nan=True, err_msg=c, rtol=RTOL, atol=ATOL)
     return set(tl.columns) - set(tm.columns)
 
 
@@ -141,7 +141,7 @@ def test_twin_lcm_log_imports_equal_to_its_mcap_log(tmp_path: Path) -> None:
     # the command's parts are kept: the twin commands torque, so tau_ff is tau_cmd and every gain is zero
     assert {c.split("_FR")[0].split("_FL")[0].split("_RR")[0].split("_RL")[0] for c in extra} == {
         "tau_ff", "q_des", "dq_des", "kp", "kd", "f_cart", "tau_cart"}
-    np.testing.assert_allclose(run_l.table["tau_ff_FR_calf"], run_m.table["tau_cmd_FR_calf"], **FLOAT32)
+    np.testing.assert_allclose(run_l.table["tau_ff_FR_calf"], run_m.table["tau_cmd_FR_calf"], rtol=RTOL, atol=ATOL)
     assert float(np.abs(run_l.table.filter(like="kp_").to_numpy()).max()) == 0.0
     assert run_l.meta.payload == run_m.meta.payload and run_l.meta.terrain == run_m.meta.terrain
     assert run_l.meta.effects == run_m.meta.effects
@@ -222,7 +222,7 @@ def test_events_that_do_not_fit_their_type_are_dropped_and_counted(tmp_path: Pat
     k = [i for i, e in enumerate(events) if e[1] == "leg_control_data"][40]
     events[k] = (events[k][0], events[k][1], events[k][2][:-4])  # four bytes short of its type
     bad = write_events(tmp_path / "short.lcm", events)
-    with pytest.warns(DamagedLogWarning, match=r"channel 'leg_control_data': 1 event\(s\) do not decode"):
+    with pytest.warns(DamagedLogWarning, match=r"channel 'leg_control_data': 1 event\(s\) do not decode as their type"):
         run = import_log(bad, get_preset("cheetah-lcm"))
     assert len(run.table) == 100 - 1
     assert run.meta.stage("import").params["damaged"]["undecodable_events"] == {"leg_control_data": 1}
@@ -289,3 +289,59 @@ def test_warnings_do_not_fire_on_a_clean_log(tmp_path: Path) -> None:
         warnings.simplefilter("error")
         run = import_log(path, get_preset("cheetah-lcm"))
     assert not any(n.startswith("damaged") for n in run.meta.notes)
+
+
+# --- hostile bytes ----------------------------------------------------------------------------------------------
+
+
+def _hostile_codec(tmp_path: Path) -> MessageCodec:
+    f = tmp_path / "h.lcm"
+    f.write_text("package h; struct in_t { string s; int16_t n; byte b[n]; }\n"
+                 "struct h_t { int32_t n; in_t items[n]; double v[n][2]; boolean ok; }")
+    reg = TypeRegistry()
+    reg.add_file(f)
+    return MessageCodec(reg, reg.structs["h.h_t"])
+
+
+def test_random_message_bytes_decode_or_raise_corrupt_log(tmp_path: Path) -> None:
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    codec = _hostile_codec(tmp_path)
+    fp = codec.encode({"n": 0, "items": [], "v": [], "ok": False})[:8]
+
+    @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(st.binary(max_size=96))
+    def check(body: bytes) -> None:
+        try:
+            msg = codec.decode(fp + body)
+        except CorruptLog as err:
+            assert str(err).startswith("h_t")  # a one-line reason naming the type
+            return
+        assert codec.encode(msg) == fp + body  # what decodes re-encodes to the same bytes
+
+    check()
+
+
+def test_random_byte_flips_in_a_log_keep_a_prefix_or_fail_in_one_line(tmp_path: Path) -> None:
+    good = write_log(tmp_path / "good.lcm", synthetic_streams(seconds=0.2, rate_hz=250.0)).read_bytes()
+    rng = np.random.default_rng(3)
+    outcomes = {"clean": 0, "damaged": 0, "error": 0}
+    for i in range(25):
+        data = bytearray(good)
+        for at in rng.integers(0, len(data), 3):
+            data[at] ^= int(rng.integers(1, 256))
+        path = tmp_path / f"flip{i}.lcm"
+        path.write_bytes(bytes(data))
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                run = import_log(path, get_preset("cheetah-lcm"))
+        except (CorruptLog, MissingTopic, UnsupportedFormat) as err:
+            assert "\n" not in str(err) and str(path) in str(err)
+            outcomes["error"] += 1
+            continue
+        damaged = any(issubclass(w.category, DamagedLogWarning) for w in caught)
+        outcomes["damaged" if damaged else "clean"] += 1
+        assert len(run.table) <= 50
+    assert outcomes["damaged"] + outcomes["error"] > 0

@@ -88,7 +88,7 @@ def _foot_jacobians_fd(q: np.ndarray) -> list[np.ndarray]:
 
 
 def _column(run: Any, group: str) -> np.ndarray:
-    return run.table[[f"{group}_{j}" for j in JOINT_NAMES]].to_numpy()
+    return np.asarray(run.table[[f"{group}_{j}" for j in JOINT_NAMES]].to_numpy(), dtype=np.float64)
 
 
 def test_joint_pd_gives_tau_ff_plus_pd(tmp_path: Path) -> None:
