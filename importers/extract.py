@@ -127,6 +127,8 @@ class TopicExtractor:
                 self.stamp_fn = _header_stamp
         if not dicts and not any("[]" in p for p in paths) and len(paths) > 1:
             self.getter = operator.attrgetter(*paths)  # one C call per message
+        elif dicts and not any("[]" in p or "." in p for p in paths) and len(paths) > 1:
+            self.getter = operator.itemgetter(*paths)  # flat dict messages (LCM, JSON): one C call too
         else:
             getters = [compile_path(p, dicts=dicts) for p in paths]
             self.getter = lambda m: tuple(g(m) for g in getters)

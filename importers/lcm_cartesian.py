@@ -16,6 +16,7 @@ computed on the Run's clock from the joint positions there, with the robot model
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -35,15 +36,16 @@ Routed = tuple[str, int, Any]  # (channel, t_ns, message) as MapExtractor.add ta
 
 def foot_force(cmd: dict[str, Any], data: dict[str, Any] | None) -> list[float]:
     """Return f_ff + Kp_cart (p_des − p) + Kd_cart (v_des − v) (12 values, leg-major); a zero gain adds nothing."""
-    f = np.asarray(cmd["f_ff"], dtype=np.float64).copy()
-    nan = np.full(len(f), np.nan)
-    p = np.asarray(data["p"], dtype=np.float64) if data is not None and "p" in data else nan
-    v = np.asarray(data["v"], dtype=np.float64) if data is not None and "v" in data else nan
-    for gain, des, meas in (("kp_cartesian", "p_des", p), ("kd_cartesian", "v_des", v)):
-        k = np.asarray(cmd[gain], dtype=np.float64)
-        term = k * (np.asarray(cmd[des], dtype=np.float64) - meas)
-        f += np.where(k == 0.0, 0.0, term)  # a zero gain means no term, even before the first leg data
-    return [float(x) for x in f]
+    f = [float(x) for x in cmd["f_ff"]]
+    nan = [math.nan] * len(f)
+    for gain, des, meas in (("kp_cartesian", "p_des", "p"), ("kd_cartesian", "v_des", "v")):
+        k = cmd[gain]
+        if not any(k):
+            continue  # the common case (a pure joint-space or torque command): no term, even before any leg data
+        m = data[meas] if data is not None and meas in data else nan
+        # a zero gain means no term even where the measurement is missing (NaN)
+        f = [fi + (ki * (di - mi) if ki else 0.0) for fi, ki, di, mi in zip(f, k, cmd[des], m, strict=True)]
+    return f
 
 
 class CommandPairing:
