@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rina_logs.errors import ConfigError, RinaLogsWarning
+from rina_logs.errors import ConfigError, RinaLogsError, RinaLogsWarning
 from rina_logs.run import Run, read_run, write_run
 
 if TYPE_CHECKING:
@@ -85,9 +85,9 @@ def import_log(
 ) -> Run:
     """Return the canonical Run of one log (a ROS 1 bag, ROS 2 bag folder or .db3/.mcap, MCAP, CSV or LCM file).
 
-    ``preset`` names a topic preset (default ``ros2-standard``; ``cheetah-lcm`` for an LCM log) or is a TopicMap; ``topic_map`` is a TOML
-    topic map file instead. ``robot`` is the model file recorded in the Run (default: the bundled Go1).
-    Nothing is written: :func:`write_run` saves the Run.
+    ``preset`` names a topic preset (default ``ros2-standard``; ``cheetah-lcm`` for an LCM log) or is a TopicMap;
+    ``topic_map`` is a TOML topic map file instead. ``robot`` is the model file recorded in the Run (default: the
+    bundled Go1). Nothing is written: :func:`write_run` saves the Run.
     """
     from rina_logs.importers.pipeline import DEFAULT_MAX_GAP
     from rina_logs.importers.pipeline import import_log as _import

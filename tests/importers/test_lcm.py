@@ -345,3 +345,14 @@ def test_random_byte_flips_in_a_log_keep_a_prefix_or_fail_in_one_line(tmp_path: 
         outcomes["damaged" if damaged else "clean"] += 1
         assert len(run.table) <= 50
     assert outcomes["damaged"] + outcomes["error"] > 0
+
+
+def test_python_api_reads_an_lcm_log_with_its_own_preset(tmp_path: Path) -> None:
+    import rina_logs as rl
+
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    s = synthetic_streams()
+    write_log(folder / "lcmlog-2026-12-17.00", s)
+    (run,) = rl.import_logs(folder)  # a folder of lcm-logger files, no preset named
+    assert run.meta.topic_map["name"] == "cheetah-lcm" and len(run.table) == len(s.joint_t_ns)
