@@ -48,7 +48,7 @@ def register(subparsers: Any) -> None:
     r.add_argument("--rate", type=float, help="rate of the joint/IMU topics in the log, Hz (default 500)")
     r.add_argument("--force", action="store_true", help="replace the output if it exists")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    r.add_argument("--out", type=Path, required=True, help="output log: FILE.mcap, FILE.db3, FILE.bag or FILE.csv")
+    r.add_argument("--out", type=Path, required=True, help="output log: FILE.{mcap,db3,bag,csv,lcm}")
     r.set_defaults(func=run_sim)
 
 
