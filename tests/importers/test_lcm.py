@@ -353,6 +353,6 @@ def test_python_api_reads_an_lcm_log_with_its_own_preset(tmp_path: Path) -> None
     folder = tmp_path / "logs"
     folder.mkdir()
     s = synthetic_streams()
-    write_log(folder / "lcmlog-2026-12-17.00", s)
+    write_log(folder / "lcmlog-2026-12-17.00", s, fmt="lcm")
     (run,) = rl.import_logs(folder)  # a folder of lcm-logger files, no preset named
     assert run.meta.topic_map["name"] == "cheetah-lcm" and len(run.table) == len(s.joint_t_ns)
