@@ -76,10 +76,9 @@ class Damage:
         """Return the damage as import notes (each starts with ``damaged:``)."""
         out = []
         if self.stop_offset is not None:
-            kept = 100.0 * self.stop_offset / self.size if self.size else 0.0
             out.append(f"damaged: event framing breaks at byte {self.stop_offset} of {self.size} "
-                       f"({self.size - self.stop_offset} bytes unreadable); {self.events_read} events recovered "
-                       f"before it ({kept:.1f} % of the file)")  # fmt: skip
+                       f"({self.size - self.stop_offset} bytes after it unreadable); {self.events_read} events "
+                       "recovered before it")  # fmt: skip
         for ch, n in sorted(self.bad_events.items()):
             out.append(f"damaged: channel {ch!r}: {n} event(s) do not decode as their type (or carry an impossible "
                        "stamp) and were dropped"
