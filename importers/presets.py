@@ -66,7 +66,7 @@ UNITREE_SDK: dict[str, Any] = {
 # MIT Cheetah-software LCM channels (types in importers/lcm_types/, matched by fingerprint). Arrays are leg-major
 # FR, FL, HR, HL x (abad, hip, knee): the Unitree order FR, FL, RR, RL x (hip, thigh, calf), taken positionally
 # (LCM messages carry no joint names). The signs are taken as the robot model's (a Go1 running Cheetah-style
-# control); a Mini Cheetah log with its own sign conventions needs a topic map with "joints" and "scale".
+# control). Another leg order is a topic map's "joints"; per-joint sign flips (Mini Cheetah) are not supported yet.
 CHEETAH_LCM: dict[str, Any] = {
     "name": "cheetah-lcm",
     "clock": "leg_control_data",
