@@ -14,19 +14,21 @@ or sparse factorisation, where OSQP's set-up and wrapper cost more per call; at 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from rina_logs.errors import ConfigError
+from rina_logs.replay.twin.controller_config import ControllerConfig, vec
 from rina_logs.replay.twin.footstep import raibert_footstep
 from rina_logs.replay.twin.force_qp import srb_forces
 from rina_logs.replay.twin.gait import GaitState, TrotScheduler
+from rina_logs.replay.twin.mpc import ConvexMPC, mpc_problem
 from rina_logs.replay.twin.swing import swing_reference
 from rina_logs.replay.twin.wbic import Task, prioritised_accelerations, relax_and_solve
 from rina_logs.robots.model import RobotModel, load_robot
@@ -36,6 +38,7 @@ Vec = npt.NDArray[np.float64]
 GRAVITY = 9.81
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TIMING_PARTS = ("model", "plan", "force_qp", "wbic_tasks", "wbic_qp")
+__all__ = ["ControlOutput", "ControllerConfig", "ControllerObs", "WBICController", "rotation_from_quat_wxyz"]
 
 
 @dataclass
@@ -59,93 +62,18 @@ class ControlOutput:
     tau: Vec  # (12,) a_ex: the torque command the motors should apply (before any compensation)
     contact_plan: npt.NDArray[np.bool_]  # (4,) FR FL RR RL: legs scheduled in stance
     foot_forces: Vec  # (4, 3) planned stance reaction forces, world
+    q_des: Vec | None = None  # (12,) joint position targets for the motors' joint PD (None: torque only)
+    dq_des: Vec | None = None  # (12,) joint velocity targets
 
 
-def _vec(values: tuple[float, ...]) -> Vec:
-    return np.asarray(values, dtype=float)
-
-
-@dataclass
-class ControllerConfig:
-    """Gait, gains and limits of the nominal controller; every value is checked in ``__post_init__``."""
-
-    gait_period: float = 0.36  # s, one full trot cycle
-    duty: float = 0.5  # fraction of the cycle each leg is in stance
-    step_height: float = 0.08  # m, swing apex above lift-off
-    touchdown_depth: float = 0.02  # m, the swing ends this far below the expected ground (reaches lower ground)
-    swing_xy_end: float = 1.0  # fraction of the swing by which the foot has moved horizontally to its target
-    body_height: float = 0.28  # m, base above the ground under the stance feet
-    foot_radius: float = 0.02  # m, foot sphere radius (the foot frame is its centre)
-    settle_time: float = 0.5  # s, four-leg stance after reset before the trot starts
-    mu: float = 0.4  # friction the planner assumes; pyramid faces, so diagonal forces reach mu*sqrt(2) ~ 0.57
-    fz_min: float = 2.0  # N, least normal force of a stance foot
-    fz_max: float = 200.0  # N, largest normal force of a stance foot
-    foot_k_v: float = 0.08  # s, Raibert velocity-feedback gain
-    max_reach: float = 0.18  # m, largest horizontal touchdown offset from the hip
-    hip_offset_y: float = 0.12675  # m, lateral nominal foot position from the centre line (hip + thigh offset)
-    kp_pos: tuple[float, float, float] = (40.0, 40.0, 200.0)  # 1/s², base position (world)
-    kd_pos: tuple[float, float, float] = (15.0, 15.0, 25.0)  # 1/s, base velocity (world)
-    kp_ori: tuple[float, float, float] = (250.0, 250.0, 120.0)  # 1/s², base orientation (body)
-    kd_ori: tuple[float, float, float] = (25.0, 25.0, 20.0)  # 1/s, base angular velocity (body)
-    kp_swing: float = 500.0  # 1/s², swing foot position
-    kd_swing: float = 40.0  # 1/s, swing foot velocity
-    max_pos_error: float = 0.05  # m, horizontal lag of the integrated position target before it is dragged along
-    max_yaw_error: float = 0.3  # rad, same for the yaw target
-    cmd_slew_lin: float = 4.0  # m/s², slew limit on the commanded linear velocity
-    cmd_slew_ang: float = 8.0  # rad/s², slew limit on the commanded yaw rate
-    srb_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 10.0)  # wrench error weights (force, moment)
-    srb_regularisation: float = 1e-4
-    wbic_w_base: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1)  # weight of the base-acceleration relaxation
-    wbic_w_force: float = 1.0  # weight of the deviation from the planned forces
-    tau_max: tuple[float, float, float] = (23.7, 23.7, 35.55)  # N·m, hip, thigh, calf
-    hip_xy: tuple[tuple[float, float], ...] = field(
-        default=((0.1881, -1.0), (0.1881, 1.0), (-0.1881, -1.0), (-0.1881, 1.0)))  # x, sign of y, FR FL RR RL
-
-    def __post_init__(self) -> None:
-        vectors = {"kp_pos": 3, "kd_pos": 3, "kp_ori": 3, "kd_ori": 3, "srb_weights": 6, "wbic_w_base": 6,
-                   "tau_max": 3}
-        for f in fields(self):
-            if f.name in vectors or f.name == "hip_xy":
-                continue
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ConfigError(f"controller config {f.name} must be a finite number, got {value!r}")
-        positive = ("gait_period", "step_height", "foot_radius", "mu", "fz_max", "kp_swing", "kd_swing",
-                    "max_pos_error", "max_yaw_error", "cmd_slew_lin", "cmd_slew_ang", "wbic_w_force", "max_reach",
-                    "srb_regularisation")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"controller config {name} must be a positive number, got {getattr(self, name)!r}")
-        checks = {
-            "duty": 0.3 <= self.duty <= 0.8,
-            "body_height": 0.22 <= self.body_height <= 0.32,
-            "settle_time": 0.0 <= self.settle_time <= 10.0,
-            "touchdown_depth": 0.0 <= self.touchdown_depth <= 0.05,
-            "swing_xy_end": 0.5 <= self.swing_xy_end <= 1.0,
-            "fz_min": 0.0 <= self.fz_min < self.fz_max,
-            "foot_k_v": 0.0 <= self.foot_k_v <= 1.0,
-            "hip_offset_y": 0.0 < self.hip_offset_y < 0.3,
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ConfigError(f"controller config {name} is out of range, got {getattr(self, name)!r}")
-        for name, n in vectors.items():
-            try:
-                arr = np.asarray(getattr(self, name), dtype=float)
-            except (TypeError, ValueError):
-                arr = np.zeros(0)
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise ConfigError(f"controller config {name} must be {n} positive numbers, got {getattr(self, name)!r}")
-        try:
-            hips = np.asarray(self.hip_xy, dtype=float)
-        except (TypeError, ValueError):
-            hips = np.zeros(0)
-        if hips.shape != (4, 2) or not np.all(np.isfinite(hips)) or not np.all(np.abs(hips[:, 1]) == 1.0):
-            raise ConfigError(f"controller config hip_xy must be 4 pairs (x, ±1), got {self.hip_xy!r}")
-
-    def as_dict(self) -> dict[str, object]:
-        """Return the configuration as plain values (for run metadata)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+def with_armature(robot: RobotModel, armature: tuple[float, float, float]) -> RobotModel:
+    """Return ``robot`` itself without armature, else a copy whose Pinocchio model has it (hip, thigh, calf)."""
+    if not any(armature):
+        return robot
+    model = pin.Model(robot.model)  # a copy: load_robot's model is shared
+    for k, vi in enumerate(robot.v_index):
+        model.armature[int(vi)] = float(armature[k % 3])
+    return dataclasses.replace(robot, model=model)
 
 
 def rotation_from_quat_wxyz(quat: Vec) -> Vec:
@@ -166,9 +94,9 @@ class WBICController:
     dt: float = 0.002
 
     def __init__(self, robot: RobotModel | None = None, config: ControllerConfig | None = None) -> None:
-        self.robot = load_robot() if robot is None else robot
         self.config = ControllerConfig() if config is None else config
         cfg = self.config
+        self.robot = with_armature(load_robot() if robot is None else robot, cfg.armature)
         self.model = self.robot.model
         self.data = self.model.createData()
         nv = self.model.nv
@@ -178,18 +106,23 @@ class WBICController:
         self._foot_ids = [self.robot.foot_frames[leg] for leg in LEGS]
         self._joint_cols = self.robot.v_index - 6  # our joint k is column joint_cols[k] of the actuated block
         self._tau_max_model = np.empty(12)
-        self._tau_max_model[self._joint_cols] = np.tile(_vec(cfg.tau_max), 4)
+        self._tau_max_model[self._joint_cols] = np.tile(vec(cfg.tau_max), 4)
         self._j_ori = np.zeros((3, nv))
         self._j_ori[:, 3:6] = np.eye(3)
         self._zero3 = np.zeros(3)
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
-        self._kp_pos, self._kd_pos = _vec(cfg.kp_pos), _vec(cfg.kd_pos)
-        self._kp_ori, self._kd_ori = _vec(cfg.kp_ori), _vec(cfg.kd_ori)
-        self._srb_w = _vec(cfg.srb_weights)
-        self._w_base = _vec(cfg.wbic_w_base)
+        self._kp_pos, self._kd_pos = vec(cfg.kp_pos), vec(cfg.kd_pos)
+        self._kp_ori, self._kd_ori = vec(cfg.kp_ori), vec(cfg.kd_ori)
+        self._srb_w = vec(cfg.srb_weights)
+        self._w_base = vec(cfg.wbic_w_base)
         self._hips = np.array([[x, s * cfg.hip_offset_y] for x, s in cfg.hip_xy])
         self.gait = TrotScheduler(cfg.gait_period, cfg.duty)
         self._inertia_body = self._stand_inertia()
+        self.mpc = (ConvexMPC(self._mass, self._inertia_body, horizon=cfg.mpc_horizon, dt=cfg.mpc_dt, mu=cfg.mu,
+                              fz_max=cfg.fz_max, gravity=GRAVITY) if cfg.force_planner == "mpc" else None)
+        self._mpc_block: int | None = None
+        self._mpc_forces = np.zeros((4, 3))
+        self._z_target = cfg.body_height
         self._started = False
         self.t0 = 0.0
         self.yaw_des = 0.0
@@ -223,6 +156,7 @@ class WBICController:
         self.cmd = (0.0, 0.0, 0.0)
         self.prev_stance = np.ones(4, dtype=bool)
         self.liftoff = feet.copy()
+        self._mpc_block = None
         self._started = True
 
     def _update_model(self, obs: ControllerObs, rot: Vec) -> None:
@@ -278,7 +212,10 @@ class WBICController:
         feet = self._feet()
         tasks, jc, jc_drift = self._tasks(obs, rot, cmd, v_cmd_world, gait, feet, acc_lin, acc_ang_body)
         t_plan = clock()
-        f_plan = self._plan_forces(rot, feet[gait.stance], acc_lin, acc_ang_body, t_gait)
+        if self.mpc is not None:
+            f_plan = self._mpc_plan(obs, rot, cmd, v_cmd_world, feet, gait, t_gait)
+        else:
+            f_plan = self._plan_forces(rot, feet[gait.stance], acc_lin, acc_ang_body, t_gait)
         t_force = clock()
         m_inv = pin.computeMinverse(self.model, self.data, self._q)
         vdot_cmd = prioritised_accelerations(m_inv, jc, jc_drift, tasks)
@@ -293,7 +230,12 @@ class WBICController:
         self.steps += 1
         forces = np.zeros((4, 3))
         forces[gait.stance] = res.forces
-        return ControlOutput(tau=res.tau[self._joint_cols], contact_plan=gait.stance.copy(), foot_forces=forces)
+        ddq = res.vdot[6:][self._joint_cols]  # the whole-body step's joint accelerations: next tick's targets
+        dq = np.asarray(obs.dq, dtype=float)
+        dt = self.dt
+        return ControlOutput(tau=res.tau[self._joint_cols], contact_plan=gait.stance.copy(), foot_forces=forces,
+                             q_des=np.asarray(obs.q, dtype=float) + dq * dt + 0.5 * ddq * dt * dt,
+                             dq_des=dq + ddq * dt)
 
     def _base_accelerations(self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float],
                             t_gait: float) -> tuple[Vec, Vec, Vec]:
@@ -313,16 +255,20 @@ class WBICController:
         yaw_err = math.remainder(self.yaw_des - yaw, math.tau)
         if abs(yaw_err) > cfg.max_yaw_error:
             self.yaw_des = yaw + math.copysign(cfg.max_yaw_error, yaw_err)
-        lag_x = self.p_des[0] + v_cmd_world[0] * dt - px
-        lag_y = self.p_des[1] + v_cmd_world[1] * dt - py
-        lag = math.hypot(lag_x, lag_y)
-        if lag > cfg.max_pos_error:
-            lag_x, lag_y = lag_x * cfg.max_pos_error / lag, lag_y * cfg.max_pos_error / lag
+        if cfg.hold_xy_position:
+            lag_x = self.p_des[0] + v_cmd_world[0] * dt - px
+            lag_y = self.p_des[1] + v_cmd_world[1] * dt - py
+            lag = math.hypot(lag_x, lag_y)
+            if lag > cfg.max_pos_error:
+                lag_x, lag_y = lag_x * cfg.max_pos_error / lag, lag_y * cfg.max_pos_error / lag
+        else:  # a pure velocity loop: no integrated position target, so nothing integrates a steady payload away
+            lag_x = lag_y = 0.0
         self.p_des = np.array([px + lag_x, py + lag_y])
         z_target = self.ground_z + cfg.body_height
         if t_gait < 0.0 and cfg.settle_time > 0:
             blend = min(1.0, (float(obs.t) - self.t0) / cfg.settle_time)
             z_target = self.z_start + (z_target - self.z_start) * blend
+        self._z_target = z_target
         v_world = np.asarray(obs.base_linvel_world, dtype=float)
         acc_lin = (self._kp_pos * np.array([lag_x, lag_y, z_target - pz])
                    + self._kd_pos * (np.array([v_cmd_world[0], v_cmd_world[1], 0.0]) - v_world))
@@ -385,3 +331,27 @@ class WBICController:
                                  rot @ acc_ang_body, GRAVITY, cfg.mu, cfg.fz_min, cfg.fz_max, self._srb_w,
                                  cfg.srb_regularisation)
         return forces
+
+    def _mpc_plan(self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float], v_cmd_world: Vec,
+                  feet: Vec, gait: GaitState, t_gait: float) -> Vec:
+        """Return the MPC's forces (n_stance, 3) for this tick, re-solving at each new MPC step of the schedule."""
+        assert self.mpc is not None
+        cfg, mpc = self.config, self.mpc
+        if t_gait < 0.0:
+            self.ground_z = float(feet[:, 2].mean()) - cfg.foot_radius  # learnt while standing, as the SRB path
+        block = math.floor(t_gait / mpc.dt)
+        if block != self._mpc_block:
+            self._mpc_block = block
+            yaw = math.atan2(rot[1, 0], rot[0, 0])
+            gait_now = float(obs.t) - self.t0 - cfg.settle_time
+            problem = mpc_problem(
+                rot, np.asarray(self.data.com[0], dtype=float), obs, (cmd[0], cmd[1], cmd[2]), v_cmd_world,
+                yaw + math.remainder(self.yaw_des - yaw, math.tau), self._z_target, feet, gait.stance, self.gait,
+                block * mpc.dt, gait_now, self._hips, self.ground_z + cfg.foot_radius, mpc.horizon, mpc.dt)
+            self._mpc_forces = mpc.solve(problem)[0]
+        out: Vec = self._mpc_forces[gait.stance]
+        missing = gait.stance & (self._mpc_forces[:, 2] <= 0.0)
+        if missing.any():  # a leg in stance that the plan had in swing (schedule edge): share the weight
+            out = out.copy()
+            out[missing[gait.stance], 2] = self._mass * GRAVITY / int(gait.stance.sum())
+        return out

@@ -53,4 +53,7 @@ def payload_aware_robot(payload: PayloadSpec, base_model: str | Path | None = No
 
 def oracle_controller(scenario: Scenario, base_model: str | Path | None = None) -> WBICController:
     """Return a fresh WBIC controller whose model holds ``scenario``'s payload (see the module docstring)."""
-    return WBICController(robot=payload_aware_robot(scenario.payload_spec, base_model))
+    from rina_logs.replay.twin.presets import controller_config
+
+    return WBICController(robot=payload_aware_robot(scenario.payload_spec, base_model),
+                          config=controller_config(scenario.twin))

@@ -13,6 +13,7 @@ from TOML (``rina-logs twin run --scenarios FILE.toml --scenario NAME``)::
     terrain = "gravel"              # concrete | dirt | grass | gravel
     profile = "outdoor"             # a name from PROFILES
     realism = "ideal"               # ideal | realistic
+    twin = "go1"                    # go1 (default) | legacy: controller, plant and state-estimate preset
     seed = 4
     declare_payload = false         # leave the payload out of the log's metadata
     payload_events = [{t = 5.0, action = "drop"}]
@@ -34,6 +35,7 @@ import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.replay.twin.effects import EffectSpec, box_inertia, effects_from_toml
+from rina_logs.replay.twin.presets import DEFAULT_PRESET, TWIN_PRESETS
 from rina_logs.replay.twin.terrain import TERRAINS, get_terrain
 
 LB = 0.45359237  # kg per pound
@@ -229,12 +231,14 @@ class Scenario:
     declare_payload: bool = True
     payload_events: tuple[PayloadEvent, ...] = ()
     description: str = ""
+    twin: str = DEFAULT_PRESET  # controller + plant + state-estimate preset (rina_logs.replay.twin.presets)
 
     def __post_init__(self) -> None:
         _lookup("payload", PAYLOADS, self.payload)
         get_terrain(self.terrain)
         _lookup("profile", PROFILES, self.profile)
         _lookup("realism preset", REALISM, self.realism)
+        _lookup("twin preset", TWIN_PRESETS, self.twin)
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"scenario {self.name!r}: seed={self.seed!r} must be a non-negative integer")
 
@@ -288,7 +292,7 @@ def get_scenario(name: str, extra: Mapping[str, Scenario] | None = None) -> Scen
 
 
 _TOML_KEYS = {"payload", "terrain", "profile", "realism", "effects", "seed", "declare_payload", "payload_events",
-              "description"}  # fmt: skip
+              "description", "twin"}  # fmt: skip
 
 
 def load_scenarios(path: str | Path) -> dict[str, Scenario]:

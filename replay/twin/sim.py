@@ -24,6 +24,8 @@ from rina_logs.replay.twin.compensator import Compensator
 from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
 from rina_logs.replay.twin.effects import MotorModel
 from rina_logs.replay.twin.plant import Plant, build_plant
+from rina_logs.replay.twin.preset_models import EstimatedState, JointDrive, apply_plant_preset
+from rina_logs.replay.twin.presets import controller_config, get_preset
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
@@ -178,10 +180,12 @@ def simulate(
     seed = scenario.seed if seed is None else seed
     sim_plant: Plant = build_plant(scenario, plant, seed=seed)
     m, d, idx = sim_plant.model, sim_plant.data, sim_plant.index
+    preset = get_preset(scenario.twin)
+    apply_plant_preset(m, idx, preset)
     if controller is None:
         from rina_logs.replay.twin.controller import WBICController
 
-        controller = WBICController()
+        controller = WBICController(config=controller_config(scenario.twin))
     dt = float(controller.dt)
     n_sub = max(1, round(dt / m.opt.timestep))
     total = scenario.command_profile.duration if duration is None else float(duration)
@@ -195,6 +199,10 @@ def simulate(
     nz = {k: np.random.default_rng([seed, i]).normal(0.0, float(getattr(noise, k)), (n, w)) for i, (k, w) in
           enumerate((("q", 12), ("dq", 12), ("tau", 12), ("gyro", 3), ("acc", 3), ("quat", 3)))}
     motor = MotorModel(scenario.all_effects())
+    tau_lim = np.abs(m.actuator_ctrlrange[idx.actuator]).max(axis=1) if m.actuator_ctrllimited[idx.actuator].all() \
+        else np.full(12, np.inf)
+    drive = JointDrive(preset, tau_lim)
+    estimator = EstimatedState(preset.estimate, dt, n, np.random.default_rng([seed, 100]))
     events = sorted(scenario.payload_events, key=lambda e: e.t)
     acc_adr = int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "imu_acc")])
     foot_of_geom = [-1] * m.ngeom
@@ -233,10 +241,13 @@ def simulate(
             gyro += nz["gyro"][k]
             acc += nz["acc"][k]
         quat_meas = _noisy_quat(quat, nz["quat"][k]) if noise.quat > 0 else quat
+        linvel_est = linvel
+        if preset.estimate.active:
+            quat_meas, linvel_est = estimator.estimate(k, float(t[k]), quat_meas, linvel)
         _foot_normal_forces(m, d, foot_of_geom, elliptic, log.foot_force[k])
-        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel,
+        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel_est,
                             base_angvel_body=gyro, q=q_meas, dq=dq_meas, foot_force=log.foot_force[k])
-        log.record_state(k, obs, quat, angvel, acc)
+        log.record_state(k, obs, quat, angvel, acc, linvel=linvel)
         t1 = time.perf_counter()
         if k == 0:
             controller.reset(obs)
@@ -250,9 +261,15 @@ def simulate(
         command = a_ex - yhat
         if k == 0:
             motor.reset(command)
-        d.ctrl[idx.actuator] = motor.apply(command)
+        tau_ff = motor.apply(command)
         t3 = time.perf_counter()
-        mujoco.mj_step(m, d, n_sub)
+        if drive.active:  # the joint PD and the torque-speed limit act at the physics rate
+            for _ in range(n_sub):
+                d.ctrl[idx.actuator] = drive.torque(tau_ff, qpos[qsel], qvel[vsel], out.q_des, out.dq_des)
+                mujoco.mj_step(m, d)
+        else:
+            d.ctrl[idx.actuator] = tau_ff
+            mujoco.mj_step(m, d, n_sub)
         t4 = time.perf_counter()
         log.record_command(k, a_ex, yhat, command, d.qfrc_actuator[vsel] + nz["tau"][k], out.contact_plan)
         roll, pitch = _roll_pitch(quat)

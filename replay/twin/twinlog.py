@@ -10,12 +10,13 @@ import functools
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.presets import get_preset
 from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
 from rina_logs.replay.twin.terrain import get_terrain
 from rina_logs.run import JOINT_NAMES, JSONValue, model_joint_name, sha256_file
@@ -86,6 +87,7 @@ class TwinLog:
     fall_reason: str | None = None  # what the fall detector saw, e.g. "trunk touches the ground"
     timing: dict[str, float] = field(default_factory=dict)  # seconds spent per part of the loop
     metadata: dict[str, JSONValue] = field(default_factory=dict)  # the /rina_logs/metadata record
+    est_linvel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (N, 3) the robot's estimate, world
 
     @classmethod
     def allocate(cls, scenario: Scenario, n: int) -> TwinLog:
@@ -93,14 +95,20 @@ class TwinLog:
         z = np.zeros
         return cls(scenario, z(n), z((n, 6)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)),
                    z((n, 12)), z((n, 4)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, 4)), z((n, 3)), z((n, 3)),
-                   z((n, 4)), z((n, 4), dtype=bool), z((n, 4), dtype=bool))
+                   z((n, 4)), z((n, 4), dtype=bool), z((n, 4), dtype=bool), est_linvel=z((n, 3)))
 
-    def record_state(self, k: int, obs: ControllerObs, quat: np.ndarray, angvel: np.ndarray, acc: np.ndarray) -> None:
-        """Store sample k's measurements (``obs``) and true orientation / angular velocity."""
+    def record_state(self, k: int, obs: ControllerObs, quat: np.ndarray, angvel: np.ndarray, acc: np.ndarray,
+                     linvel: np.ndarray | None = None) -> None:
+        """Store sample k's measurements (``obs``), true orientation / angular velocity and true linear velocity.
+
+        ``linvel``: the true world linear velocity when ``obs`` holds an estimate (None: ``obs``'s is the truth).
+        """
         self.q[k], self.dq[k] = obs.q, obs.dq
         self.imu_quat[k], self.imu_gyro[k], self.imu_acc[k] = obs.base_quat_wxyz, obs.base_angvel_body, acc
-        self.gt_pos[k], self.gt_quat[k], self.gt_linvel[k], self.gt_angvel[k] = (
-            obs.base_pos, quat, obs.base_linvel_world, angvel)
+        self.gt_pos[k], self.gt_quat[k], self.gt_angvel[k] = obs.base_pos, quat, angvel
+        self.gt_linvel[k] = obs.base_linvel_world if linvel is None else linvel
+        if len(self.est_linvel) > k:
+            self.est_linvel[k] = obs.base_linvel_world
 
     def record_command(self, k: int, a_ex: np.ndarray, yhat: np.ndarray, command: np.ndarray, applied: np.ndarray,
                        plan: np.ndarray) -> None:
@@ -135,6 +143,28 @@ class TwinLog:
         v = self.body_linvel()[keep]
         lin = np.sqrt(np.mean(np.sum((v[:, :2] - self.b_ex[keep, :2]) ** 2, axis=1)))
         ang = np.sqrt(np.mean((self.gt_angvel[keep, 2] - self.b_ex[keep, 5]) ** 2))
+        return TrackingRMSE(float(lin), float(ang))
+
+    def paper_rmse(self, skip_s: float = 1.0, reference: str = "truth") -> TrackingRMSE:
+        """Return the paper's three-axis errors: RMS of |v − v_cmd| (x, y, z, world) and |ω − ω_cmd| (roll, pitch, yaw).
+
+        That is sqrt(Σ_axis mean_t(err²)). The command (vx, vy, wz, base frame) is turned into the world frame with
+        the heading it is compared in. ``reference="truth"``: the true velocity and heading; ``"estimate"``: what the
+        robot measured itself by (its velocity estimate and estimated heading, the gyro), as on a real robot.
+        """
+        if reference not in ("truth", "estimate"):
+            raise ConfigError(f"reference={reference!r} must be 'truth' or 'estimate'")
+        keep = self.t >= skip_s
+        if not np.any(keep):
+            return TrackingRMSE(float("nan"), float("nan"))
+        use_est = reference == "estimate" and len(self.est_linvel) == len(self.t)
+        quat = self.imu_quat if use_est else self.gt_quat
+        vel = self.est_linvel if use_est else self.gt_linvel
+        omega = self.imu_gyro if reference == "estimate" else self.gt_angvel
+        rot = _quat_to_matrices(quat[keep])
+        cmd_world = rot[:, :, 0] * self.b_ex[keep, 0:1] + rot[:, :, 1] * self.b_ex[keep, 1:2]
+        lin = np.sqrt(np.sum(np.mean((vel[keep] - cmd_world) ** 2, axis=0)))
+        ang = np.sqrt(np.sum(np.mean((omega[keep] - self.b_ex[keep, 3:6]) ** 2, axis=0)))
         return TrackingRMSE(float(lin), float(ang))
 
     def summary(self) -> str:
@@ -205,6 +235,7 @@ def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: floa
             "declare_payload": scenario.declare_payload,
             "payload_events": [{"t": e.t, "action": e.action} for e in scenario.payload_events],
             "noise": scenario.noise.to_json(),
+            "twin": scenario.twin, "twin_preset": cast(JSONValue, get_preset(scenario.twin).as_dict()),
             "fell_at_s": fell_at, "fall_reason": fall_reason, "mujoco_warnings": dict(warnings or {}),
         },
         "gt_contact_threshold_n": contact_threshold,

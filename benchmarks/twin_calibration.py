@@ -1,0 +1,151 @@
+"""Calibration of the twin against the real Go1: uncompensated errors per payload next to the paper's Table I (WBIC).
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/twin_calibration.py --duration 20 --jobs 2 --md outputs/calib.md
+
+Runs the uncompensated controller of a twin preset (default ``go1``) on the indoor operator profile (its first
+``--duration`` seconds) for each payload condition and seed, and prints JSON: per condition the paper's three-axis
+errors (linear over x, y, z in the world frame, angular over roll, pitch, yaw rates; sqrt of the summed per-axis
+mean squared errors after the first second) against the truth and against the robot's own estimate, the
+commanded-axes figures ((vx, vy) and yaw rate, base frame), whether and when it fell, the cost over 0 lb, and the
+Table I WBIC figures. The targets (issue 16): 0 lb linear 0.07-0.12 m/s, three-axis angular 0.3-0.5 rad/s,
+7.5 lb FL linear cost +30-60 %, 10 lb off-centre failing or nearly so. ``--md`` also writes the Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+# Table I (paper, indoor concrete), WBIC column: linear m/s, angular rad/s (three-axis, as its radar plots show)
+TABLE_I_WBIC: dict[str, tuple[float, float]] = {
+    "0lb": (0.091, 0.398), "5lb": (0.108, 0.416), "10lb": (0.124, 0.464), "5lb-F": (0.125, 0.466),
+    "7.5lb-F": (0.131, 0.463), "5lb-L": (0.117, 0.427), "7.5lb-L": (0.117, 0.424), "5lb-FL": (0.118, 0.477),
+    "7.5lb-FL": (0.133, 0.480),
+}
+DEFAULT_CONDITIONS = ("0lb", "5lb", "10lb", "7.5lb-F", "7.5lb-L", "7.5lb-FL", "10lb-FL")
+TARGETS = {"lin0": (0.07, 0.12), "ang0": (0.3, 0.5), "cost_fl": (0.30, 0.60)}
+
+
+def run_one(args: tuple[str, int, float, str]) -> dict[str, object]:
+    """Return the measured errors of one uncompensated run (condition, seed, duration, preset)."""
+    from rina_logs.replay.twin.scenarios import Scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    condition, seed, duration, preset = args
+    start = time.perf_counter()
+    log = simulate(Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration,
+                   seed=seed)
+    truth, est, cmd = log.paper_rmse(reference="truth"), log.paper_rmse(reference="estimate"), log.tracking_rmse()
+    return {"condition": condition, "seed": seed, "fell": bool(log.fell), "fell_at": log.fell_at,
+            "fall_reason": log.fall_reason, "sim_s": float(log.duration),
+            "linear": truth.linear, "angular": truth.angular, "linear_est": est.linear, "angular_est": est.angular,
+            "linear_cmd_axes": cmd.linear, "yaw_rate_cmd_axis": cmd.angular,
+            "wall_s": time.perf_counter() - start}
+
+
+def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict[str, object]]:
+    """Return one row per condition: seed means of every figure, falls counted, cost over 0 lb, Table I."""
+    out: list[dict[str, object]] = []
+    keys = ("linear", "angular", "linear_est", "angular_est", "linear_cmd_axes", "yaw_rate_cmd_axis")
+    for c in conditions:
+        mine = [r for r in rows if r["condition"] == c]
+        row: dict[str, object] = {"condition": c, "runs": len(mine), "falls": sum(bool(r["fell"]) for r in mine),
+                                  "fell_at": [r["fell_at"] for r in mine if r["fell"]]}
+        for k in keys:
+            row[k] = float(np.mean([float(r[k]) for r in mine]))  # type: ignore[arg-type]
+        paper = TABLE_I_WBIC.get(c)
+        row["paper_linear"], row["paper_angular"] = paper if paper else (None, None)
+        out.append(row)
+    base = next((r for r in out if r["condition"] == "0lb"), None)
+    for r in out:
+        if base is not None:
+            r["cost_linear"] = float(r["linear"]) / float(base["linear"]) - 1.0  # type: ignore[arg-type]
+            if r["paper_linear"] is not None:
+                r["paper_cost_linear"] = float(r["paper_linear"]) / TABLE_I_WBIC["0lb"][0] - 1.0  # type: ignore[arg-type]
+    return out
+
+
+def verdicts(table: list[dict[str, object]]) -> list[str]:
+    """Return one line per calibration target: met, or missed and by how much."""
+    by = {str(r["condition"]): r for r in table}
+    lines = []
+
+    def check(name: str, value: float, lo: float, hi: float, unit: str) -> None:
+        ok = lo <= value <= hi
+        miss = "" if ok else f" (missed by {min(abs(value - lo), abs(value - hi)):.3g}{unit})"
+        lines.append(f"{name}: {value:.3f}{unit} vs target {lo}-{hi}{unit}: {'met' if ok else 'MISSED'}{miss}")
+
+    if "0lb" in by:
+        check("0 lb linear", float(by["0lb"]["linear"]), *TARGETS["lin0"], " m/s")  # type: ignore[arg-type]
+        check("0 lb three-axis angular", float(by["0lb"]["angular"]), *TARGETS["ang0"], " rad/s")  # type: ignore[arg-type]
+    if "7.5lb-FL" in by and "cost_linear" in by["7.5lb-FL"]:
+        check("7.5 lb FL linear cost", float(by["7.5lb-FL"]["cost_linear"]), *TARGETS["cost_fl"], "")  # type: ignore[arg-type]
+    if "10lb-FL" in by:
+        r = by["10lb-FL"]
+        lines.append(f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s "  # type: ignore[arg-type]
+                     f"(real robot: all methods failed)")
+    return lines
+
+
+def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, object]) -> str:
+    """Return the calibration table as Markdown."""
+    def f(v: object, pct: bool = False) -> str:
+        if v is None:
+            return "–"
+        return f"{float(v) * 100:+.0f} %" if pct else f"{float(v):.3f}"  # type: ignore[arg-type]
+
+    out = [f"Twin calibration (preset `{meta['preset']}`, indoor profile, first {meta['duration']} s, seeds "
+           f"{meta['seeds']}); three-axis errors (paper's definition) vs truth / vs the robot's estimate; "
+           "Table I = real Go1 under WBIC.", "",
+           "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost | Table I lin "
+           "| Table I ang | Table I cost |", "|" + "---|" * 11]
+    for r in table:
+        out.append(f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
+                   f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
+                   f"{f(r.get('cost_linear'), True)} | {f(r['paper_linear'])} | {f(r['paper_angular'])} | "
+                   f"{f(r.get('paper_cost_linear'), True)} |")
+    return "\n".join([*out, "", *(f"- {line}" for line in lines), ""])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the calibration and print its JSON."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--preset", default="go1", help="twin preset (go1, legacy)")
+    ap.add_argument("--conditions", nargs="+", default=list(DEFAULT_CONDITIONS))
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds of the indoor profile per run")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--md", type=Path, help="also write the Markdown table here")
+    args = ap.parse_args(argv)
+    work = [(c, s, args.duration, args.preset) for c in args.conditions for s in args.seeds]
+    start = time.perf_counter()
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            rows = list(pool.map(run_one, work))
+    else:
+        rows = [run_one(w) for w in work]
+    table = summarise(rows, args.conditions)
+    lines = verdicts(table)
+    meta: dict[str, object] = {"preset": args.preset, "duration": args.duration, "seeds": args.seeds,
+                               "wall_s": round(time.perf_counter() - start, 1)}
+    print(json.dumps({**meta, "table": table, "verdicts": lines, "runs": rows}, indent=1))
+    if args.md is not None:
+        args.md.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.md.with_suffix(args.md.suffix + ".tmp")
+        tmp.write_text(markdown(table, lines, meta))
+        tmp.replace(args.md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

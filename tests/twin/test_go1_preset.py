@@ -1,0 +1,151 @@
+"""The go1 twin preset: convex MPC, joint drive, velocity-estimate error, plant armature, the paper's metrics."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rina_logs.errors import ConfigError
+from rina_logs.replay.twin.controller import ControllerConfig, WBICController
+from rina_logs.replay.twin.gait import TrotScheduler
+from rina_logs.replay.twin.mpc import ConvexMPC, MPCProblem
+from rina_logs.replay.twin.preset_models import EstimatedState, JointDrive
+from rina_logs.replay.twin.presets import DEFAULT_PRESET, EstimateError, controller_config, get_preset
+from rina_logs.replay.twin.scenarios import Scenario, load_scenarios
+from rina_logs.replay.twin.sim import simulate
+from rina_logs.replay.twin.twinlog import TwinLog
+
+MASS = 12.0
+INERTIA = np.diag([0.05, 0.2, 0.22])
+
+
+def _standing_problem(x_ref_shift: np.ndarray | None = None, n: int = 10) -> MPCProblem:
+    feet = np.array([[0.19, -0.13, -0.3], [0.19, 0.13, -0.3], [-0.19, -0.13, -0.3], [-0.19, 0.13, -0.3]])
+    x0 = np.zeros(12)
+    x0[5] = 0.3
+    x_ref = np.tile(x0, (n, 1))
+    if x_ref_shift is not None:
+        x_ref = x_ref + x_ref_shift
+    return MPCProblem(x0=x0, x_ref=x_ref, stance=np.ones((n, 4), dtype=bool), r_feet=np.tile(feet, (n, 1, 1)))
+
+
+def test_mpc_holds_the_weight_standing_and_pushes_towards_a_commanded_velocity() -> None:
+    mpc = ConvexMPC(MASS, INERTIA, mu=0.4)
+    f = mpc.solve(_standing_problem())
+    assert f.shape == (10, 4, 3)
+    assert abs(f[0, :, 2].sum() - MASS * 9.81) < 0.01 * MASS * 9.81  # weight carried, not front-loaded
+    assert np.abs(f[0, :, :2]).max() < 1.0  # nothing to push against
+    shift = np.zeros((10, 12))
+    shift[:, 9] = 0.5  # 0.5 m/s forward
+    f = mpc.solve(_standing_problem(shift))
+    assert f[0, :, 0].sum() > 5.0  # forward push
+    assert np.all(np.abs(f[..., :2]) <= 0.4 * f[..., 2:3] + 1e-6)  # friction pyramid
+    assert mpc.solves == 2
+
+
+def test_mpc_gives_swing_legs_no_force() -> None:
+    prob = _standing_problem()
+    stance = np.ones((10, 4), dtype=bool)
+    stance[:, [1, 2]] = False  # FL, RR in swing: a trot pair
+    f = ConvexMPC(MASS, INERTIA).solve(MPCProblem(prob.x0, prob.x_ref, stance, prob.r_feet))
+    assert np.all(f[:, [1, 2]] == 0.0) and f[0, :, 2].sum() > 0.8 * MASS * 9.81
+
+
+def test_joint_drive_torque_speed_limit_and_pd() -> None:
+    preset = get_preset("go1")
+    drive = JointDrive(preset, np.full(12, 20.0))
+    w_max = np.tile(np.asarray(preset.no_load_speed), 4)
+    ff = np.full(12, 10.0)
+    zero = np.zeros(12)
+    assert np.allclose(drive.torque(ff, zero, w_max, None, None), 0.0)  # motoring at no-load speed: nothing
+    assert np.allclose(drive.torque(ff, zero, -w_max, None, None), 10.0)  # braking is not limited
+    assert np.allclose(drive.torque(ff, zero, zero, None, None), 10.0)
+    pd = drive.torque(zero, zero, zero, np.full(12, 0.1), np.full(12, 1.0))
+    assert np.allclose(pd, preset.joint_kp * 0.1 + preset.joint_kd * 1.0)
+    assert not JointDrive(get_preset("legacy"), np.full(12, 20.0)).active
+
+
+def test_estimated_state_lags_and_has_correlated_noise_of_the_given_size() -> None:
+    lagged = EstimatedState(EstimateError(lag_s=0.02), 0.002, 50, np.random.default_rng(0))
+    out = [lagged.estimate(k, k * 0.002, np.array([1.0, 0, 0, 0]), np.array([k, 0.0, 0.0]))[1][0] for k in range(50)]
+    assert out[30] == pytest.approx(20.0) and out[5] == pytest.approx(0.0)  # 10 steps late, held at the start
+    n = 200_000
+    noisy = EstimatedState(EstimateError(sigma=0.04, tau_s=0.1), 0.002, n, np.random.default_rng(1))
+    x = noisy.noise[:, 0]
+    assert np.std(x) == pytest.approx(0.04, rel=0.1)
+    corr = np.corrcoef(x[:-50], x[50:])[0, 1]  # 50 steps = 0.1 s = one correlation time
+    assert corr == pytest.approx(math.exp(-1.0), abs=0.08)
+    drift = EstimatedState(EstimateError(yaw_drift=0.01), 0.002, 10, np.random.default_rng(2))
+    quat, vel = drift.estimate(0, 10.0, np.array([1.0, 0, 0, 0]), np.array([1.0, 0.0, 0.0]))
+    assert 2 * math.atan2(quat[3], quat[0]) == pytest.approx(0.1)  # 0.01 rad/s for 10 s
+    assert vel[:2] == pytest.approx([math.cos(0.1), math.sin(0.1)])
+
+
+def test_presets_default_and_bad_names() -> None:
+    assert DEFAULT_PRESET == "go1" and Scenario("s").twin == "go1"
+    legacy = controller_config("legacy")
+    assert legacy.force_planner == "srb" and legacy.hold_xy_position and legacy == ControllerConfig(
+        force_planner="srb", hold_xy_position=True)  # the old defaults, unchanged
+    go1 = controller_config("go1")
+    assert go1.force_planner == "mpc" and not go1.hold_xy_position and go1.armature == (0.01, 0.01, 0.02)
+    with pytest.raises(ConfigError, match="unknown twin preset 'nope'; known: legacy, go1"):
+        Scenario("s", twin="nope")
+    with pytest.raises(ConfigError, match="force_planner must be 'srb' or 'mpc', got 'lqr'"):
+        ControllerConfig(force_planner="lqr")
+    with pytest.raises(ConfigError, match="armature must be 3 numbers"):
+        ControllerConfig(armature=(0.1, -1.0, 0.0))
+
+
+def test_scenario_toml_selects_the_twin(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('[scenario.old]\npayload = "5lb"\ntwin = "legacy"\n')
+    assert load_scenarios(path)["old"].twin == "legacy"
+    path.write_text('[scenario.bad]\ntwin = "go2"\n')
+    with pytest.raises(ConfigError, match="unknown twin preset 'go2'"):
+        load_scenarios(path)
+
+
+def test_controller_model_knows_the_armature_the_shared_model_does_not() -> None:
+    ctl = WBICController(config=controller_config("go1"))
+    arm = ctl.model.armature[ctl.robot.v_index]
+    assert np.allclose(arm, np.tile([0.01, 0.01, 0.02], 4))
+    assert np.allclose(WBICController().model.armature, 0.0)
+
+
+def test_go1_run_uses_estimate_armature_and_reports_both_metrics() -> None:
+    log = simulate(Scenario("go1", payload="mount", profile="forward"), duration=2.5)
+    assert not log.fell
+    meta = log.metadata["scenario"]
+    assert isinstance(meta, dict) and meta["twin"] == "go1"
+    err = np.linalg.norm(log.est_linvel - log.gt_linvel, axis=1)[log.t > 0.5]
+    assert 0.01 < float(np.sqrt(np.mean(err**2))) < 0.2  # the controller ran on an estimate, not the truth
+    truth, est = log.paper_rmse(reference="truth"), log.paper_rmse(reference="estimate")
+    assert truth.linear != est.linear and np.isfinite([truth.linear, truth.angular, est.linear]).all()
+    assert truth.linear >= log.tracking_rmse().linear * 0.5
+
+
+def test_paper_metric_is_the_norm_over_three_axes_in_the_world_frame() -> None:
+    n = 1000
+    log = TwinLog.allocate(Scenario("m"), n)
+    log.t = np.arange(n) * 0.002 + 1.0
+    yaw = math.pi / 2  # facing +y: a forward command is a +y world velocity
+    log.gt_quat[:] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    log.b_ex[:, 0] = 0.5
+    log.gt_linvel[:] = [0.1, 0.5, 0.2]  # errors 0.1 (x) and 0.2 (z) in the world frame
+    log.gt_angvel[:, 0] = 0.3  # roll rate error
+    log.b_ex[:, 5] = 0.4
+    log.gt_angvel[:, 2] = 0.0  # yaw rate error 0.4
+    r = log.paper_rmse()
+    assert r.linear == pytest.approx(math.hypot(0.1, 0.2)) and r.angular == pytest.approx(0.5)
+    with pytest.raises(ConfigError, match="reference='odom'"):
+        log.paper_rmse(reference="odom")
+
+
+def test_trot_schedule_lines_up_with_mpc_steps() -> None:
+    # the go1 preset re-solves at each 30 ms step of the gait clock: a 0.36 s trot is 12 steps, a stance 6
+    cfg = controller_config("go1")
+    gait = TrotScheduler(cfg.gait_period, cfg.duty)
+    assert (gait.period / cfg.mpc_dt) == pytest.approx(12) and (gait.stance_time / cfg.mpc_dt) == pytest.approx(6)
