@@ -12,7 +12,9 @@
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
         [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]
-        [--no-physics]
+        [--no-physics] [--eq5] [--drop-duration S]
+
+The twin preset is the scenarios' default (``go1``): training data, held-out runs and the comparison all run on it.
 """
 
 from __future__ import annotations
@@ -89,6 +91,9 @@ def main() -> int:
     p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
     p.add_argument("--no-oracle", action="store_true", help="leave out the payload-aware controller (Oracle)")
     p.add_argument("--no-physics", action="store_true", help="leave out the diagnosed physics compensator")
+    p.add_argument("--eq5", action="store_true",
+                   help="also run RINA with the paper's literal residual (Eq. 5, compensator rina-eq5)")
+    p.add_argument("--drop-duration", type=float, default=None, help="length of the payload-drop run (compare's)")
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     work: Path = a.work
@@ -127,6 +132,9 @@ def main() -> int:
         argv += ["--conditions", *a.conditions]
     if not a.no_oracle:
         argv.append("--oracle")
+    if a.drop_duration is not None:
+        argv += ["--drop-duration", str(a.drop_duration)]
+    methods = [f"rina-eq5:{work / 'model_rina'}"] if a.eq5 else []
     if not a.no_physics:
         from rina_logs.replay.compare import TABLES
 
@@ -137,7 +145,9 @@ def main() -> int:
             found = list(pool.map(identify, [(c, 15.0, 300 + i, str(ident), a.realism) for i, c in enumerate(conds)]))
         figures["identify_s"] = time.perf_counter() - t3
         figures["identified"] = {c: _identified(Path(f)) for c, f in zip(conds, found, strict=True)}
-        argv += ["--methods", f"physics:{ident}/diag/{{condition}}/{{condition}}/params.json"]
+        methods.append(f"physics:{ident}/diag/{{condition}}/{{condition}}/params.json")
+    if methods:
+        argv += ["--methods", *methods]
     t2 = time.perf_counter()
     rc = cli(argv)
     figures["compare_s"] = time.perf_counter() - t2

@@ -8,9 +8,9 @@ controller's observation exactly as ``rina_logs.models.build_features`` builds t
 steps (K = 5 at 500 Hz: 100 Hz, as in the paper) by the one ``OnlineAdapter``.
 
 The loop's ``y_prev`` is a_act(t−1) − a_ex(t−1), measured against the NOMINAL command, and RINA
-adapts to it as Algorithm 2 line 4 writes (``residual="nominal"``, the default). Once ŷ is applied that
-is p − ŷ (p: the payload torque), so with the β blend M settles near ŷ ≈ p/2: the literal algorithm
-compensates about half of the residual. The alternative ``residual="command"`` learns
+adapts to it as Algorithm 2 line 4 writes with ``residual="nominal"`` (the compensator ``rina-eq5``). Once ŷ is
+applied that is p − ŷ (p: the payload torque), so with the β blend M settles near ŷ ≈ p/2: the literal algorithm
+compensates about half of the residual. The default, ``residual="command"``, learns
 a_act − (a_ex − ŷ) = y_prev + ŷ(t−1) ≈ p, the residual left after the command actually sent. It needs an
 a_act whose load split between stance feet is observable: with the minimum-norm split the part of ŷ that
 only shifts internal foot forces was fed back as residual and the robot fell within 1–2 s; with the feet's
@@ -103,11 +103,12 @@ class RinaCompensator(_ModelCompensator):
     """RINA in the loop: z_t = Ψ(x_t) per step, M from Algorithm 2 (or the Kalman law), ŷ_t = z_t M."""
 
     def __init__(self, model: ResidualModel, name: str, config: AdaptationConfig | None = None,
-                 *, init_from_training: bool = False, residual: str = "nominal") -> None:  # fmt: skip
+                 *, init_from_training: bool = False, residual: str = "command") -> None:  # fmt: skip
         super().__init__(model, name)
         if residual not in RESIDUAL_REFERENCES:
             raise ConfigError(f"residual reference {residual!r} unknown; known: {', '.join(RESIDUAL_REFERENCES)}")
         self.residual = residual
+        self.feed = "torque"  # "mpc": the loop hands the stance legs' ŷ to the controller's MPC as a wrench
         self.config = config or AdaptationConfig()
         m0 = model.mixing.get("M_all") if init_from_training else None
         n_basis = len(model.basis_one(np.zeros(len(model.feature_names))))
@@ -151,6 +152,11 @@ class RecordingCompensator:
                               obs.q, obs.dq, a_ex, yhat, y_left])  # fmt: skip
         self.rows.append((obs.t, rec))
         return np.asarray(yhat, dtype=np.float64)
+
+    @property
+    def feed(self) -> str:
+        """Return how the wrapped compensator's ŷ reaches the robot ("torque", or "mpc": as a wrench)."""
+        return str(getattr(self.inner, "feed", "torque"))
 
     def to_run(self, meta: RunMeta | None = None) -> Run:
         """Return the record as a residual Run: res_t = y(t) (the row the loop reported at t+1), last row dropped."""

@@ -49,8 +49,8 @@ SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5
 DROP_WINDOW_S = 0.5
 # "oracle": no compensator; the controller is given the true payload (replay.twin.oracle): what knowing the payload
 # exactly does for this controller.
-LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "oracle": "Oracle",
-          "physics": "Physics"}
+LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "rina-eq5": "RINA-Eq5",
+          "rina-mpc": "RINA-MPC", "oracle": "Oracle", "physics": "Physics"}
 CONDITION_FIELD = "{condition}"  # in a method spec: replaced by each trial's payload condition
 
 

@@ -1,4 +1,10 @@
-"""Registers the replay compensators with the twin: ``rina:MODEL``, ``rina-kalman:MODEL``, ``mlp:MODEL``.
+"""Registers the replay compensators with the twin: ``rina:``, ``rina-kalman:``, ``rina-eq5:``, ``mlp:MODEL``.
+
+``rina`` and ``rina-kalman`` learn the residual left after the command actually sent (``residual="command"``);
+``rina-eq5`` is Algorithm 2 with the paper's literal residual y = a_act − a_ex (Eq. 5, ``residual="nominal"``),
+which in the loop settles near half the payload torque; it is kept for comparison. ``rina-mpc`` is ``rina`` whose
+stance-leg prediction reaches the go1 twin's MPC as a known base wrench (respecting what the stance feet and the
+gait schedule can hold) instead of a torque added after the controller; swing legs still get the torque.
 
 Imported by ``rina_logs.replay.twin.compensator`` on first lookup (it lists this module in PROVIDERS).
 The adaptation uses ``AdaptationConfig()`` defaults; ``rina-logs compare`` passes its own options.
@@ -15,7 +21,7 @@ from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
 from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.replay.twin.compensator import Compensator, register_compensator
 
-KINDS: tuple[str, ...] = ("rina", "rina-kalman", "mlp")
+KINDS: tuple[str, ...] = ("rina", "rina-kalman", "rina-eq5", "rina-mpc", "mlp")
 
 
 @lru_cache(maxsize=16)
@@ -45,7 +51,11 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     cfg = config or AdaptationConfig()
     if cfg.law != law:
         cfg = AdaptationConfig(**{**cfg.__dict__, "law": law})
-    return RinaCompensator(model, name, cfg, init_from_training=init_from_training)
+    comp = RinaCompensator(model, name, cfg, init_from_training=init_from_training,
+                           residual="nominal" if kind == "rina-eq5" else "command")
+    if kind == "rina-mpc":
+        comp.feed = "mpc"
+    return comp
 
 
 def stale_twin_models(specs: list[str]) -> list[str]:

@@ -123,6 +123,7 @@ class WBICController:
         self._mpc_block: int | None = None
         self._mpc_forces = np.zeros((4, 3))
         self._z_target = cfg.body_height
+        self.disturbance: Vec | None = None  # (6,) known external wrench on the base for the MPC (world, at CoM)
         self._started = False
         self.t0 = 0.0
         self.yaw_des = 0.0
@@ -347,11 +348,35 @@ class WBICController:
             problem = mpc_problem(
                 rot, np.asarray(self.data.com[0], dtype=float), obs, (cmd[0], cmd[1], cmd[2]), v_cmd_world,
                 yaw + math.remainder(self.yaw_des - yaw, math.tau), self._z_target, feet, gait.stance, self.gait,
-                block * mpc.dt, gait_now, self._hips, self.ground_z + cfg.foot_radius, mpc.horizon, mpc.dt)
+                block * mpc.dt, gait_now, self._hips, self.ground_z + cfg.foot_radius, mpc.horizon, mpc.dt,
+                self.disturbance)
             self._mpc_forces = mpc.solve(problem)[0]
         out: Vec = self._mpc_forces[gait.stance]
         missing = gait.stance & (self._mpc_forces[:, 2] <= 0.0)
         if missing.any():  # a leg in stance that the plan had in swing (schedule edge): share the weight
             out = out.copy()
             out[missing[gait.stance], 2] = self._mass * GRAVITY / int(gait.stance.sum())
+        return out
+
+    def stance_wrench(self, yhat: Vec, stance: npt.NDArray[np.bool_]) -> Vec:
+        """Return the base wrench (6,: world force, moment about the CoM) that the stance legs' share of ``yhat`` holds.
+
+        ``yhat`` (12, our joint order) is a predicted residual torque: the motors would get a_ex − ŷ. On a stance leg
+        that extra torque −ŷ_i pushes the foot with Δf_i = J_i⁻ᵀ ŷ_i (τ = −J_iᵀ f for a ground reaction f), so the
+        disturbance it compensates is the wrench −Σ [Δf_i; (p_i − c) × Δf_i]. Uses the last step's kinematics.
+        """
+        model, data = self.model, self.data
+        com = np.asarray(data.com[0], dtype=float)
+        out = np.zeros(6)
+        for leg, fid in enumerate(self._foot_ids):
+            if not stance[leg]:
+                continue
+            cols = 6 + self._joint_cols[3 * leg:3 * leg + 3]
+            jac = pin.getFrameJacobian(model, data, fid, LWA)[:3, cols]
+            try:
+                df = np.linalg.solve(jac.T, np.asarray(yhat[3 * leg:3 * leg + 3], dtype=float))
+            except np.linalg.LinAlgError:  # a stretched-out leg: it cannot hold a force offset
+                continue
+            out[:3] -= df
+            out[3:] -= np.cross(data.oMf[fid].translation - com, df)
         return out

@@ -44,6 +44,7 @@ class MPCProblem:
     x_ref: Mat  # (N, 12) reference at steps 1..N
     stance: npt.NDArray[np.bool_]  # (N, 4) legs in stance at each step
     r_feet: Mat  # (N, 4, 3) foot position minus CoM, world frame, at each step
+    wrench: Mat | None = None  # (6,) known external force and moment about the CoM on the base, world frame
 
 
 def skew(v: Mat) -> Mat:
@@ -84,6 +85,10 @@ class ConvexMPC:
         c, s = math.cos(yaw), math.sin(yaw)
         rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         i_world_inv = np.linalg.inv(rz @ self.inertia_body @ rz.T)
+        if prob.wrench is not None:  # a known disturbance, held over the horizon
+            aff = aff.copy()
+            aff[6:9] += i_world_inv @ prob.wrench[3:] * self.dt
+            aff[9:12] += prob.wrench[:3] * (self.dt / self.mass)
         powers = [np.eye(NX)]
         for _ in range(n_steps):
             powers.append(a @ powers[-1])
@@ -130,7 +135,7 @@ class ConvexMPC:
 def mpc_problem(rot: Mat, com: Mat, obs: ControllerObs, cmd: tuple[float, float, float], v_cmd_world: Mat,
                 yaw_target: float, z_target: float, feet: Mat, stance_now: npt.NDArray[np.bool_],
                 gait: TrotScheduler, t_block: float, t_gait: float, hips: Mat, ground: float, horizon: int,
-                dt: float) -> MPCProblem:
+                dt: float, wrench: Mat | None = None) -> MPCProblem:
     """Return the MPC problem from the current state, the commanded velocity and the trot schedule ahead.
 
     The xy reference starts at the measured CoM each solve (no integral action on velocity); yaw follows the
@@ -165,4 +170,4 @@ def mpc_problem(rot: Mat, com: Mat, obs: ControllerObs, cmd: tuple[float, float,
                 hip = com_j[:2] + rz2 @ hips[leg] + v_ref[:2] * (0.5 * gait.stance_time)
                 foot = np.array([hip[0], hip[1], ground])
             r_feet[j, leg] = foot - com_j
-    return MPCProblem(x0=x0, x_ref=x_ref, stance=stance, r_feet=r_feet)
+    return MPCProblem(x0=x0, x_ref=x_ref, stance=stance, r_feet=r_feet, wrench=wrench)

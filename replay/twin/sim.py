@@ -214,6 +214,9 @@ def simulate(
         compensator.reset()
         probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt)
 
+    # a compensator with feed "mpc" hands its stance-leg prediction to the MPC as a disturbance instead of torque
+    feed_mpc = (compensator is not None and getattr(compensator, "feed", "torque") == "mpc"
+                and getattr(controller, "mpc", None) is not None and hasattr(controller, "stance_wrench"))
     log = TwinLog.allocate(scenario, n)
     timing = {"physics": 0.0, "controller": 0.0, "compensator": 0.0, "logging": 0.0}
     bar = None
@@ -259,6 +262,9 @@ def simulate(
             y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), log.foot_force[k])
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
+        if feed_mpc:  # stance legs' share goes to the MPC as a known wrench (next tick); swing legs get torque
+            controller.disturbance = controller.stance_wrench(yhat, out.contact_plan)  # type: ignore[attr-defined]
+            command = a_ex - np.where(np.repeat(out.contact_plan, 3), 0.0, yhat)
         if k == 0:
             motor.reset(command)
         tau_ff = motor.apply(command)

@@ -149,3 +149,61 @@ def test_trot_schedule_lines_up_with_mpc_steps() -> None:
     cfg = controller_config("go1")
     gait = TrotScheduler(cfg.gait_period, cfg.duty)
     assert (gait.period / cfg.mpc_dt) == pytest.approx(12) and (gait.stance_time / cfg.mpc_dt) == pytest.approx(6)
+
+
+def test_mpc_carries_a_known_disturbance_wrench() -> None:
+    mpc = ConvexMPC(MASS, INERTIA)
+    prob = _standing_problem()
+    push = MPCProblem(prob.x0, prob.x_ref, prob.stance, prob.r_feet, wrench=np.array([0.0, 0.0, -30.0, 0, 0, 0]))
+    f = mpc.solve(push)
+    assert f[0, :, 2].sum() == pytest.approx(MASS * 9.81 + 30.0, rel=0.01)  # holds the extra load at once
+
+
+class _ConstantMpcFeed:
+    """A compensator whose ŷ (constant) is to reach the MPC as a wrench on stance legs."""
+
+    name = "const-mpc"
+    feed = "mpc"
+
+    def __init__(self, yhat: np.ndarray) -> None:
+        self.yhat = yhat
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def update(self, obs: object, a_ex: np.ndarray, y_prev: np.ndarray | None) -> np.ndarray:
+        """Return the constant."""
+        return self.yhat
+
+
+def test_mpc_feed_sends_stance_legs_prediction_to_the_planner_not_the_motors() -> None:
+    yhat = np.tile([0.0, 0.5, 1.0], 4)
+    log = simulate(Scenario("feed", payload="mount", profile="forward"), duration=1.2,
+                   compensator=_ConstantMpcFeed(yhat))
+    assert not log.fell
+    stance = np.repeat(log.contact_plan, 3, axis=1)
+    sent = log.a_ex - log.tau_cmd  # what the motors got on top of the controller
+    assert np.allclose(sent[stance], 0.0) and np.allclose(sent[~stance], np.broadcast_to(yhat, sent.shape)[~stance])
+    assert (~stance).any()  # the trot started: swing legs still got the torque
+
+
+def test_stance_wrench_inverts_the_leg_jacobians() -> None:
+    import pinocchio as pin
+
+    from rina_logs.replay.twin.controller import LWA, ControllerObs
+
+    ctl = WBICController(config=controller_config("go1"))
+    obs = ControllerObs(0.0, np.array([0.0, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                        np.tile([0.0, 0.8, -1.6], 4), np.zeros(12))
+    ctl.reset(obs)
+    df = np.array([[1.0, 0.0, 5.0], [0.0, -2.0, 5.0], [0.0, 0.0, 7.0], [3.0, 0.0, 0.0]])
+    yhat = np.zeros(12)
+    for leg, fid in enumerate(ctl._foot_ids):
+        cols = 6 + ctl._joint_cols[3 * leg:3 * leg + 3]
+        yhat[3 * leg:3 * leg + 3] = pin.getFrameJacobian(ctl.model, ctl.data, fid, LWA)[:3, cols].T @ df[leg]
+    stance = np.array([True, False, False, True])
+    w = ctl.stance_wrench(yhat, stance)
+    assert w[:3] == pytest.approx(-(df[0] + df[3]), abs=1e-9)
+    com = ctl.data.com[0]
+    moment = -sum(np.cross(ctl.data.oMf[ctl._foot_ids[i]].translation - com, df[i]) for i in (0, 3))
+    assert w[3:] == pytest.approx(moment, abs=1e-9)
