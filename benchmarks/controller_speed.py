@@ -2,6 +2,13 @@
 
     .venv/bin/python benchmarks/controller_speed.py                # timing JSON (10 s operator-style mix)
     .venv/bin/python benchmarks/controller_speed.py --table        # 60 s tracking table, every payload x profile
+    .venv/bin/python benchmarks/controller_speed.py --whole-command --duration 60   # `rina-logs twin run`, one core
+
+--preset picks the controller configuration (twin preset: go1, the default, or legacy). --whole-command times the
+whole command (interpreter start-up, imports, plant build, the 60 s closed loop with the preset's plant, joint
+drive and estimate, writing the MCAP log) for each preset in --presets, pinned to one core, and reports simulated
+seconds per CPU second of the child (robust to other load) and per wall second, with the ratio to the first preset
+measured in the same process. Goal: >= 3x real time for go1.
 
 The loop is deliberately self-contained (the twin harness lives in replay/twin/sim.py): it loads the bundled
 go1.xml into MuJoCo, welds payload boxes to the trunk in a copy of the XML, starts from keyframe "stand",
@@ -159,6 +166,40 @@ def run_loop(profile: str, duration: float, payload: str = "mount only",
     return LoopResult(fell, t, lin, ang, step_s[: k + 1], sim_s)
 
 
+def whole_command(presets: list[str], duration: float) -> dict[str, object]:
+    """Return wall and CPU time of ``rina-logs twin run`` (mount, indoor, ``duration`` s) per preset, one core."""
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+
+    def pin() -> None:  # one core, as the goal says
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+
+    out: dict[str, object] = {"duration_s": duration, "command": "rina-logs twin run --scenario mount --twin P "
+                              f"--duration {duration:g} --no-progress --out FILE.mcap", "presets": {}}
+    rows: dict[str, dict[str, float]] = {}
+    with tempfile.TemporaryDirectory(prefix="rina-speed-") as tmp:
+        for preset in presets:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount", "--twin", preset,
+                            "--duration", f"{duration:g}", "--no-progress", "--force", "--out",
+                            f"{tmp}/{preset}.mcap"], check=True, preexec_fn=pin, capture_output=True)
+            wall = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            rows[preset] = {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
+                            "real_time_factor_cpu": round(duration / cpu, 2),
+                            "real_time_factor_wall": round(duration / wall, 2)}
+    base = rows[presets[0]]["cpu_s"]
+    for row in rows.values():
+        row[f"cpu_ratio_to_{presets[0]}"] = round(row["cpu_s"] / base, 2)
+    out["presets"] = rows
+    return out
+
+
 def main() -> None:
     """Print timing JSON (per-step means by part, RTF on one core), or the tracking table with --table."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -168,14 +209,22 @@ def main() -> None:
                     help="cpu: this thread's CPU time (robust to other load on the machine); wall: perf_counter")
     ap.add_argument("--payloads", default=",".join(PAYLOADS), help="comma-separated payload labels for --table")
     ap.add_argument("--profiles", default=",".join(PROFILES), help="comma-separated command profiles for --table")
+    ap.add_argument("--preset", default="go1", help="twin preset whose controller configuration is timed")
+    ap.add_argument("--whole-command", action="store_true", help="time `rina-logs twin run` per preset")
+    ap.add_argument("--presets", default="legacy,go1", help="comma-separated presets for --whole-command")
     args = ap.parse_args()
+    if args.whole_command:
+        print(json.dumps(whole_command(args.presets.split(","), args.duration or 60.0), indent=1))
+        return
     if not args.table:
         dur = args.duration or 10.0
-        c = ctl.WBICController()
+        from rina_logs.replay.twin.presets import controller_config
+
+        c = ctl.WBICController(config=controller_config(args.preset))
         r = run_loop("mixed", dur, controller=c, clock=time.thread_time if args.clock == "cpu" else time.perf_counter)
         n = len(r.step_s)
         print(json.dumps({
-            "profile": "mixed", "clock": args.clock, "duration_s": dur, "fell": r.fell,
+            "profile": "mixed", "preset": args.preset, "clock": args.clock, "duration_s": dur, "fell": r.fell,
             "controller_us_per_step": {**{k: round(1e6 * v / c.steps, 1) for k, v in c.timing.items()},
                                        "total_mean": round(1e6 * float(r.step_s.mean()), 1),
                                        "total_median": round(1e6 * float(np.median(r.step_s)), 1),

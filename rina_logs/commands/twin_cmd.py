@@ -37,6 +37,7 @@ def register(subparsers: Any) -> None:
     r.add_argument("--terrain", help="replace the scenario's terrain (concrete, dirt, grass, gravel)")
     r.add_argument("--profile", help="replace the command profile (indoor, outdoor, forward, lateral, yaw, stand)")
     r.add_argument("--realism", help="replace the realism preset (ideal, realistic)")
+    r.add_argument("--twin", help="replace the twin preset: go1 (default: MPC, armature, estimate error) or legacy")
     r.add_argument("--plant", type=Path, help="MJCF of the simulated robot (the controller keeps the nominal Go1)")
     r.add_argument("--compensator", default="none", help="compensator in the loop, NAME or NAME:ARG (default none)")
     r.add_argument("--effect", action="append", default=[], metavar="KIND:K=V,...",
@@ -76,6 +77,11 @@ def run_list(args: argparse.Namespace) -> int:
     print("realism presets:")
     for r in REALISM.values():
         print(f"  {r.name:<10} {r.description}")
+    from rina_logs.replay.twin.presets import DEFAULT_PRESET, TWIN_PRESETS
+
+    print(f"twin presets (--twin, default {DEFAULT_PRESET}):")
+    for tp in TWIN_PRESETS.values():
+        print(f"  {tp.name:<10} {tp.description}")
     print("effects (--effect KIND:key=value,...):")
     for kind, (desc, params) in EFFECT_KINDS.items():
         keys = ", ".join(f"{k}={spec.default}" for k, spec in params.items())
@@ -97,8 +103,8 @@ def run_sim(args: argparse.Namespace) -> int:
     if out.exists() and not args.force:
         raise OutputExists(path=out)
     scenario = get_scenario(args.scenario, load_scenarios(args.scenarios) if args.scenarios else None)
-    changes: dict[str, object] = {k: getattr(args, k) for k in ("payload", "terrain", "profile", "realism")
-                                  if getattr(args, k) is not None}
+    overridable = ("payload", "terrain", "profile", "realism", "twin")
+    changes: dict[str, object] = {k: getattr(args, k) for k in overridable if getattr(args, k) is not None}
     if args.effect:
         changes["effects"] = scenario.effects + tuple(parse_effect(e, declared=not args.undeclared)
                                                       for e in args.effect)
