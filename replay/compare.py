@@ -172,6 +172,12 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
     # With ŷ applied, y = a_act − a_ex = p − ŷ already is the prediction error of the payload torque p
     # (subtracting ŷ again would count the compensation twice).
     residual = float(np.sqrt(np.nanmean(y[keep] ** 2))) if keep.any() else None
+    truth, est = log.paper_rmse(SKIP_S, "truth"), log.paper_rmse(SKIP_S, "estimate")
+    # the paper's three-axis figures (world-frame linear, roll/pitch/yaw rates) vs the truth and vs the robot's
+    # own estimate; the twin preset says which controller, plant and estimate ran
+    paper: dict[str, JSONValue] = {"paper_linear": truth.linear, "paper_angular": truth.angular,
+                                   "paper_linear_est": est.linear, "paper_angular_est": est.angular,
+                                   "twin": scenario.twin}
     return TrialResult(
         trial.condition,
         trial.terrain,
@@ -187,6 +193,7 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         float(log.duration),
         time.perf_counter() - start,
         residual,
+        extra=paper,
     )
 
 

@@ -33,6 +33,11 @@ class Cell:
     failed: int
     linear_3d: float = math.nan  # RMSE of the whole (vx, vy, vz) error: the paper's b = [ṗ, Θ̇] in full
     angular_3d: float = math.nan  # RMSE of the whole (roll, pitch, yaw rate) error
+    # the paper's definition: linear over x, y, z in the WORLD frame, vs the truth and vs the robot's estimate
+    paper_linear: float = math.nan
+    paper_angular: float = math.nan
+    paper_linear_est: float = math.nan
+    paper_angular_est: float = math.nan
 
     def mark(self) -> str:
         """Return the failure mark of the cell."""
@@ -51,11 +56,14 @@ def cells(results: Sequence[TrialResult]) -> dict[tuple[str, str], Cell]:
         # per-axis RMSEs over the same samples: the RMSE of the 3-vector is the root of their squares' sum
         lin3 = float(np.mean([math.hypot(*r.linear_axes) for r in ok])) if ok else math.nan
         ang3 = float(np.mean([math.hypot(*r.angular_axes) for r in ok])) if ok else math.nan
-        out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok), lin3, ang3)
+        paper = [float(np.mean([float(r.extra.get(k, math.nan)) for r in ok])) if ok else math.nan
+                 for k in PAPER_KEYS]
+        out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok), lin3, ang3, *paper)
     return out
 
 
-METRICS = ("linear", "angular", "linear_3d", "angular_3d")
+PAPER_KEYS = ("paper_linear", "paper_angular", "paper_linear_est", "paper_angular_est")
+METRICS = ("linear", "angular", "linear_3d", "angular_3d", *PAPER_KEYS)
 
 
 def improvement(method: float, base: float) -> float:
@@ -128,9 +136,18 @@ def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], la
     rows += _average_rows(averages, ("linear", "angular"), labels, baseline)
     three_header = ["average", *(f"{lab} lin3 (m/s)" for lab in labels), *(f"{lab} ang3 (rad/s)" for lab in labels)]
     three = _average_rows(averages, ("linear_3d", "angular_3d"), labels, baseline)
-    return "\n\n".join([
+    parts = [
         str(markdown_table(header, rows)),
         "All three axes (x, y, z / roll, pitch, yaw rate; what the paper's b = [ṗ, Θ̇] holds in full; the "
         "uncommanded axes count as errors from zero):",
         str(markdown_table(three_header, three)),
-    ])
+    ]
+    have_paper = any(math.isfinite(cell.paper_linear) for cell in c.values())
+    if have_paper:
+        paper = _average_rows(averages, ("paper_linear", "paper_angular"), labels, baseline)
+        est = _average_rows(averages, ("paper_linear_est", "paper_angular_est"), labels, baseline)
+        parts += ["The paper's definition (linear x, y, z in the world frame, angular roll, pitch, yaw rates), "
+                  "against the truth:", str(markdown_table(three_header, paper)),
+                  "The same against the robot's own estimate (what a real robot measures itself by):",
+                  str(markdown_table(three_header, est))]
+    return "\n\n".join(parts)

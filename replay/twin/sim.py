@@ -14,7 +14,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -263,7 +263,8 @@ def simulate(
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
         if feed_mpc:  # stance legs' share goes to the MPC as a known wrench (next tick); swing legs get torque
-            controller.disturbance = controller.stance_wrench(yhat, out.contact_plan)  # type: ignore[attr-defined]
+            planner: Any = controller
+            planner.disturbance = planner.stance_wrench(yhat, out.contact_plan)
             command = a_ex - np.where(np.repeat(out.contact_plan, 3), 0.0, yhat)
         if k == 0:
             motor.reset(command)

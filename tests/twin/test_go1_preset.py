@@ -207,3 +207,23 @@ def test_stance_wrench_inverts_the_leg_jacobians() -> None:
     com = ctl.data.com[0]
     moment = -sum(np.cross(ctl.data.oMf[ctl._foot_ids[i]].translation - com, df[i]) for i in (0, 3))
     assert w[3:] == pytest.approx(moment, abs=1e-9)
+
+
+def test_compare_tables_average_the_paper_metric_against_truth_and_estimate() -> None:
+    from rina_logs.replay.compare import TrialResult
+    from rina_logs.replay.tables import table_data, table_markdown
+
+    def trial(label: str, seed: int, lin: float) -> TrialResult:
+        return TrialResult("7.5lb-FL", "concrete", label.lower(), label, seed, 0.1, 0.2, [0.1, 0.0, 0.0],
+                           [0.0, 0.0, 0.2], False, None, 10.0, 1.0,
+                           extra={"paper_linear": lin, "paper_angular": 0.4, "paper_linear_est": lin + 0.01,
+                                  "paper_angular_est": 0.41})
+
+    results = [trial("WBIC", 0, 0.10), trial("WBIC", 1, 0.12), trial("RINA", 0, 0.088), trial("RINA", 1, 0.088)]
+    data = table_data(results, ["7.5lb-FL"], ["WBIC", "RINA"])
+    ood = data["averages"]["ood"]  # type: ignore[index,call-overload]
+    assert ood["WBIC"]["paper_linear"] == pytest.approx(0.11)
+    assert ood["RINA"]["paper_linear_improvement_pct"] == pytest.approx(20.0)
+    assert ood["RINA"]["paper_linear_est"] == pytest.approx(0.098)
+    md = table_markdown(results, ["7.5lb-FL"], ["WBIC", "RINA"])
+    assert "The paper's definition" in md and "20.00%" in md and "robot's own estimate" in md
