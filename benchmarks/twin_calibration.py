@@ -36,12 +36,37 @@ DEFAULT_CONDITIONS = ("0lb", "5lb", "10lb", "7.5lb-F", "7.5lb-L", "7.5lb-FL", "1
 TARGETS = {"lin0": (0.07, 0.12), "ang0": (0.3, 0.5), "cost_fl": (0.30, 0.60)}
 
 
-def run_one(args: tuple[str, int, float, str]) -> dict[str, object]:
-    """Return the measured errors of one uncompensated run (condition, seed, duration, preset)."""
+def variant_preset(base: str, controller: dict[str, object], estimate: dict[str, float]) -> str:
+    """Register (in this process) a variant of preset ``base`` with some settings changed; return its name."""
+    import dataclasses
+
+    from rina_logs.replay.twin.presets import TWIN_PRESETS, get_preset
+
+    if not controller and not estimate:
+        return base
+    p = get_preset(base)
+    name = f"{base}-variant"
+    TWIN_PRESETS[name] = dataclasses.replace(p, name=name, controller={**p.controller, **controller},
+                                             estimate=dataclasses.replace(p.estimate, **estimate))
+    return name
+
+
+def _value(text: str) -> object:
+    """Return ``text`` as JSON if it parses (numbers, lists, booleans), else as the string."""
+    try:
+        value: object = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    return tuple(value) if isinstance(value, list) else value
+
+
+def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float]]) -> dict[str, object]:
+    """Return the measured errors of one uncompensated run (condition, seed, duration, preset, overrides)."""
     from rina_logs.replay.twin.scenarios import Scenario
     from rina_logs.replay.twin.sim import simulate
 
-    condition, seed, duration, preset = args
+    condition, seed, duration, base, ctrl, est_over = args
+    preset = variant_preset(base, ctrl, est_over)
     start = time.perf_counter()
     log = simulate(Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration,
                    seed=seed)
@@ -104,7 +129,10 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
             return "–"
         return f"{float(v) * 100:+.0f} %" if pct else f"{float(v):.3f}"  # type: ignore[arg-type]
 
-    out = [f"Twin calibration (preset `{meta['preset']}`, indoor profile, first {meta['duration']} s, seeds "
+    changed = {**meta.get("controller_overrides", {}), **meta.get("estimate_overrides", {})}  # type: ignore[dict-item]
+    with_changes = f" with {changed}" if changed else ""
+    out = [f"Twin calibration (preset `{meta['preset']}`{with_changes}, indoor profile, first {meta['duration']} s, "
+           f"seeds "
            f"{meta['seeds']}); three-axis errors (paper's definition) vs truth / vs the robot's estimate; "
            "Table I = real Go1 under WBIC.", "",
            "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost | Table I lin "
@@ -126,8 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of the indoor profile per run")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--md", type=Path, help="also write the Markdown table here")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change a controller setting of the preset (JSON value), e.g. kd_pos=[5,5,25]")
+    ap.add_argument("--estimate", action="append", default=[], metavar="KEY=VALUE",
+                    help="change the estimate error model, e.g. sigma=0.03")
     args = ap.parse_args(argv)
-    work = [(c, s, args.duration, args.preset) for c in args.conditions for s in args.seeds]
+    ctrl = {k: _value(v) for k, _, v in (item.partition("=") for item in args.set)}
+    est = {k: float(v) for k, _, v in (item.partition("=") for item in args.estimate)}
+    work = [(c, s, args.duration, args.preset, ctrl, est) for c in args.conditions for s in args.seeds]
     start = time.perf_counter()
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
@@ -136,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = [run_one(w) for w in work]
     table = summarise(rows, args.conditions)
     lines = verdicts(table)
-    meta: dict[str, object] = {"preset": args.preset, "duration": args.duration, "seeds": args.seeds,
+    meta: dict[str, object] = {"preset": args.preset, "controller_overrides": ctrl, "estimate_overrides": est,
+                               "duration": args.duration, "seeds": args.seeds,
                                "wall_s": round(time.perf_counter() - start, 1)}
     print(json.dumps({**meta, "table": table, "verdicts": lines, "runs": rows}, indent=1))
     if args.md is not None:

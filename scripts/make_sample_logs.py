@@ -51,7 +51,9 @@ class Sample:
     def build(self) -> Scenario:
         """Return the scenario this sample runs."""
         effects = tuple(parse_effect(e, declared=not self.undeclared) for e in self.effects)
-        return get_scenario(self.scenario).with_overrides(profile=self.profile, effects=effects)
+        # the committed samples come from the legacy twin (ideal motors, true velocity): regenerating them on go1
+        # would move every figure measured on them; a go1 sample needs its own entry
+        return get_scenario(self.scenario).with_overrides(profile=self.profile, effects=effects, twin="legacy")
 
     def spec(self) -> dict[str, object]:
         """Return the generator inputs of this sample (recorded in the manifest)."""

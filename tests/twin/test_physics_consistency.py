@@ -19,7 +19,8 @@ from rina_logs.robots.model import load_robot
 
 
 def test_swing_leg_torques_match_the_nominal_model() -> None:
-    log = simulate(get_scenario("10lb").with_overrides(profile="forward"), duration=2.5)
+    # the legacy twin: its plant has nothing the nominal model lacks (go1 adds armature and friction on purpose)
+    log = simulate(get_scenario("10lb").with_overrides(profile="forward", twin="legacy"), duration=2.5)
     assert not log.fell
     robot = load_robot()
     data = robot.new_data()
@@ -46,7 +47,8 @@ def test_swing_leg_torques_match_the_nominal_model() -> None:
 def test_injected_friction_shows_in_the_swing_leg_residual() -> None:
     """FR friction (Coulomb 0.3 N*m, viscous 0.05 N*m*s/rad): tau_meas − nominal ID on the swinging FR leg fits it."""
     effect = parse_effect("friction:joints=FR_*,coulomb=0.3,viscous=0.05")
-    log = simulate(get_scenario("mount").with_overrides(profile="forward", effects=(effect,)), duration=2.5)
+    log = simulate(get_scenario("mount").with_overrides(profile="forward", effects=(effect,), twin="legacy"),
+                   duration=2.5)
     robot = load_robot()
     data = robot.new_data()
     v_body = log.body_linvel()

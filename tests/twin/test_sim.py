@@ -77,8 +77,9 @@ class _Recorder:
 
 def test_compensator_in_the_loop_gets_the_nominal_residual(standing_pd: StandingPD) -> None:
     comp = _Recorder()
-    log = simulate(get_scenario("mount").with_overrides(profile="stand"), duration=0.3, controller=standing_pd,
-                   compensator=comp)
+    # legacy: the probe's nominal model and the true velocity are what this test recomputes y from
+    log = simulate(get_scenario("mount").with_overrides(profile="stand", twin="legacy"), duration=0.3,
+                   controller=standing_pd, compensator=comp)
     np.testing.assert_allclose(log.tau_cmd, log.a_ex - 0.3)
     np.testing.assert_allclose(log.yhat, 0.3)
     assert comp.y_prev[0] is None and len(comp.y_prev) == len(log)
@@ -120,11 +121,13 @@ def test_metadata_declares_only_what_the_scenario_declares(standing_pd: Standing
 
 
 def test_sensor_noise_of_the_realistic_preset(standing_pd: StandingPD) -> None:
-    log = simulate(get_scenario("realistic").with_overrides(profile="stand"), duration=1.0, controller=standing_pd)
+    # legacy: the go1 preset adds the estimate's yaw drift to the logged orientation on top of the IMU noise
+    log = simulate(get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=1.0,
+                   controller=standing_pd)
     assert np.std(log.imu_gyro - log.gt_angvel) == pytest.approx(0.005, rel=0.1)
     angle = 2 * np.arccos(np.clip(np.abs(np.sum(log.imu_quat * log.gt_quat, axis=1)), 0, 1))
     assert np.sqrt(np.mean(angle**2)) == pytest.approx(0.002 * np.sqrt(3), rel=0.15)
-    assert simulate(get_scenario("realistic").with_overrides(profile="stand"), duration=0.2,
+    assert simulate(get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=0.2,
                     controller=StandingPD()).q[5] == pytest.approx(log.q[5])  # same seed, same noise
     with pytest.raises(ConfigError, match="duration=-1"):
         simulate(get_scenario("mount"), duration=-1, controller=standing_pd)
