@@ -30,7 +30,8 @@ def clean_250hz(twin_folder: Path) -> Run:
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
 
-    log = simulate(get_scenario("5lb").with_overrides(profile="lateral"), duration=3.0, seed=1)
+    # the legacy twin: a plant with only the declared payload (go1 adds undeclared armature and friction)
+    log = simulate(get_scenario("5lb").with_overrides(profile="lateral", twin="legacy"), duration=3.0, seed=1)
     path = log.write(twin_folder / "clean_250hz.mcap", overwrite=True, rate_hz=250.0)
     run: Run = import_log(path, get_preset("ros2-standard"))
     assert run.meta.sample_rate_hz == pytest.approx(250.0, rel=0.01)
@@ -90,7 +91,7 @@ def test_command_delay_at_250hz(twin_folder: Path, robot: RobotModel) -> None:
     from rina_logs.replay.twin.sim import simulate
 
     delay = parse_effect("delay:steps=2", declared=False)  # two 2 ms control steps
-    sc = get_scenario("mount").with_overrides(profile="lateral", effects=(delay,))
+    sc = get_scenario("mount").with_overrides(profile="lateral", effects=(delay,), twin="legacy")
     path = simulate(sc, duration=3.0, seed=0).write(twin_folder / "delay_250hz.mcap", overwrite=True, rate_hz=250.0)
     run = import_log(path, get_preset("ros2-standard"))
     for config in (DiagnoseConfig(command_period_s=CONTROL_PERIOD_S), DiagnoseConfig()):

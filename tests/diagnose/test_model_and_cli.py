@@ -179,7 +179,7 @@ def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
 
     _, params, _ = write_augmented(tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001,
                                    payload=PayloadInfo())
-    log = simulate(get_scenario("mount").with_overrides(profile="forward"), duration=1.5,
+    log = simulate(get_scenario("mount").with_overrides(profile="forward", twin="legacy"), duration=1.5,
                    compensator=make_compensator(f"physics:{params}"))
     assert not log.fell and np.all(np.isfinite(log.yhat))
     walking = log.t > 0.6
