@@ -100,7 +100,9 @@ def dynamics_inputs(run: Run, robot: RobotModel, *, foot_radius_m: float | None 
     if stance_prior not in STANCE_PRIORS:
         raise ConfigError(f"dynamics stance_prior {stance_prior!r} unknown; use one of {list(STANCE_PRIORS)}")
     if stance_prior == "auto":
-        stance_prior = "foot_force" if run.has("foot_force") else "none"
+        est = run.meta.stage("estimate")
+        counts = est is not None and est.params.get("foot_force_unit") == "counts"  # not newtons: no force split
+        stance_prior = "foot_force" if run.has("foot_force") and not counts else "none"
     if stance_prior == "foot_force" and not run.has("foot_force"):
         raise MissingField("stance_prior='foot_force' but the Run has no foot_force columns", path=run.path)
     stage = run.meta.stage("estimate")

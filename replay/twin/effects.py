@@ -69,8 +69,26 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
         "z": ParamSpec(0.09, "COM offset up, m", -0.2, 0.4),
         "size": ParamSpec(0.10, "edge of the cube used for its inertia, m", 0.0, 0.5),
     }),
+    # kinematic and contact effects (issue 15): what makes leg odometry on a real robot under- or over-read
+    "calf_scale": ("calves longer (or shorter) than the nominal model: knee-to-foot distance times `scale`", {
+        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+        "scale": ParamSpec(1.0, "calf length scale", 0.7, 1.3),
+    }),
+    "foot_radius": ("foot spheres of another radius (the foot centre stays; the sole moves)", {
+        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+        "radius": ParamSpec(0.02, "foot sphere radius, m", 0.005, 0.06),
+    }),
+    "foot_contact": ("softer (or stiffer) foot-ground contact: MuJoCo solref / solimp of the feet", {
+        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+        "timeconst": ParamSpec(0.02, "solref time constant, s (larger = softer)", 0.002, 0.2),
+        "dampratio": ParamSpec(1.0, "solref damping ratio", 0.1, 5.0),
+        "dmin": ParamSpec(0.9, "solimp impedance at zero penetration", 0.0, 0.9999),
+        "dmax": ParamSpec(0.95, "solimp impedance at `width` penetration", 0.0, 0.9999),
+        "width": ParamSpec(0.001, "solimp width, m", 0.0, 0.1),
+    }),
 }
-MODEL_KINDS = ("friction", "spring", "foot_friction", "link_mass", "payload")
+MODEL_KINDS = ("friction", "spring", "foot_friction", "link_mass", "payload", "calf_scale", "foot_radius",
+               "foot_contact")
 MOTOR_KINDS = ("motor_scale", "torque_bias", "delay")
 
 
@@ -261,11 +279,71 @@ def _spring(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
 
 def _foot_friction(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
     geoms = index.foot_geom[match_legs(str(e.params["legs"]))]
-    # The foot outranks the floor, so the contact takes the foot's friction and (copied here) the floor's softness.
-    m.geom_priority[geoms] = m.geom_priority[index.floor_geom] + 1
+    _outrank_floor(m, index, geoms)
     m.geom_friction[geoms, 0] = e.number("mu")
-    m.geom_solref[geoms] = m.geom_solref[index.floor_geom]
-    m.geom_solimp[geoms] = m.geom_solimp[index.floor_geom]
+
+
+def _outrank_floor(m: mujoco.MjModel, index: PlantIndex, geoms: np.ndarray) -> None:
+    """Give feet priority over the floor (the contact then takes the feet's friction and softness), copying the
+    floor's sliding friction and softness into feet that did not outrank it yet, so one foot effect keeps another's."""
+    fresh = geoms[m.geom_priority[geoms] <= m.geom_priority[index.floor_geom]]
+    m.geom_friction[fresh, 0] = m.geom_friction[index.floor_geom, 0]
+    m.geom_solref[fresh] = m.geom_solref[index.floor_geom]
+    m.geom_solimp[fresh] = m.geom_solimp[index.floor_geom]
+    m.geom_priority[geoms] = m.geom_priority[index.floor_geom] + 1
+
+
+def _foot_contact(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    geoms = index.foot_geom[match_legs(str(e.params["legs"]))]
+    _outrank_floor(m, index, geoms)
+    m.geom_solref[geoms] = (e.number("timeconst"), e.number("dampratio"))
+    m.geom_solimp[geoms, :3] = (e.number("dmin"), e.number("dmax"), e.number("width"))
+
+
+def _keep_stance_depth(m: mujoco.MjModel, index: PlantIndex, edit: Callable[[], None]) -> None:
+    """Run ``edit`` (which moves the soles) and raise the 'stand' keyframe by however much lower the lowest sole
+    went, so the plant starts as deep in the floor as the nominal one (not dropped onto, or popped out of, it)."""
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "stand")
+
+    def lowest_sole() -> float:
+        d = mujoco.MjData(m)
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, key)
+        mujoco.mj_kinematics(m, d)
+        return float(np.min(d.geom_xpos[index.foot_geom, 2] - m.geom_size[index.foot_geom, 0]))
+
+    before = lowest_sole()
+    edit()
+    if key >= 0:
+        m.key_qpos[key, 2] += before - lowest_sole()
+
+
+def _calf_scale(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    legs = match_legs(str(e.params["legs"]))
+    scale = e.number("scale")
+
+    def edit() -> None:
+        for leg in legs:
+            calf = index.link_body[f"{LEGS[leg]}_calf"]
+            # everything the calf body carries (foot sphere and site, the calf capsule, its COM) stretches along it
+            for g in np.flatnonzero(m.geom_bodyid == calf):
+                m.geom_pos[g] *= scale
+                if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                    m.geom_size[g, 1] *= scale
+            m.site_pos[m.site_bodyid == calf] *= scale
+            m.body_ipos[calf] *= scale
+
+    _keep_stance_depth(m, index, edit)
+
+
+def _foot_radius(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
+    geoms = index.foot_geom[match_legs(str(e.params["legs"]))]
+
+    def edit() -> None:
+        m.geom_size[geoms, 0] = e.number("radius")
+        m.geom_rbound[geoms] = e.number("radius")
+
+    _keep_stance_depth(m, index, edit)
 
 
 def _link_mass(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
@@ -276,6 +354,7 @@ def _link_mass(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
 
 _MODEL_APPLY: dict[str, Callable[[mujoco.MjModel, PlantIndex, EffectSpec], None]] = {
     "friction": _friction, "spring": _spring, "foot_friction": _foot_friction, "link_mass": _link_mass,
+    "calf_scale": _calf_scale, "foot_radius": _foot_radius, "foot_contact": _foot_contact,
 }  # fmt: skip
 
 

@@ -47,6 +47,9 @@ def register(subparsers: Any) -> None:
     r.add_argument("--duration", type=float, help="seconds to simulate (default: the profile's length)")
     r.add_argument("--seed", type=int, help="seed for terrain and sensor noise (default: the scenario's)")
     r.add_argument("--rate", type=float, help="rate of the joint/IMU topics in the log, Hz (default 500)")
+    r.add_argument("--sensors", choices=("full", "real"), default="full",
+                   help="full: every channel, ideal units (default); real: a real robot's set (joint positions, "
+                        "biased IMU at 250 Hz held on the log clock, foot counts; CSV only; gt_* kept)")
     r.add_argument("--force", action="store_true", help="replace the output if it exists")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--out", type=Path, required=True, help="output log: FILE.{mcap,db3,bag,csv,lcm}")
@@ -124,10 +127,18 @@ def run_sim(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration {args.duration!r} must be in (0, 3600] s")
     if args.rate is not None and not 0 < args.rate <= 500:
         raise ConfigError(f"--rate {args.rate!r} must be in (0, 500] Hz")
+    if args.sensors == "real" and (out.suffix.lower() != ".csv" or args.rate is not None):
+        raise ConfigError("--sensors real writes a CSV on the control clock: use --out FILE.csv and no --rate",
+                          path=out)
     start = time.perf_counter()
     log = simulate(scenario, duration=args.duration, plant=args.plant, compensator=compensator,
                    progress=not args.no_progress and sys.stderr.isatty())
     wall = time.perf_counter() - start
-    log.write(out, overwrite=args.force, rate_hz=args.rate)
+    if args.sensors == "real":
+        from rina_logs.replay.twin.sensors import write_real_sensors
+
+        write_real_sensors(log, out, overwrite=args.force)
+    else:
+        log.write(out, overwrite=args.force, rate_hz=args.rate)
     print(f"{log.summary()}; {log.duration / wall:.1f}x real time; wrote {out}")
     return 0

@@ -31,6 +31,13 @@ class EstimateConfig:
     kalman: base filter noise (see :class:`KalmanConfig`).
     causal_only: report the causal filter as the estimate (no smoother); the accelerations derived
         from it are still zero-phase derivatives.
+    calibrate: learn a leg-odometry scale, accelerometer bias and gyro bias from the log itself
+        (:mod:`.calibration`; whole log for the smoother, windows so far for the causal filter).
+    calib_window_s: window of that fit (each window has its own unknown start velocity).
+    attitude_time_constant_s: gravity correction of the gyro + accelerometer attitude filter used when
+        the log has no IMU orientation.
+    count_on / count_off: contact hysteresis on foot sensors in raw counts, as fractions of each leg's
+        swing-to-stance span (levels found per leg from the data).
     """
 
     sg_window_s: float = 0.03
@@ -44,9 +51,15 @@ class EstimateConfig:
     foot_radius_m: float = 0.02
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     causal_only: bool = False
+    calibrate: bool = True
+    calib_window_s: float = 2.0
+    attitude_time_constant_s: float = 2.0
+    count_on: float = 0.3
+    count_off: float = 0.15
 
     def __post_init__(self) -> None:
-        for name in ("sg_window_s", "acc_window_s", "force_on_n", "height_off_m", "gap_factor"):
+        for name in ("sg_window_s", "acc_window_s", "force_on_n", "height_off_m", "gap_factor", "calib_window_s",
+                     "attitude_time_constant_s", "count_on"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
                 raise ConfigError(f"estimate.{name} must be a positive number, got {value!r}")
@@ -56,6 +69,9 @@ class EstimateConfig:
             raise ConfigError(
                 f"estimate.force_off_n ({self.force_off_n}) must be >= 0 and below force_on_n ({self.force_on_n})"
             )
+        if not 0 <= self.count_off < self.count_on < 1:
+            raise ConfigError(f"estimate.count_off ({self.count_off}) and count_on ({self.count_on}) must satisfy "
+                              "0 <= count_off < count_on < 1 (fractions of each leg's swing-to-stance span)")
         if not 0 <= self.height_on_m < self.height_off_m:
             raise ConfigError(
                 f"estimate.height_on_m ({self.height_on_m}) must be >= 0 and below height_off_m ({self.height_off_m})"

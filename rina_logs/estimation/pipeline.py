@@ -25,18 +25,19 @@ import numpy.typing as npt
 from rina_logs.dynamics_batch import BatchDynamics
 from rina_logs.errors import ConfigError, MissingField, SchemaError
 from rina_logs.estimation import contacts as ct
+from rina_logs.estimation.calibration import LegImuFit, fit_leg_imu, gyro_bias, leg_velocity, standing
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
 from rina_logs.estimation.kinematics import LegKinematics, foot_measurements, leg_kinematics
 from rina_logs.estimation.orientation import (
-    integrate_gyro,
     normalize_quaternions,
     rotate,
     rotation_matrices,
     tilt_from_gravity,
 )
+from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, Run, StageInfo, columns
 
@@ -148,7 +149,8 @@ class Estimator:
             covered = sum(b - a for a, b in segs)
             notes.append(f"estimated {len(segs)} segment(s) separately; {len(run) - covered} row(s) left NaN")
         if not has["imu_quat"]:
-            notes.append("no IMU orientation: integrated the gyro from a gravity-levelled start (yaw 0, drifts)")
+            notes.append("no IMU orientation: gyro + gravity complementary filter (roll/pitch held to the "
+                         "accelerometer; yaw from the gyro alone, starts at 0)")
         if not has["dq"]:
             notes.append("no joint velocities: differentiated q (Savitzky-Golay)")
         source = "foot_force" if has["foot_force"] else "torque" if has["tau_cmd"] or has["tau_meas"] else "kinematics"
@@ -159,44 +161,73 @@ class Estimator:
             groups["dq"] = np.full((len(run), 12), np.nan)
         if not has["ddq"]:
             groups["ddq"] = np.full((len(run), 12), np.nan)
-        for a, b in segs:
-            self._segment(run, a, b, dt, has, source, groups)
+        infos = [self._segment(run, a, b, dt, has, source, groups) for a, b in segs]
+        notes.extend(_sensor_notes(infos))
         params: dict[str, JSONValue] = {**self.config.params(), "contact_source": source, "kalman_impl": self.kalman,
                                      "dt_s": dt, "segments": [[a, b] for a, b in segs],
-                                     "orientation": "imu_quat" if has["imu_quat"] else "gyro_integration",
+                                     "orientation": "imu_quat" if has["imu_quat"] else "mahony(gyro, acc)",
                                      "dq": "log" if has["dq"] else "savgol(q)",
-                                     "ddq": "log" if has["ddq"] else "savgol(dq)"}  # fmt: skip
+                                     "ddq": "log" if has["ddq"] else "savgol(dq)",
+                                     "calibration": list(infos)}  # fmt: skip
+        if any(i.get("foot_force_unit") == "counts" for i in infos):
+            params["foot_force_unit"] = "counts"
         return Estimate(groups=groups, segments=segs, notes=notes, params=params)
 
     def _segment(self, run: Run, a: int, b: int, dt: float, has: dict[str, bool], source: str,
-                 groups: dict[str, FloatArray]) -> None:  # fmt: skip
+                 groups: dict[str, FloatArray]) -> dict[str, JSONValue]:  # fmt: skip
+        """Estimate rows [a, b) into ``groups``; return what was learned there (sensor handling, calibration)."""
         cfg = self.config
         rate = 1.0 / dt
         sl = slice(a, b)
-        q = run.array("q")[sl]
-        gyro = run.array("imu_gyro")[sl]
-        f_imu = run.array("imu_acc")[sl]
+        info: dict[str, JSONValue] = {"rows": [a, b]}
+        t = run.t[sl]
+        q, imu = run.array("q")[sl], np.hstack([run.array("imu_gyro")[sl], run.array("imu_acc")[sl]])
+        # sample-and-held rows (a slower IMU, or encoders, repeated on the log clock) are not new measurements
+        imu, imu_held = detect_held(t, imu)
+        q, q_held = detect_held(t, q)
+        info["imu_held_share"], info["imu_rate_hz"] = round(imu_held.share, 4), round(imu_held.rate_hz, 3)
+        info["imu_held_interpolated"], info["q_held_share"] = imu_held.filled, round(q_held.share, 4)
+        gyro, f_imu = imu[:, :3], imu[:, 3:]
         win = cfg.window(cfg.sg_window_s, rate)
-        if has["imu_quat"]:
-            quat = normalize_quaternions(run.array("imu_quat")[sl])
-        else:
-            quat = integrate_gyro(gyro, dt, tilt_from_gravity(np.mean(f_imu[: min(len(f_imu), 25)], axis=0)))
+        start = tilt_from_gravity(np.mean(f_imu[: max(1, min(len(f_imu), int(0.05 * rate)))], axis=0))
+        imu_quat = normalize_quaternions(run.array("imu_quat")[sl]) if has["imu_quat"] else None
+        quat = imu_quat if imu_quat is not None else mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
         rot = rotation_matrices(quat)
         dq = run.array("dq")[sl] if has["dq"] else differentiate(q, dt, win, cfg.sg_order)
         ddq = run.array("ddq")[sl] if has["ddq"] else differentiate(dq, dt, win, cfg.sg_order)
         kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
         motion = {"dq": dq, "ddq": ddq, "gyro": gyro, "f_imu": f_imu}
-        contact = self._contacts(run, sl, source, rot, q, kin, motion, dt)
-        foot_rel, foot_vel = foot_measurements(rot, kin, dq[:, self._leg_joint_columns(kin)], gyro)
-        acc = rotate(rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
+        contact = self._contacts(run, sl, source, rot, q, kin, motion, dt, info)
+        bias_g, bias_g_std, bias_src = np.zeros(3), np.zeros(3), "off"
         trust = contact_trust(contact, dt, cfg.kalman.trust_ramp_s)
-        inputs = FilterInputs(dt=dt, acc=acc, foot_rel=foot_rel, foot_vel=foot_vel, trust=trust)
-        result = KALMAN_IMPLEMENTATIONS[self.kalman](inputs, cfg.kalman)
-        best = result.filtered if cfg.causal_only else result.smoothed
+        dq_leg = dq[:, self._leg_joint_columns(kin)]
+        if cfg.calibrate:
+            foot_rate = np.einsum("nlij,nlj->nli", kin.leg_jac, dq_leg)
+            still = standing(contact, dq, dt)
+            bias_g, bias_g_std, bias_src = gyro_bias(gyro, still, kin.foot_pos, foot_rate, trust, dt)
+            gyro = gyro - bias_g
+            if imu_quat is None:
+                quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
+                rot = rotation_matrices(quat)
+                kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
+        info["gyro_bias"] = [round(float(v), 6) for v in bias_g]
+        info["gyro_bias_std"] = [round(float(v), 6) if np.isfinite(v) else None for v in bias_g_std]
+        info["gyro_bias_source"] = bias_src
+        foot_rel, foot_vel = foot_measurements(rot, kin, dq_leg, gyro)
+        acc = rotate(rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
+        run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
+        if cfg.calibrate:
+            fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True)
+            filtered = result.filtered
+            info.update(fit.to_json())
+        else:
+            result = run_kf(FilterInputs(dt=dt, acc=acc, foot_rel=foot_rel, foot_vel=foot_vel, trust=trust), cfg.kalman)
+            filtered = result.filtered
+        best = filtered if cfg.causal_only else result.smoothed
         awin = cfg.window(cfg.acc_window_s, rate)
         groups["est_pos"][sl] = best[:, :3]
         groups["est_linvel"][sl] = best[:, 3:6]
-        groups["est_linvel_causal"][sl] = result.filtered[:, 3:6]
+        groups["est_linvel_causal"][sl] = filtered[:, 3:6]
         groups["est_quat"][sl] = quat
         groups["est_angvel"][sl] = gyro
         groups["est_linacc"][sl] = differentiate(best[:, 3:6], dt, awin, cfg.sg_order)
@@ -206,6 +237,26 @@ class Estimator:
             groups["dq"][sl] = dq
         if "ddq" in groups:
             groups["ddq"][sl] = ddq
+        return info
+
+    def _calibrated(self, rot: FloatArray, f_imu: FloatArray, foot_rel: FloatArray, foot_vel: FloatArray,
+                    trust: FloatArray, dt: float, *, causal: bool) -> tuple[LegImuFit, FilterResult]:  # fmt: skip
+        """Return the leg/IMU calibration fit and the filter + smoother run on calibrated inputs (whole-log values
+        for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample)."""
+        gravity = np.array([0.0, 0.0, GRAVITY])
+        run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
+        v_leg, ok = leg_velocity(foot_vel, trust)
+        fit = fit_leg_imu(rotate(rot, f_imu) - gravity, rot, v_leg, ok, dt, self.config.calib_window_s)
+        result = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - fit.acc_bias) - gravity,
+                                     foot_rel=fit.scale * foot_rel, foot_vel=fit.scale * foot_vel, trust=trust),
+                        self.config.kalman)  # fmt: skip
+        if causal:
+            s_c = fit.causal_scale[:, None, None]
+            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - fit.causal_bias) - gravity,
+                                           foot_rel=s_c * foot_rel, foot_vel=s_c * foot_vel, trust=trust),
+                              self.config.kalman).filtered  # fmt: skip
+            result = FilterResult(filtered=filtered, smoothed=result.smoothed)
+        return fit, result
 
     def _leg_joint_columns(self, kin: LegKinematics) -> npt.NDArray[np.int64]:
         """Return our joint column (4, 3) of each leg-Jacobian column (Pinocchio v index)."""
@@ -213,11 +264,22 @@ class Estimator:
         return np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols], dtype=np.int64)
 
     def _contacts(self, run: Run, sl: slice, source: str, rot: FloatArray, q: FloatArray,
-                  kin: LegKinematics, motion: dict[str, FloatArray], dt: float) -> npt.NDArray[np.bool_]:  # fmt: skip
-        """Return contact flags (N, 4) from foot forces, else torques against the legs' dynamics, else foot heights."""
+                  kin: LegKinematics, motion: dict[str, FloatArray], dt: float,
+                  info: dict[str, JSONValue]) -> npt.NDArray[np.bool_]:  # fmt: skip
+        """Return contact flags (N, 4) from foot forces, else torques against the legs' dynamics, else foot heights.
+
+        Foot forces not in newtons (raw sensor counts, judged from the data) are split per leg into swing and stance
+        levels; the hysteresis then runs on that 0…1 scale instead of on newtons.
+        """
         cfg = self.config
         if source == "foot_force":
             force = np.nan_to_num(run.array("foot_force")[sl])
+            units = judge_foot_force(force, self.robot.total_mass * GRAVITY)
+            info["foot_force_unit"], info["foot_force_weight_ratio"] = units.unit, round(units.weight_ratio, 4)
+            if units.unit == "counts":
+                info["foot_force_levels"] = {"swing": [round(float(v), 3) for v in units.low],
+                                             "stance": [round(float(v), 3) for v in units.high]}
+                return ct.hysteresis(units.normalised(force), cfg.count_on, cfg.count_off)
             return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
         if source == "torque":
             tau = run.array("tau_cmd" if run.has("tau_cmd") else "tau_meas")[sl]
@@ -231,6 +293,26 @@ class Estimator:
             return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
         height = ct.height_signal(rotate(rot, kin.foot_pos))
         return ~ct.hysteresis(height, cfg.height_off_m, cfg.height_on_m, start=False)
+
+
+def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
+    """Return the notes a user should read about the sensors and the calibration, from the segments' records."""
+    out: list[str] = []
+    held = [i for i in infos if i.get("imu_held_interpolated")]
+    if held:
+        share = max(float(i["imu_held_share"]) for i in held)  # type: ignore[arg-type]
+        rate = min(float(i["imu_rate_hz"]) for i in held)  # type: ignore[arg-type]
+        out.append(f"IMU sample-and-held on the log clock ({share:.0%} of rows repeat; about {rate:.0f} Hz): "
+                   "held rows interpolated between fresh samples")
+    if any(i.get("foot_force_unit") == "counts" for i in infos):
+        out.append("foot_force is not in newtons (raw sensor counts, judged from the data): contacts from a "
+                   "per-leg swing/stance split of each leg's own readings")
+    for i in infos:
+        if "leg_scale" in i:
+            out.append(f"rows {i['rows']}: leg-odometry scale {i['leg_scale']:.4f} ± {i['leg_scale_std']:.4f}, "
+                       f"accelerometer bias {i['acc_bias']} m/s², gyro bias {i['gyro_bias']} rad/s "
+                       f"({i['gyro_bias_source']}), learned from the log")
+    return out
 
 
 def estimate_run(run: Run, robot: RobotModel, config: EstimateConfig | None = None, *, kalman: str = "banded") -> Run:

@@ -1,0 +1,137 @@
+"""Estimation on twin plants with real-robot effects (issue 15 acceptance): prints one JSON object.
+
+Cases, each trotting the indoor profile (or ``--duration`` seconds of it) on the nominal controller:
+clean plant; calves 6 % longer than the model; a μ = 0.35 floor (feet slip); the clean plant written with a real
+robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts). For each, the
+base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
+(``calibrate=False``, the baseline in the same process), the path-length ratio and the fitted leg-odometry scale.
+The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
+(an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
+
+    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rina_logs.estimation.calibration import leg_velocity
+from rina_logs.estimation.config import EstimateConfig
+from rina_logs.estimation.kalman import contact_trust
+from rina_logs.estimation.kinematics import foot_measurements, leg_kinematics
+from rina_logs.estimation.orientation import rotation_matrices
+from rina_logs.estimation.pipeline import contact_point_offset, estimate_run
+from rina_logs.importers.pipeline import import_log
+from rina_logs.importers.presets import get_preset
+from rina_logs.replay.twin.effects import parse_effect
+from rina_logs.replay.twin.scenarios import get_scenario
+from rina_logs.replay.twin.sensors import write_real_sensors
+from rina_logs.replay.twin.sim import simulate
+from rina_logs.replay.twin.twinlog import TwinLog
+from rina_logs.robots.model import RobotModel, default_model_path, load_robot
+from rina_logs.run import Run
+
+SKIP_S = 0.5
+CASES = {"clean": "", "calf": "calf_scale:scale=1.06", "slip": "foot_friction:mu=0.35", "real": ""}
+
+
+def stretched_calf_model(scale: float, folder: Path) -> Path:
+    """Return the nominal MJCF with every foot (geom and site) ``scale`` times further from the knee."""
+    text = re.sub(r"<!--.*?-->", "", default_model_path().read_text(), flags=re.S)
+    z = -0.213 * scale  # go1.xml: foot at 0 0 -0.213 in the calf body
+    text = re.sub(r'(<(?:geom|site) name="(?:FR|FL|RR|RL)_foot"[^>]*?)pos="0 0 -0.213"', rf'\1pos="0 0 {z:.6f}"', text)
+    path = folder / f"go1_calf_{scale:g}.xml"
+    path.write_text(text.replace('meshdir="', f'meshdir="{default_model_path().parent}/'))
+    return path
+
+
+def leg_odometry(robot: RobotModel, log: TwinLog) -> tuple[np.ndarray, np.ndarray]:
+    """Return the stance-weighted base velocity leg kinematics of ``robot`` imply on ``log`` (true attitude, dq)."""
+    rot = rotation_matrices(log.gt_quat)
+    kin = leg_kinematics(robot, log.q, contact_point_offset(rot, 0.02))
+    ours = {int(v): i for i, v in enumerate(robot.v_index)}
+    cols = np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols])
+    _, vel = foot_measurements(rot, kin, log.dq[:, cols], log.gt_angvel)
+    return leg_velocity(vel, contact_trust(log.contact, float(log.t[1] - log.t[0]), 0.02))
+
+
+def true_scale(log: TwinLog, scale: float, folder: Path, nominal: RobotModel) -> float:
+    """Return the least-squares ratio (horizontal) of the plant's leg odometry to the nominal model's."""
+    if scale == 1.0:
+        return 1.0
+    v_nom, ok = leg_odometry(nominal, log)
+    v_true, _ = leg_odometry(load_robot(stretched_calf_model(scale, folder)), log)
+    keep = ok & (log.t >= SKIP_S)
+    return float(np.sum(v_true[keep, :2] * v_nom[keep, :2]) / np.sum(v_nom[keep, :2] ** 2))
+
+
+def figures(run: Run, robot: RobotModel, calibrate: bool) -> dict[str, object]:
+    """Return RMSE (smoothed, causal), path-length ratio and the calibration record of one estimate."""
+    start = time.perf_counter()
+    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate))
+    wall = time.perf_counter() - start
+    keep = out.t >= SKIP_S
+    keep[-2:] = False
+    gt = out.array("gt_linvel")[keep]
+
+    def rmse(group: str) -> float:
+        return float(np.sqrt(np.mean(np.sum((out.array(group)[keep] - gt) ** 2, axis=1))))
+
+    def path(pos: np.ndarray) -> float:
+        sub = pos[keep][:: max(1, round(0.2 * out.meta.sample_rate_hz))]  # 0.2 s steps: the walked path, not the sway
+        return float(np.sum(np.linalg.norm(np.diff(sub[:, :2], axis=0), axis=1)))
+
+    stage = out.meta.stage("estimate")
+    calib = stage.params["calibration"][0] if stage is not None else {}  # type: ignore[index]
+    return {"rmse_mps": round(rmse("est_linvel"), 5), "rmse_causal_mps": round(rmse("est_linvel_causal"), 5),
+            "path_ratio": round(path(out.array("est_pos")) / path(out.array("gt_pos")), 5),
+            "estimate_s": round(wall, 3),
+            "calibration": {k: v for k, v in calib.items() if k != "rows"}}  # type: ignore[union-attr]  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the cases, print the JSON figures; return 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=None, help="seconds of the indoor profile (default: all, 63 s)")
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated among {','.join(CASES)}")
+    args = ap.parse_args(argv)
+    robot = load_robot()
+    preset = get_preset("ros2-standard")
+    result: dict[str, object] = {"benchmark": "estimator_realism", "profile": "indoor", "duration_s": args.duration}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for case in args.cases.split(","):
+            effect = CASES[case]
+            scenario = get_scenario("mount").with_overrides(
+                effects=(parse_effect(effect, declared=False),) if effect else ())
+            t0 = time.perf_counter()
+            log = simulate(scenario, duration=args.duration, seed=0)
+            sim_s = time.perf_counter() - t0
+            if case == "real":
+                path = write_real_sensors(log, folder / f"{case}.csv")
+            else:
+                path = log.write(folder / f"{case}.mcap")
+            run = import_log(path, preset)
+            scale = 1.06 if case == "calf" else 1.0
+            with_states, without = figures(run, robot, True), figures(run, robot, False)
+            result[case] = {
+                "effect": effect or None, "sensors": "real" if case == "real" else "full", "fell": log.fell,
+                "simulate_s": round(sim_s, 2), "true_leg_scale": round(true_scale(log, scale, folder, robot), 5),
+                "with_states": with_states, "without_states": without,
+                "rmse_ratio_with_over_without": round(float(with_states["rmse_mps"]) / float(without["rmse_mps"]), 4),  # type: ignore[arg-type]
+            }  # fmt: skip
+            print(json.dumps({case: result[case]}), file=sys.stderr)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
