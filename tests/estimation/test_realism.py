@@ -1,0 +1,204 @@
+"""Issue 15: estimator states learned from the log, real sensor sets, and the twin plant effects behind them."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from rina_logs.errors import ConfigError
+from rina_logs.estimation.calibration import fit_leg_imu
+from rina_logs.estimation.config import EstimateConfig
+from rina_logs.estimation.pipeline import estimate_run
+from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
+from rina_logs.replay.twin.effects import parse_effect
+from rina_logs.replay.twin.plant import build_plant
+from rina_logs.replay.twin.scenarios import get_scenario
+from rina_logs.replay.twin.twinlog import TwinLog
+from rina_logs.robots.model import RobotModel
+from rina_logs.run import Run
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+import estimator_realism as bench  # noqa: E402
+
+SECONDS = 12.0  # start, 8 s forward at 0.5 m/s, stop, the start of the backward segment
+_LOGS: dict[str, TwinLog] = {}
+
+
+def twin_log(effect: str, duration: float = SECONDS) -> TwinLog:
+    """Return (cached) the log of the indoor profile's first ``duration`` s with ``effect`` undeclared."""
+    key = f"{effect}@{duration}"
+    if key not in _LOGS:
+        from rina_logs.replay.twin.sim import simulate
+
+        scenario = get_scenario("mount").with_overrides(
+            effects=(parse_effect(effect, declared=False),) if effect else ())
+        _LOGS[key] = simulate(scenario, duration=duration, seed=0)
+        assert not _LOGS[key].fell
+    return _LOGS[key]
+
+
+def imported(log: TwinLog, folder: Path, real: bool) -> Run:
+    from rina_logs.importers.pipeline import import_log
+    from rina_logs.importers.presets import get_preset
+    from rina_logs.replay.twin.sensors import write_real_sensors
+
+    path = write_real_sensors(log, folder / "real.csv") if real else log.write(folder / "full.mcap")
+    return import_log(path, get_preset("ros2-standard"))
+
+
+# --- units ------------------------------------------------------------------------------------------------------
+
+
+def test_held_rows_are_found_and_interpolated() -> None:
+    t = np.arange(1000) * 0.002
+    truth = np.stack([np.sin(3 * t), np.cos(2 * t)], axis=1)
+    held = truth.copy()
+    held[1::2] = held[0:-1:2]  # a 250 Hz sensor on a 500 Hz clock
+    filled, report = detect_held(t, held)
+    assert report.filled and report.share == pytest.approx(0.5, abs=0.002)
+    assert report.rate_hz == pytest.approx(250.0, rel=0.01)
+    assert np.max(np.abs(filled[:-1] - truth[:-1])) < 1e-4  # interpolation error of a smooth signal
+    assert np.max(np.abs(held - truth)) > 5e-3  # what holding would have left
+    same, none = detect_held(t, truth)
+    assert not none.filled and same is truth
+
+
+def test_foot_force_unit_judged_from_the_data() -> None:
+    rng = np.random.default_rng(0)
+    n = 4000
+    phase = (np.arange(n) // 150) % 2
+    stance = np.stack([phase, 1 - phase, 1 - phase, phase], axis=1).astype(bool)  # a trot
+    weight = 13.5 * 9.81
+    newtons = np.where(stance, weight / 2, 0.0) + rng.normal(0, 1.0, (n, 4))
+    judged = judge_foot_force(newtons, weight)
+    assert judged.unit == "N" and judged.weight_ratio == pytest.approx(1.0, abs=0.05)
+    counts = np.round(np.array([18.0, 42, 27, 35]) + np.array([2.6, 3.1, 2.2, 2.9]) * newtons)
+    judged = judge_foot_force(counts, weight)
+    assert judged.unit == "counts"
+    norm = judged.normalised(counts)
+    assert np.all(np.abs(norm[~stance]) < 0.1) and np.all(np.abs(norm[stance] - 1.0) < 0.1)
+
+
+def test_attitude_filter_recovers_tilt_from_gravity_despite_a_gyro_bias() -> None:
+    n, dt = 5000, 0.002
+    roll = 0.1
+    f = np.tile([0.0, 9.81 * np.sin(roll), 9.81 * np.cos(roll)], (n, 1))
+    gyro = np.tile([0.002, -0.002, 0.0], (n, 1))  # biased, the body is still
+    quat = mahony(gyro, f, dt, np.array([1.0, 0.0, 0.0, 0.0]), time_constant_s=1.0)
+    est_roll = 2 * np.arctan2(quat[-1, 1], quat[-1, 0])
+    assert est_roll == pytest.approx(roll, abs=0.005)
+
+
+def test_leg_imu_fit_recovers_scale_and_bias() -> None:
+    rng = np.random.default_rng(1)
+    n, dt = 20000, 0.002
+    t = np.arange(n) * dt
+    yaw = 0.3 * np.sin(0.2 * t)
+    rot = np.zeros((n, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = (np.cos(yaw), -np.sin(yaw), np.sin(yaw),
+                                                                            np.cos(yaw), 1.0)  # fmt: skip
+    v = np.stack([0.5 * np.clip(np.sin(0.4 * t) * 3, -1, 1), 0.2 * np.sin(0.7 * t), 0.0 * t], axis=1)
+    acc_true = np.gradient(v, dt, axis=0)
+    bias = np.array([0.1, -0.05, 0.12])
+    acc_world = acc_true + np.einsum("nij,j->ni", rot, bias)  # the IMU reads the bias in its own (base) frame
+    scale = 1.05
+    v_leg = v / scale + rng.normal(0, 0.05, v.shape)
+    fit = fit_leg_imu(acc_world, rot, v_leg, np.ones(n, bool), dt, 2.0)
+    assert fit.scale == pytest.approx(scale, abs=0.01)
+    assert np.allclose(fit.acc_bias, bias, atol=0.02)
+    assert fit.scale_std < 0.02 and abs(fit.scale - scale) < 4 * fit.scale_std + 0.005
+    assert fit.causal_scale[0] == 1.0 and fit.causal_scale[-1] == pytest.approx(scale, abs=0.02)
+
+
+def test_config_rejects_bad_count_thresholds() -> None:
+    with pytest.raises(ConfigError, match="count_off"):
+        EstimateConfig(count_on=0.2, count_off=0.3)
+
+
+# --- twin plant effects -----------------------------------------------------------------------------------------
+
+
+def _lowest_sole(plant_effect: str) -> tuple[float, float, mujoco.MjModel, np.ndarray]:
+    scenario = get_scenario("mount").with_overrides(effects=(parse_effect(plant_effect),) if plant_effect else ())
+    plant = build_plant(scenario)
+    m, d, feet = plant.model, plant.data, plant.index.foot_geom
+    sole = float(np.min(d.geom_xpos[feet, 2] - m.geom_size[feet, 0]))
+    return sole, float(m.geom_pos[feet[0], 2]), m, feet
+
+
+def test_calf_scale_and_foot_radius_move_the_soles_and_start_as_deep() -> None:
+    sole0, foot0, _, _ = _lowest_sole("")
+    sole, foot, m, feet = _lowest_sole("calf_scale:scale=1.06")
+    assert foot == pytest.approx(1.06 * foot0)
+    assert sole == pytest.approx(sole0, abs=1e-6)  # the keyframe was raised by the longer leg
+    sole, _, m, feet = _lowest_sole("foot_radius:legs=FR+FL,radius=0.03")
+    assert m.geom_size[feet, 0].tolist() == [0.03, 0.03, 0.02, 0.02]
+    assert sole == pytest.approx(sole0, abs=1e-6)
+    _, _, m, feet = _lowest_sole("foot_contact:timeconst=0.05,dmin=0.5")
+    assert np.allclose(m.geom_solref[feet], [0.05, 1.0]) and np.allclose(m.geom_solimp[feet, 0], 0.5)
+    with pytest.raises(ConfigError, match="outside"):
+        parse_effect("calf_scale:scale=3")
+
+
+# --- estimation on the twin ---------------------------------------------------------------------------------------
+
+
+def _rmse(run: Run, group: str) -> float:
+    keep = run.t >= 0.5
+    keep[-2:] = False
+    return float(np.sqrt(np.mean(np.sum((run.array(group)[keep] - run.array("gt_linvel")[keep]) ** 2, axis=1))))
+
+
+def test_longer_calves_scale_learned_and_velocity_better(robot: RobotModel, tmp_path: Path) -> None:
+    log = twin_log("calf_scale:scale=1.06")
+    run = imported(log, tmp_path, real=False)
+    with_states = estimate_run(run, robot)
+    without = estimate_run(run, robot, EstimateConfig(calibrate=False))
+    calib = with_states.meta.stage("estimate").params["calibration"][0]  # type: ignore[union-attr,index]
+    true = bench.true_scale(log, 1.06, tmp_path, robot)
+    print(f"calf 1.06, {SECONDS} s: RMSE with {_rmse(with_states, 'est_linvel'):.4f} without "
+          f"{_rmse(without, 'est_linvel'):.4f}; scale {calib['leg_scale']} ± {calib['leg_scale_std']} true {true:.4f}")
+    assert 1.015 < true < 1.04  # the calf is about half the leg's sweep
+    assert abs(calib["leg_scale"] - true) < 0.02 * true  # type: ignore[operator]
+    assert _rmse(with_states, "est_linvel") <= 0.03
+    assert _rmse(with_states, "est_linvel") < 0.7 * _rmse(without, "est_linvel")
+    assert _rmse(with_states, "est_linvel_causal") <= _rmse(without, "est_linvel_causal") + 0.002
+
+
+def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path: Path) -> None:
+    log = twin_log("calf_scale:scale=1.06")
+    run = imported(log, tmp_path, real=True)
+    for group in ("dq", "tau_meas", "tau_cmd", "imu_quat"):
+        assert not run.has(group)
+    out = estimate_run(run, robot)
+    params = out.meta.stage("estimate").params  # type: ignore[union-attr]
+    calib = params["calibration"][0]  # type: ignore[index]
+    print("real sensors:", _rmse(out, "est_linvel"), _rmse(out, "est_linvel_causal"), calib)
+    assert params["foot_force_unit"] == "counts"
+    assert calib["imu_held_interpolated"] and calib["imu_held_share"] == pytest.approx(0.5, abs=0.01)  # type: ignore[index]
+    assert calib["gyro_bias"][2] == pytest.approx(0.002, abs=0.001)  # type: ignore[index]
+    assert any("sample-and-held" in n for n in out.meta.notes) and any("counts" in n for n in out.meta.notes)
+    assert _rmse(out, "est_linvel") <= 0.05
+    gt_contact = log.foot_force > 1.0
+    agree = np.mean((out.array("contact") > 0.5)[250:] == gt_contact[250:])
+    assert agree > 0.95
+
+
+@pytest.mark.slow
+def test_indoor_profile_acceptance() -> None:
+    """The full indoor profile: calves 6 % longer, and a μ = 0.35 floor (benchmarks/estimator_realism.py)."""
+    import json
+    import subprocess
+
+    out = subprocess.run([sys.executable, str(Path(bench.__file__)), "--cases", "calf,slip"], check=True,
+                         capture_output=True, text=True, timeout=1800)  # fmt: skip
+    res = json.loads(out.stdout)
+    calf, slip = res["calf"], res["slip"]
+    assert calf["with_states"]["rmse_mps"] <= 0.03
+    assert abs(calf["with_states"]["path_ratio"] - 1.0) <= 0.02
+    assert abs(calf["with_states"]["calibration"]["leg_scale"] / calf["true_leg_scale"] - 1.0) <= 0.02
+    assert slip["with_states"]["rmse_mps"] <= slip["without_states"]["rmse_mps"] + 1e-3
