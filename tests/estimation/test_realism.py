@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -22,7 +23,7 @@ from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-import estimator_realism as bench  # noqa: E402
+import estimator_realism as bench
 
 SECONDS = 12.0  # start, 8 s forward at 0.5 m/s, stop, the start of the backward segment
 _LOGS: dict[str, TwinLog] = {}
@@ -47,7 +48,17 @@ def imported(log: TwinLog, folder: Path, real: bool) -> Run:
     from rina_logs.replay.twin.sensors import write_real_sensors
 
     path = write_real_sensors(log, folder / "real.csv") if real else log.write(folder / "full.mcap")
-    return import_log(path, get_preset("ros2-standard"))
+    run: Run = import_log(path, get_preset("ros2-standard"))
+    return run
+
+
+def calibration(run: Run) -> dict[str, Any]:
+    """Return the first segment's calibration record of an estimated Run."""
+    stage = run.meta.stage("estimate")
+    assert stage is not None
+    records: Any = stage.params["calibration"]
+    out: dict[str, Any] = records[0]
+    return out
 
 
 # --- units ------------------------------------------------------------------------------------------------------
@@ -55,7 +66,7 @@ def imported(log: TwinLog, folder: Path, real: bool) -> Run:
 
 def test_held_rows_are_found_and_interpolated() -> None:
     t = np.arange(1000) * 0.002
-    truth = np.stack([np.sin(3 * t), np.cos(2 * t)], axis=1)
+    truth = np.stack([np.sin(3 * t), np.cos(2 * t)], axis=1).astype(np.float64)
     held = truth.copy()
     held[1::2] = held[0:-1:2]  # a 250 Hz sensor on a 500 Hz clock
     filled, report = detect_held(t, held)
@@ -158,12 +169,12 @@ def test_longer_calves_scale_learned_and_velocity_better(robot: RobotModel, tmp_
     run = imported(log, tmp_path, real=False)
     with_states = estimate_run(run, robot)
     without = estimate_run(run, robot, EstimateConfig(calibrate=False))
-    calib = with_states.meta.stage("estimate").params["calibration"][0]  # type: ignore[union-attr,index]
+    calib = calibration(with_states)
     true = bench.true_scale(log, 1.06, tmp_path, robot)
     print(f"calf 1.06, {SECONDS} s: RMSE with {_rmse(with_states, 'est_linvel'):.4f} without "
           f"{_rmse(without, 'est_linvel'):.4f}; scale {calib['leg_scale']} ± {calib['leg_scale_std']} true {true:.4f}")
     assert 1.015 < true < 1.04  # the calf is about half the leg's sweep
-    assert abs(calib["leg_scale"] - true) < 0.02 * true  # type: ignore[operator]
+    assert abs(calib["leg_scale"] - true) < 0.02 * true
     assert _rmse(with_states, "est_linvel") <= 0.03
     assert _rmse(with_states, "est_linvel") < 0.7 * _rmse(without, "est_linvel")
     assert _rmse(with_states, "est_linvel_causal") <= _rmse(without, "est_linvel_causal") + 0.002
@@ -175,12 +186,13 @@ def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path:
     for group in ("dq", "tau_meas", "tau_cmd", "imu_quat"):
         assert not run.has(group)
     out = estimate_run(run, robot)
-    params = out.meta.stage("estimate").params  # type: ignore[union-attr]
-    calib = params["calibration"][0]  # type: ignore[index]
+    stage = out.meta.stage("estimate")
+    assert stage is not None
+    params, calib = stage.params, calibration(out)
     print("real sensors:", _rmse(out, "est_linvel"), _rmse(out, "est_linvel_causal"), calib)
     assert params["foot_force_unit"] == "counts"
-    assert calib["imu_held_interpolated"] and calib["imu_held_share"] == pytest.approx(0.5, abs=0.01)  # type: ignore[index]
-    assert calib["gyro_bias"][2] == pytest.approx(0.002, abs=0.001)  # type: ignore[index]
+    assert calib["imu_held_interpolated"] and calib["imu_held_share"] == pytest.approx(0.5, abs=0.01)
+    assert calib["gyro_bias"][2] == pytest.approx(0.002, abs=0.001)
     assert any("sample-and-held" in n for n in out.meta.notes) and any("counts" in n for n in out.meta.notes)
     assert _rmse(out, "est_linvel") <= 0.05
     gt_contact = log.foot_force > 1.0
@@ -196,7 +208,7 @@ def test_indoor_profile_acceptance() -> None:
 
     out = subprocess.run([sys.executable, str(Path(bench.__file__)), "--cases", "calf,slip"], check=True,
                          capture_output=True, text=True, timeout=1800)  # fmt: skip
-    res = json.loads(out.stdout)
+    res: dict[str, Any] = json.loads(out.stdout)
     calf, slip = res["calf"], res["slip"]
     assert calf["with_states"]["rmse_mps"] <= 0.03
     assert abs(calf["with_states"]["path_ratio"] - 1.0) <= 0.02
