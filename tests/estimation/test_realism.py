@@ -65,7 +65,7 @@ def calibration(run: Run) -> dict[str, Any]:
 
 
 def test_held_rows_are_found_and_interpolated() -> None:
-    t = np.arange(1000) * 0.002
+    t = np.arange(1000, dtype=np.float64) * 0.002
     truth = np.stack([np.sin(3 * t), np.cos(2 * t)], axis=1).astype(np.float64)
     held = truth.copy()
     held[1::2] = held[0:-1:2]  # a 250 Hz sensor on a 500 Hz clock
