@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
+from rina_logs.diagnose.kinematic import KinematicEffect, diagnose_kinematics, observability_warnings
 from rina_logs.diagnose.pipeline import DiagnoseConfig, diagnose_run
 from rina_logs.diagnose.report import RunReport, report_markdown, write_plots
 from rina_logs.errors import OutputExists, RinaLogsError
@@ -30,11 +31,18 @@ def diagnose_to_folder(run: Run, robot: RobotModel, config: DiagnoseConfig, out_
     rmse_after = np.sqrt(np.mean(after_terms.residual[rd.heldout] ** 2, axis=0))
     rep = RunReport(name=name, source=source, diagnosis=rd, rmse_before=rd.rmse(after=False), rmse_after=rmse_after,
                     files={"augmented_model": f"{name}/{xml_path.name}", "params": f"{name}/{json_path.name}"},
-                    edits=edits)
+                    edits=edits, kinematic=_kinematic(run, robot), warnings=observability_warnings(run))
     write_plots(rep, out_dir, overwrite=overwrite)
     rep.files["rmse_plot"] = f"{name}/{rep.files['rmse_plot']}"
     rep.files["residual_plot"] = f"{name}/{rep.files['residual_plot']}"
     return rep
+
+
+def _kinematic(run: Run, robot: RobotModel) -> list[KinematicEffect]:
+    """Return the estimation-effect candidates of ``run`` (none when it carries no estimate to judge them on)."""
+    if not (run.has("est_quat") and run.has("contact") and run.has("dq")):
+        return []
+    return diagnose_kinematics(run, robot)
 
 
 def run_names(sources: Sequence[str]) -> list[str]:

@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.diagnose.effects import EFFECTS
+from rina_logs.diagnose.kinematic import KinematicEffect, kinematic_section
 from rina_logs.diagnose.pipeline import RunDiagnosis
 from rina_logs.run import WRENCH, atomic_write_bytes
 
@@ -29,6 +30,8 @@ class RunReport:
     rmse_after: FloatArray  # (nv,) held-out, augmented model re-run
     files: dict[str, str] = field(default_factory=dict)  # role -> path relative to the output folder
     edits: list[str] = field(default_factory=list)
+    kinematic: list[KinematicEffect] = field(default_factory=list)  # estimation effects (leg scale, IMU bias)
+    warnings: list[str] = field(default_factory=list)  # what the log cannot tell (lowers the confidence)
 
     def row_names(self) -> list[str]:
         """Return the names of r's rows in Pinocchio v order (base wrench rows, then joints)."""
@@ -62,6 +65,8 @@ class RunReport:
                         "heldout": int(self.diagnosis.heldout.sum())},
             "signal_sources": self.diagnosis.motion.sources, "selection": d.steps, "rejected": d.rejected[:20],
             "files": self.files, "model_edits": self.edits,
+            "confidence": "low" if self.warnings else "normal", "warnings": self.warnings,
+            "estimation_effects": [k.to_json() for k in self.kinematic],
         }  # fmt: skip
 
 
@@ -91,6 +96,7 @@ def run_section(rep: RunReport) -> str:
              f"Nominal model: `{rd.robot.path}` (+ the payload the log declares)  ",
              f"Command lag: the motors apply τ_cmd {rd.terms.command_shift_s * 1e3:.3g} ms after its stamp "
              f"({_lag_source(rd)}).", ""]
+    lines += [f"**Warning (confidence lowered):** {w}." for w in rep.warnings] + ([""] if rep.warnings else [])
     if not d.significant:
         stop = d.steps[-1] if d.steps else {}
         lines += ["**No significant effect.** No candidate explains at least "
@@ -109,6 +115,8 @@ def run_section(rep: RunReport) -> str:
             lines.append(f"| {f.candidate.effect} | {f.candidate.target} | {params} | {f.heldout_share:.1%} |")
         lines += ["", f"Unexplained: {d.unexplained:.1%} of the held-out residual (weighted energy) remains after "
                   "these effects.", ""]
+    if rep.kinematic:
+        lines.append(kinematic_section(rep.kinematic))
     lines += ["### Residual RMSE on held-out data", "",
               f"All joints: {rep.joint_rmse(False):.4f} → {rep.joint_rmse(True):.4f} N·m "
               f"({_change(rep.joint_rmse(False), rep.joint_rmse(True))}); 'after' is the augmented model written "

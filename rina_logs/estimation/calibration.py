@@ -96,7 +96,7 @@ def _moving_mean(a: FloatArray, weight: FloatArray, width: int) -> tuple[FloatAr
     return mean.reshape(a.shape), wmean
 
 
-def _design(acc_world: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: BoolArray, dt: float,
+def design_rows(acc_world: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: BoolArray, dt: float,
             window: int, smooth: int) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:  # fmt: skip
     """Return X (M, 4), y (M,) demeaned per window and axis over the stance samples, and each row's window.
 
@@ -136,7 +136,7 @@ def fit_leg_imu(acc_world: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: B
     and the causal estimates (what the windows completed before each sample give)."""
     n = acc_world.shape[0]
     window = max(16, round(window_s / dt))
-    x, y, rows_win = _design(acc_world, rot, v_leg, ok, dt, window, max(1, round(smooth_s / dt)))
+    x, y, rows_win = design_rows(acc_world, rot, v_leg, ok, dt, window, max(1, round(smooth_s / dt)))
     # in units of the unweighted normal equations: data weight (dt / smooth_s) / LEG_NOISE², prior 1 / std²
     prior_prec = np.diag([1.0 / PRIOR_SCALE_STD**2, *([1.0 / PRIOR_BIAS_STD**2] * 3)]) * LEG_NOISE**2 * smooth_s / dt
     prior_mean = np.array([1.0, 0.0, 0.0, 0.0])

@@ -214,3 +214,34 @@ def test_indoor_profile_acceptance() -> None:
     assert abs(calf["with_states"]["path_ratio"] - 1.0) <= 0.02
     assert abs(calf["with_states"]["calibration"]["leg_scale"] / calf["true_leg_scale"] - 1.0) <= 0.02
     assert slip["with_states"]["rmse_mps"] <= slip["without_states"]["rmse_mps"] + 1e-3
+
+
+def test_kinematic_diagnosis_names_the_scale_on_longer_calves_and_nothing_on_a_clean_log(
+    robot: RobotModel, tmp_path: Path
+) -> None:
+    from rina_logs.diagnose.kinematic import diagnose_kinematics, observability_warnings
+
+    found = {}
+    for name, effect in (("calf", "calf_scale:scale=1.06"), ("clean", "")):
+        (tmp_path / name).mkdir()
+        run = estimate_run(imported(twin_log(effect), tmp_path / name, real=False), robot)
+        effects = {e.effect: e for e in diagnose_kinematics(run, robot)}
+        print(name, [e.to_json() for e in effects.values()])
+        found[name] = effects
+        assert observability_warnings(run) == []  # newtons from the foot sensors
+    scale = found["calf"]["leg_odometry_scale"]
+    assert scale.found and 1.01 < scale.value[0] < 1.05
+    assert "reference" in scale.metric and scale.after < 0.5 * scale.before  # held out, against gt_linvel
+    assert not any(e.found for e in found["clean"].values())
+
+
+def test_diagnosis_warns_when_the_stance_force_split_is_not_observable(robot: RobotModel, tmp_path: Path) -> None:
+    from rina_logs.diagnose.kinematic import observability_warnings
+    from rina_logs.run import Run
+
+    run = imported(twin_log("calf_scale:scale=1.06"), tmp_path, real=False)
+    bare = Run(table=run.table.drop(columns=[c for c in run.table.columns if c.startswith("foot_force")]),
+               meta=run.meta, path=run.path)  # fmt: skip
+    (warning,) = observability_warnings(estimate_run(bare, robot))
+    assert "stance force split not observable" in warning and "no foot-force channel" in warning
+    assert "torque" in warning  # where the contacts came from instead
