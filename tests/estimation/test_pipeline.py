@@ -57,12 +57,12 @@ def test_nan_rows_and_time_gaps_split_the_run_into_segments(twin_run: TwinRun, r
     assert residual.meta.nonfinite["res_FR_hip"] >= 50
 
 
-def test_missing_imu_orientation_is_integrated_from_the_gyro(twin_run: TwinRun, robot: RobotModel) -> None:
+def test_missing_imu_orientation_is_estimated_from_gyro_and_gravity(twin_run: TwinRun, robot: RobotModel) -> None:
     run = twin_run("mount")
     out = estimate_run(_without(run, "imu_quat"), robot)
     stage = out.meta.stage("estimate")
-    assert stage is not None and stage.params["orientation"] == "gyro_integration"
-    assert any("integrated the gyro" in n for n in out.meta.notes)
+    assert stage is not None and stage.params["orientation"] == "mahony(gyro, acc)"
+    assert any("complementary filter" in n for n in out.meta.notes)
     est, gt = out.array("est_quat"), out.array("gt_quat")
     angle = 2 * np.arccos(np.clip(np.abs(np.sum(est * gt, axis=1)), 0, 1))
     assert angle.max() < 0.05  # rad over 5 s: noise-free gyro, levelled start, yaw starts at 0 in the twin

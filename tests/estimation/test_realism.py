@@ -245,3 +245,19 @@ def test_diagnosis_warns_when_the_stance_force_split_is_not_observable(robot: Ro
     (warning,) = observability_warnings(estimate_run(bare, robot))
     assert "stance force split not observable" in warning and "no foot-force channel" in warning
     assert "torque" in warning  # where the contacts came from instead
+
+
+def test_twin_cli_writes_the_real_sensor_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rina_logs.cli import main
+
+    out = tmp_path / "real.csv"
+    assert main(["twin", "run", "--scenario", "mount", "--profile", "stand", "--duration", "0.6", "--sensors", "real",
+                 "--effect", "foot_radius:radius=0.025", "--no-progress", "--out", str(out)]) == 0  # fmt: skip
+    header = out.read_text().splitlines()[1].split(",")
+    assert "q_FR_hip" in header and "foot_force_FR" in header and "gt_linvel_x" in header
+    assert not any(h.startswith(("dq_", "tau_", "imu_quat")) for h in header)
+    capsys.readouterr()
+    assert main(["twin", "run", "--scenario", "mount", "--duration", "0.2", "--sensors", "real", "--no-progress",
+                 "--out", str(tmp_path / "real.mcap")]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "--sensors real writes a CSV" in err and "\n" not in err
