@@ -41,6 +41,11 @@ GRAVITY = 9.81
 #: prior of the fit: leg scale 1 ± PRIOR_SCALE_STD, accelerometer bias 0 ± PRIOR_BIAS_STD (m/s²)
 PRIOR_SCALE_STD = 0.1
 PRIOR_BIAS_STD = 0.5
+#: the fit is applied only where it is a real effect: a scale at least this far from 1 and 3 std from it (below
+#: 1 % a 0.5 m/s trot changes by < 5 mm/s, the noise of the fit itself), a bias component at least this large
+#: and 3 std from 0; otherwise the nominal value stays (a clean log is estimated as without the states)
+MIN_SCALE_EFFECT = 0.01
+MIN_BIAS_EFFECT = 0.02  # m/s²
 #: the causal filter takes the fit up once its scale / bias standard deviations are below these
 CAUSAL_SCALE_STD = 0.005
 CAUSAL_BIAS_STD = 0.02
@@ -63,9 +68,28 @@ class LegImuFit:
     causal_scale: FloatArray = field(default_factory=lambda: np.ones(0))  # (N,) the value known at each sample
     causal_bias: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # (N, 3)
 
+    @property
+    def applied_scale(self) -> float:
+        """Return the scale the filter uses: the fit where significant (see MIN_SCALE_EFFECT), else 1."""
+        return self.scale if abs(self.scale - 1.0) >= max(MIN_SCALE_EFFECT, 3 * self.scale_std) else 1.0
+
+    @property
+    def applied_bias(self) -> FloatArray:
+        """Return the accelerometer bias the filter uses: significant components (see MIN_BIAS_EFFECT), else 0."""
+        keep = np.abs(self.acc_bias) >= np.maximum(MIN_BIAS_EFFECT, 3 * self.acc_bias_std)
+        return np.where(keep, self.acc_bias, 0.0)
+
+    def applied_causal(self) -> tuple[FloatArray, FloatArray]:
+        """Return the causal scale (N,) and bias (N, 3) with the same significance rule on their magnitude."""
+        s = np.where(np.abs(self.causal_scale - 1.0) >= MIN_SCALE_EFFECT, self.causal_scale, 1.0)
+        b = np.where(np.abs(self.causal_bias) >= MIN_BIAS_EFFECT, self.causal_bias, 0.0)
+        return s, b
+
     def to_json(self) -> dict[str, JSONValue]:
         """Return the fit for the Run's metadata."""
         return {"leg_scale": round(self.scale, 6), "leg_scale_std": round(self.scale_std, 6),
+                "leg_scale_applied": round(self.applied_scale, 6),
+                "acc_bias_applied": [round(float(v), 6) for v in self.applied_bias],
                 "acc_bias": [round(float(v), 6) for v in self.acc_bias],
                 "acc_bias_std": [round(float(v), 6) for v in self.acc_bias_std], "windows": self.windows,
                 "leg_imu_residual_rms": round(self.residual_rms, 6),

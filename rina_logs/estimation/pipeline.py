@@ -205,6 +205,9 @@ class Estimator:
             foot_rate = np.einsum("nlij,nlj->nli", kin.leg_jac, dq_leg)
             still = standing(contact, dq, dt)
             bias_g, bias_g_std, bias_src = gyro_bias(gyro, still, kin.foot_pos, foot_rate, trust, dt)
+            info["gyro_bias_fit"] = [round(float(v), 6) for v in bias_g]
+            # only what is distinguishable from zero is taken out (a clean gyro stays as it was)
+            bias_g = np.where(np.abs(bias_g) > np.nan_to_num(3 * bias_g_std, nan=np.inf), bias_g, 0.0)
             gyro = gyro - bias_g
             if imu_quat is None:
                 quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
@@ -247,12 +250,14 @@ class Estimator:
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         v_leg, ok = leg_velocity(foot_vel, trust)
         fit = fit_leg_imu(rotate(rot, f_imu) - gravity, rot, v_leg, ok, dt, self.config.calib_window_s)
-        result = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - fit.acc_bias) - gravity,
-                                     foot_rel=fit.scale * foot_rel, foot_vel=fit.scale * foot_vel, trust=trust),
+        scale, bias = fit.applied_scale, fit.applied_bias
+        result = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - bias) - gravity,
+                                     foot_rel=scale * foot_rel, foot_vel=scale * foot_vel, trust=trust),
                         self.config.kalman)  # fmt: skip
         if causal:
-            s_c = fit.causal_scale[:, None, None]
-            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - fit.causal_bias) - gravity,
+            causal_scale, causal_bias = fit.applied_causal()
+            s_c = causal_scale[:, None, None]
+            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - causal_bias) - gravity,
                                            foot_rel=s_c * foot_rel, foot_vel=s_c * foot_vel, trust=trust),
                               self.config.kalman).filtered  # fmt: skip
             result = FilterResult(filtered=filtered, smoothed=result.smoothed)
@@ -274,7 +279,8 @@ class Estimator:
         cfg = self.config
         if source == "foot_force":
             force = np.nan_to_num(run.array("foot_force")[sl])
-            units = judge_foot_force(force, self.robot.total_mass * GRAVITY)
+            mass = self.robot.total_mass + (run.meta.payload.mass_kg or 0.0)  # the declared payload weighs too
+            units = judge_foot_force(force, mass * GRAVITY)
             info["foot_force_unit"], info["foot_force_weight_ratio"] = units.unit, round(units.weight_ratio, 4)
             if units.unit == "counts":
                 info["foot_force_levels"] = {"swing": [round(float(v), 3) for v in units.low],

@@ -110,12 +110,13 @@ class FootForceUnits:
 
 def judge_foot_force(force: FloatArray, weight_n: float) -> FootForceUnits:
     """Return whether foot readings (N, 4) are newtons: swing levels within a quarter of a foot's share of the weight
-    of zero and the four feet's time-mean between 0.6 and 1.6 weights (a payload stays inside); else raw counts."""
+    of zero and the four feet's time-mean between 0.6 and 2 weights (an undeclared payload stays inside); else raw
+    counts (a Go1's raw counts are several weights)."""
     split = [otsu_split(force[:, leg]) for leg in range(force.shape[1])]
     low = np.array([s[1] for s in split])
     high = np.array([s[2] for s in split])
     ratio = float(np.nanmean(np.nansum(force, axis=1)) / weight_n) if weight_n > 0 else float("nan")
-    newtons = bool(np.all(np.abs(low) < 0.25 * weight_n / 4) and 0.6 < ratio < 1.6)
+    newtons = bool(np.all(np.abs(low) < 0.25 * weight_n / 4) and 0.6 < ratio < 2.0)
     return FootForceUnits("N" if newtons else "counts", low, high, ratio)
 
 

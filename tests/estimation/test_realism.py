@@ -192,7 +192,7 @@ def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path:
     print("real sensors:", _rmse(out, "est_linvel"), _rmse(out, "est_linvel_causal"), calib)
     assert params["foot_force_unit"] == "counts"
     assert calib["imu_held_interpolated"] and calib["imu_held_share"] == pytest.approx(0.5, abs=0.01)
-    assert calib["gyro_bias"][2] == pytest.approx(0.002, abs=0.001)
+    assert calib["gyro_bias_fit"][2] == pytest.approx(0.002, abs=0.001)  # the twin's yaw-rate bias
     assert any("sample-and-held" in n for n in out.meta.notes) and any("counts" in n for n in out.meta.notes)
     assert _rmse(out, "est_linvel") <= 0.05
     gt_contact = log.foot_force > 1.0
