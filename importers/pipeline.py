@@ -31,8 +31,10 @@ from rina_logs.run import (
     SourceInfo,
     StageInfo,
     TopicStats,
+    clean_stale_temps,
     make_run,
     sha256_file,
+    temp_prefix,
 )
 
 DEFAULT_MAX_GAP = 10  # samples of the topic's own period
@@ -97,7 +99,8 @@ def import_to_file(
     meta_template = RunMeta(robot=dataclasses.replace(robot, joint_names=list(robot.joint_names)))
     with RunWriter(target, meta_template, inputs=[p], overwrite=overwrite) as writer:
         target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=f".{target.name}.spill-", dir=target.parent) as spill:
+        clean_stale_temps(target)  # a killed import's spill folder goes now, not never
+        with tempfile.TemporaryDirectory(prefix=temp_prefix(target, "spill-"), dir=target.parent) as spill:
             extracted = importer.extract(p, tmap, spill=Path(spill))
             used = extracted.topic_map or tmap
             _check_topics(p, used, extracted, importer.summarize)

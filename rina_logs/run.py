@@ -11,11 +11,15 @@ from __future__ import annotations
 import base64
 import contextlib
 import dataclasses
+import glob
 import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
+import types
+import typing
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -262,7 +266,7 @@ class RunMeta:
         """Parse metadata JSON; unknown keys are an error naming the key."""
         try:
             raw = json.loads(text)
-        except json.JSONDecodeError as err:
+        except (ValueError, RecursionError) as err:  # JSONDecodeError, bytes that are not UTF-8, absurd nesting
             raise SchemaError(f"metadata under key 'rina_logs' is not JSON: {err}", path=path) from err
         return _from_dict(cls, raw, "metadata", path)
 
@@ -292,7 +296,10 @@ def _from_dict(cls: type[T], raw: Any, where: str, path: str | Path | None) -> T
         "stages": StageInfo, "effects": EffectInfo,
     }  # fmt: skip
     kwargs: dict[str, Any] = {}
+    hints = _field_hints(cls)
     for key, value in raw.items():
+        if not (cls is RunMeta and (key in nested or key in nested_lists)):
+            _check_json_type(value, hints[key], f"{where}.{key}", path)
         if cls is RunMeta and key in nested:
             kwargs[key] = _from_dict(nested[key], value, f"{where}.{key}", path)
         elif cls is RunMeta and key in nested_lists:
@@ -305,6 +312,77 @@ def _from_dict(cls: type[T], raw: Any, where: str, path: str | Path | None) -> T
         return cls(**kwargs)
     except TypeError as err:
         raise SchemaError(f"{where}: {err}", path=path) from err
+
+
+_HINTS: dict[type[Any], dict[str, Any]] = {}
+_MAX_JSON_DEPTH = 32
+
+
+def _field_hints(cls: type[Any]) -> dict[str, Any]:
+    """Return the resolved type of each field of a metadata dataclass (cached)."""
+    found = _HINTS.get(cls)
+    if found is None:
+        found = _HINTS[cls] = typing.get_type_hints(cls)
+    return found
+
+
+def _type_name(hint: Any) -> str:
+    if hint is JSONValue:
+        return "a JSON value"
+    return str(hint).replace("typing.", "") if typing.get_origin(hint) else getattr(hint, "__name__", str(hint))
+
+
+def _check_json_type(value: Any, hint: Any, where: str, path: str | Path | None, depth: int = 0) -> None:
+    """Raise SchemaError naming the key and the value when ``value`` does not have the declared type ``hint``.
+
+    Checked once at read time so that every stage can trust ``meta.sample_rate_hz`` is a finite float and
+    so on, instead of each command failing on its own with a TypeError far from the cause.
+    """
+    if depth > _MAX_JSON_DEPTH:
+        raise SchemaError(f"{where}: nested deeper than {_MAX_JSON_DEPTH} levels", path=path)
+    ok: bool
+    if hint is JSONValue or hint is Any:
+        ok = True
+        if isinstance(value, dict):
+            for k, v in value.items():
+                _check_json_type(v, JSONValue, f"{where}.{k}", path, depth + 1)
+        elif isinstance(value, list):
+            for i, v in enumerate(value):
+                _check_json_type(v, JSONValue, f"{where}[{i}]", path, depth + 1)
+    elif hint is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
+    elif hint is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif hint is str or hint is bool:
+        ok = isinstance(value, hint)
+    elif typing.get_origin(hint) in (Union, types.UnionType):
+        options = typing.get_args(hint)
+        if value is None:
+            ok = type(None) in options
+        else:
+            inner = [o for o in options if o is not type(None)]
+            if len(inner) == 1:
+                _check_json_type(value, inner[0], where, path, depth)
+                return
+            ok = True
+    elif typing.get_origin(hint) is list:
+        ok = isinstance(value, list)
+        if ok:
+            (item,) = typing.get_args(hint)
+            for i, v in enumerate(value):
+                _check_json_type(v, item, f"{where}[{i}]", path, depth + 1)
+    elif typing.get_origin(hint) is dict:
+        ok = isinstance(value, dict)
+        if ok:
+            _, item = typing.get_args(hint)
+            for k, v in value.items():
+                _check_json_type(v, item, f"{where}.{k}", path, depth + 1)
+    else:
+        ok = True
+    if not ok:
+        shown = repr(value)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise SchemaError(f"{where} = {shown} is not {_type_name(hint)}", path=path)
 
 
 # --- the Run -------------------------------------------------------------------------
@@ -509,11 +587,13 @@ def read_run(path: str | Path) -> Run:
     if not p.is_file():
         raise SchemaError("no such Run file", path=p)
     try:
-        pf = pq.ParquetFile(p)
+        # page checksums (written since Runs carry them) turn a flipped byte into an error, not a wrong number
+        pf = pq.ParquetFile(p, page_checksum_verification=True)
         raw_meta = (pf.schema_arrow.metadata or {}).get(PARQUET_META_KEY)
         table = pf.read().to_pandas()
-    except (pa.ArrowException, OSError) as err:
-        raise SchemaError(f"not a readable Parquet file: {err}", path=p) from err
+    except (pa.ArrowException, OSError, ValueError, TypeError, MemoryError) as err:  # damaged pages or footer
+        first = (str(err).splitlines() or [""])[0]
+        raise SchemaError(f"not a readable Parquet file: {type(err).__name__}: {first}", path=p) from err
     if raw_meta is None:
         raise SchemaError("Parquet file has no 'rina_logs' metadata: not a Run", path=p)
     meta = RunMeta.from_json(raw_meta, path=p)
@@ -521,9 +601,63 @@ def read_run(path: str | Path) -> Run:
         raise SchemaError(
             f"schema_version {meta.schema_version} is newer than this rina-logs ({SCHEMA_VERSION})", path=p
         )
+    if meta.sample_rate_hz < 0:
+        raise SchemaError(f"metadata.sample_rate_hz = {meta.sample_rate_hz!r} is negative", path=p)
     run = Run(table=table, meta=meta, path=p)
     validate(run, p)
     return run
+
+
+_LEGACY_TEMP_AGE_S = 3600.0  # temp names without a writer pid (older versions): removed once this old
+
+
+def temp_prefix(target: Path, kind: str = "") -> str:
+    """Return the name prefix of this process's temp files for ``target``: hidden, beside it, with our pid.
+
+    The pid lets the next writer of the same target tell a dead writer's leftovers (SIGKILL, power loss)
+    from a live one's and remove them (``clean_stale_temps``).
+    """
+    return f".{target.name}.{kind}{os.getpid()}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # someone else's live process (or an odd pid): leave its files alone
+    return True
+
+
+def clean_stale_temps(target: Path) -> list[Path]:
+    """Return the temp files and spill folders of dead writers of ``target`` that were removed beside it."""
+    folder = target.parent
+    if not folder.is_dir():
+        return []
+    name = re.escape(target.name)
+    with_pid = re.compile(rf"\.{name}\.(?:spill-)?(\d+)-[^/]*")
+    legacy = re.compile(rf"\.{name}\.(?:spill-[A-Za-z0-9_]+|[A-Za-z0-9_]+\.tmp)")
+    removed: list[Path] = []
+    now = datetime.now(UTC).timestamp()
+    for entry in folder.glob(f".{glob.escape(target.name)}.*"):
+        m = with_pid.fullmatch(entry.name)
+        try:
+            stale = (not _pid_alive(int(m.group(1)))) if m else bool(
+                legacy.fullmatch(entry.name) and now - entry.lstat().st_mtime > _LEGACY_TEMP_AGE_S
+            )
+            if not stale:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+        except OSError:
+            continue  # gone meanwhile, or not ours to remove: never fail a write over a leftover
+        removed.append(entry)
+    return removed
 
 
 def atomic_write(
@@ -533,7 +667,8 @@ def atomic_write(
     target = Path(path)
     _check_target(target, inputs, overwrite)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    clean_stale_temps(target)
+    fd, name = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=target.parent)
     os.close(fd)
     tmp = Path(name)
     try:
@@ -578,7 +713,9 @@ def write_run(run: Run, path: str | Path, *, inputs: Iterable[str | Path] = (), 
     meta = dict(table.schema.metadata or {})
     meta[PARQUET_META_KEY] = run.meta.to_json().encode()
     table = table.replace_schema_metadata(meta)
-    return atomic_write(target, lambda tmp: pq.write_table(table, tmp, compression="zstd"), overwrite=True)
+    return atomic_write(
+        target, lambda tmp: pq.write_table(table, tmp, compression="zstd", write_page_checksum=True), overwrite=True
+    )
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -677,13 +814,14 @@ class RunWriter:
         self._names = list(data)
         self._schema = pa.Schema.from_pandas(pd.DataFrame(data), preserve_index=False)  # write_run's pandas metadata
         self.target.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent)
+        clean_stale_temps(self.target)
+        fd, name = tempfile.mkstemp(prefix=temp_prefix(self.target), suffix=".tmp", dir=self.target.parent)
         os.close(fd)
         self._tmp = Path(name)
         # the Arrow schema (which carries the metadata readers see) is stored by close(), once the metadata is known;
         # no dictionary pages: sensor floats rarely repeat, and without them the file is smaller and written faster
         self._writer = pq.ParquetWriter(self._tmp, self._schema, compression="zstd", store_schema=False,
-                                        use_dictionary=False)  # fmt: skip
+                                        use_dictionary=False, write_page_checksum=True)  # fmt: skip
 
     def close(self) -> Path:
         """Finish the file (metadata with the non-finite counts), rename it onto the target and return that."""
