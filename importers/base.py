@@ -141,6 +141,7 @@ class Extracted:
     summary: LogSummary
     notes: list[str] = field(default_factory=list)
     topic_map: TopicMap | None = None  # the map actually used, when the reader chose it (CSV in Run columns)
+    damage: dict[str, JSONValue] | None = None  # the file was damaged: where, why, messages recovered
 
 
 class LogReader(Protocol):

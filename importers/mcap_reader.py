@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import json
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Schema
+from mcap.records import Channel, Message, Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
@@ -27,11 +27,19 @@ from rina_logs.errors import CorruptLog, RinaLogsError
 from rina_logs.importers.base import Extracted, LogSummary, TopicSummary, check_magic
 from rina_logs.importers.cdr_fast import JOINT_STATE, JointStateDecoder
 from rina_logs.importers.extract import MapExtractor
+from rina_logs.importers.recover import Recovered, recover_mcap
 from rina_logs.importers.topicmap import TopicMap
 
 Decoder = Callable[[bytes], Any]
-_ERRORS = (McapError, struct.error, ValueError, KeyError, EOFError, OSError, AssertionError, IndexError,
-           TypeError, UnicodeDecodeError, TypesysError, SerdeError, ZstdError, RuntimeError)  # fmt: skip
+_ERRORS: tuple[type[BaseException], ...] = (
+    McapError, struct.error, ValueError, KeyError, EOFError, OSError, AssertionError, IndexError, TypeError,
+    UnicodeDecodeError, TypesysError, SerdeError, ZstdError, RuntimeError, MemoryError, RecursionError, Exception,
+)  # fmt: skip
+# the named ones are what the decoders raise; Exception catches the rest: a damaged file is bad input, never a crash
+
+
+class _Unreadable(CorruptLog):
+    """Reading the file's records failed: the messages before the damage may be recovered."""
 
 
 class _Decoders:
@@ -82,7 +90,7 @@ def _reader(fh: Any, path: Path) -> Any:
     try:
         return make_reader(fh, validate_crcs=True)
     except _ERRORS as err:
-        raise CorruptLog(f"cannot open MCAP: {err}", path=path) from err
+        raise _Unreadable(f"cannot open MCAP: {_why(err)}", path=path) from err
 
 
 def _channel_type(schema: Schema | None) -> str:
@@ -111,7 +119,10 @@ class McapFileReader:
         decoders = _Decoders()
         topics: dict[int, TopicSummary] = {}
         with open(path, "rb") as fh:
-            reader = _reader(fh, path)
+            try:
+                reader = _reader(fh, path)
+            except _Unreadable as err:
+                return _recovered_summary(path, err)
             try:
                 for schema, channel, message in reader.iter_messages(log_time_order=False):
                     ts = topics.get(channel.id)
@@ -123,7 +134,7 @@ class McapFileReader:
                     ts.last_ns = t if ts.last_ns is None else max(ts.last_ns, t)
                 summary = reader.get_summary()
             except _ERRORS as err:
-                raise CorruptLog(f"cannot read MCAP: {err}", path=path) from err
+                return _recovered_summary(path, CorruptLog(f"cannot read MCAP: {_why(err)}", path=path))
         if summary is not None:  # channels that have no messages still belong in the listing
             for cid, channel in summary.channels.items():
                 if cid not in topics:
@@ -143,34 +154,114 @@ class McapFileReader:
         )
 
     def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
-        """Return the arrays ``tmap`` asks for (into folder ``spill`` when given); undecodable channels are skipped."""
+        """Return the arrays ``tmap`` asks for (into folder ``spill`` when given); undecodable channels are skipped.
+
+        A file that cannot be read to its end (cut off, a chunk failing its CRC) gives every message before
+        the damage, with a note naming where the damage starts and how many messages were recovered.
+        """
         check_magic(path)
-        decoders = _Decoders()
-        ex = MapExtractor(tmap, path, spill)
-        wanted = ex.topics
-        seen: dict[str, TopicSummary] = {}
-        with open(path, "rb") as fh:
-            reader = _reader(fh, path)
-            try:
-                for schema, channel, message in reader.iter_messages(topics=sorted(wanted)):
-                    dec = decoders.get(schema, channel)
-                    ts = seen.get(channel.topic)
-                    if ts is None:
-                        ts = seen[channel.topic] = _topic_summary(schema, channel, dec)
-                    ts.count += 1
-                    if isinstance(dec, str):
-                        continue
-                    ex.add(channel.topic, message.log_time, dec(message.data))
-            except RinaLogsError:
-                raise
-            except _ERRORS as err:
-                raise CorruptLog(f"cannot decode MCAP: {err}", path=path) from err
-            finally:
-                ex.close()
-        listed = list(seen.values())
-        notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
-        summary = LogSummary(path=path, format="mcap", topics=listed, notes=notes)
-        return Extracted(series=ex.series(), metadata=ex.metadata, summary=summary, notes=notes)
+        try:
+            with open(path, "rb") as fh:
+                reader = _reader(fh, path)
+                try:
+                    found = reader.iter_messages(topics=sorted(MapExtractor(tmap, path, None).topics))
+                    return _extract(path, tmap, spill, found)
+                except _Unreadable:
+                    raise
+                except RinaLogsError:
+                    raise
+                except _ERRORS as err:
+                    raise _Unreadable(f"cannot read MCAP: {_why(err)}", path=path) from err
+        except _Unreadable as err:
+            rec = _recover(path, err)
+            wanted = MapExtractor(tmap, path, None).topics
+            ex = _extract(path, tmap, spill, ((s, c, m) for s, c, m in _recovered_messages(rec) if c.topic in wanted),
+                          recovered=True)  # fmt: skip
+            note = rec.note(path)
+            ex.notes.insert(0, note)
+            if ex.summary.notes is not ex.notes:
+                ex.summary.notes.insert(0, note)
+            ex.damage = {**(rec.damage.to_json() if rec.damage is not None else {}),
+                         "messages_recovered": len(rec.messages)}  # fmt: skip
+            return ex
+
+
+def _why(err: BaseException) -> str:
+    text = (str(err).strip().splitlines() or [""])[0]
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def _extract(path: Path, tmap: TopicMap, spill: Path | None, found: Iterable[tuple[Any, Any, Any]], *,
+             recovered: bool = False) -> Extracted:  # fmt: skip
+    decoders = _Decoders()
+    ex = MapExtractor(tmap, path, spill)
+    seen: dict[str, TopicSummary] = {}
+    try:
+        for schema, channel, message in found:
+            dec = decoders.get(schema, channel)
+            ts = seen.get(channel.topic)
+            if ts is None:
+                ts = seen[channel.topic] = _topic_summary(schema, channel, dec)
+            ts.count += 1
+            if isinstance(dec, str):
+                continue
+            ex.add(channel.topic, message.log_time, dec(message.data))
+    except RinaLogsError:
+        raise
+    except _ERRORS as err:
+        cls = CorruptLog if recovered else _Unreadable
+        raise cls(f"cannot decode MCAP: {_why(err)}", path=path) from err
+    finally:
+        ex.close()
+    listed = list(seen.values())
+    notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
+    summary = LogSummary(path=path, format="mcap", topics=listed, notes=notes)
+    return Extracted(series=ex.series(), metadata=ex.metadata, summary=summary, notes=notes)
+
+
+def _recover(path: Path, err: CorruptLog) -> Recovered:
+    """Return what the damaged file holds before the damage; raise ``err`` (with where) if nothing is left."""
+    try:
+        rec = recover_mcap(path)
+    except _ERRORS as other:
+        raise err from other
+    if not rec.messages:
+        where = f" ({rec.damage.describe()})" if rec.damage is not None else ""
+        raise CorruptLog(f"{err.detail}; no message is recoverable{where}", path=path) from err
+    return rec
+
+
+def _recovered_messages(rec: Recovered) -> Iterator[tuple[Schema | None, Channel, Any]]:
+    """Yield (schema, channel, message) records rebuilt from what ``recover_mcap`` found, in file order."""
+    pairs: dict[int, tuple[Schema | None, Channel]] = {}
+    for c in rec.connections:
+        schema = Schema(id=c.id, name=c.msgtype, encoding=c.schema_encoding, data=c.schema_data) if c.msgtype else None
+        channel = Channel(id=c.id, schema_id=c.id if schema is not None else 0, topic=c.topic,
+                          message_encoding=c.message_encoding, metadata={})  # fmt: skip
+        pairs[c.id] = (schema, channel)
+    for cid, t_ns, raw in rec.messages:
+        schema, channel = pairs[cid]
+        yield schema, channel, Message(channel_id=cid, sequence=0, log_time=t_ns, publish_time=t_ns, data=raw)
+
+
+def _recovered_summary(path: Path, err: CorruptLog) -> LogSummary:
+    rec = _recover(path, err)
+    decoders = _Decoders()
+    topics: dict[int, TopicSummary] = {}
+    for schema, channel, message in _recovered_messages(rec):
+        ts = topics.get(channel.id)
+        if ts is None:
+            ts = topics[channel.id] = _topic_summary(schema, channel, decoders.get(schema, channel))
+        ts.count += 1
+        t = message.log_time
+        ts.first_ns = t if ts.first_ns is None else min(ts.first_ns, t)
+        ts.last_ns = t if ts.last_ns is None else max(ts.last_ns, t)
+    listed = sorted(topics.values(), key=lambda t: (t.topic, t.msgtype))
+    firsts = [t.first_ns for t in listed if t.first_ns is not None]
+    lasts = [t.last_ns for t in listed if t.last_ns is not None]
+    notes = [rec.note(path)] + [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
+    return LogSummary(path=path, format="mcap", topics=listed, start_ns=min(firsts) if firsts else None,
+                      end_ns=max(lasts) if lasts else None, notes=notes)  # fmt: skip
 
 
 MCAP_READER = McapFileReader()

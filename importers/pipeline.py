@@ -229,6 +229,7 @@ def _meta(
         stages=[StageInfo("import", {"topic_map": tmap.name, "max_gap_samples": max_gap,
                                      "contact_threshold_n": _contact_threshold(ex.metadata),
                                      "format": ex.summary.format,
+                                     **({"damaged_source": ex.damage} if ex.damage is not None else {}),
                                      **({"twin_version": twin} if isinstance(twin, str) else {})})],
     )  # fmt: skip
 

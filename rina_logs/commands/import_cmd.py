@@ -105,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
             continue
         ok += 1
         m = done.meta
+        for note in m.notes:
+            if note.startswith("damaged file:"):  # the valid start was imported: say what was lost
+                print(f"warning: {log}: {note}", file=sys.stderr)
         print(
             f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
             f"{len(m.gaps)} gap(s), payload {m.payload.label}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -52,13 +53,26 @@ def test_zero_byte_file(tmp_path: Path, capsys, suffix: str) -> None:
 
 
 @pytest.mark.parametrize("fmt", ["bag", "mcap", "db3"])
-def test_truncated_file(tmp_path: Path, capsys, good_logs: dict[str, Path], fmt: str) -> None:
-    data = good_logs[fmt].read_bytes()
+def test_truncated_file(tmp_path: Path, capsys, make_streams, fmt: str) -> None:
+    """Cut at half: the valid start imports, with one warning naming the damage; cut to a stub: an error.
+
+    3 s, not 0.4 s: an MCAP chunk is one zstd frame of 128 KiB blocks, and a cut keeps only whole blocks.
+    """
+    data = write_log(tmp_path / f"src.{fmt}", make_streams(seconds=3.0, extras=False)).read_bytes()
     path = tmp_path / f"cut.{fmt}"
     path.write_bytes(data[: len(data) // 2])
-    code, _, err = run_cli(capsys, "import", str(path), "--out", str(tmp_path / "out"))
+    code, out, err = run_cli(capsys, "import", str(path), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"warning: {path}: damaged file: damage at byte "), err
+    assert re.search(r"recovered \d+ messages before it", lines[0]), lines[0]
+    samples = int(re.search(r": (\d+) samples", out).group(1))  # type: ignore[union-attr]
+    assert 0.3 * 750 <= samples < 750  # the 3 s log has 750 clock samples
+    stub = tmp_path / f"stub.{fmt}"
+    stub.write_bytes(data[:40])
+    code, _, err = run_cli(capsys, "import", str(stub), "--out", str(tmp_path / "out"))
     assert code == 2
-    one_error_line(err, path, r"cannot (open|read|decode)")
+    one_error_line(err, stub, r"cannot (open|read|decode)")
 
 
 def test_truncated_csv_row(tmp_path: Path, capsys, good_logs: dict[str, Path]) -> None:

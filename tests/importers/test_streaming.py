@@ -172,7 +172,7 @@ def test_existing_output_refused_before_reading_and_nothing_left_behind(tmp_path
         import_to_file(log, get_preset("ros2-standard"), target)
     assert target.read_bytes() == before
     cut = tmp_path / "cut.db3"
-    cut.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    cut.write_bytes(log.read_bytes()[:3000])  # not even one whole page: nothing to recover
     with pytest.raises(CorruptLog, match=r"cut\.db3"):
         import_to_file(cut, get_preset("ros2-standard"), out / "cut.parquet")
     assert sorted(p.name for p in out.iterdir()) == ["run.parquet"]  # no temp file, no spill folder
