@@ -6,6 +6,7 @@ with ``summarize`` (what ``inspect`` shows) and ``extract`` (per-topic arrays fo
 
 from __future__ import annotations
 
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO, Protocol, Union
@@ -191,6 +192,9 @@ def detect_importer(path: Path) -> str:
         raise UnsupportedFormat("folder is not a ROS 2 bag: no metadata.yaml", path=path)
     if not path.exists():
         raise UnsupportedFormat("no such file", path=path)
+    if not path.is_file():  # a FIFO would block and a device (/dev/urandom) never ends: neither is a log
+        kind = "a FIFO" if stat.S_ISFIFO(path.stat().st_mode) else "a device or socket"
+        raise UnsupportedFormat(f"not a regular file ({kind}); rina-logs reads log files and bag folders", path=path)
     if path.stat().st_size == 0:
         raise CorruptLog("file is empty (0 bytes)", path=path)
     suffix = path.suffix.lower()

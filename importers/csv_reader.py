@@ -29,10 +29,12 @@ _UNIT_NS = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
 def _read(path: Path, spec: CsvSpec | None) -> tuple[pd.DataFrame, dict[str, JSONValue] | None]:
     """Return the table and the metadata comment (if any)."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            first = fh.readline()
+        with open(path, encoding="utf-8-sig") as fh:  # -sig: a byte-order mark (Excel's UTF-8 CSV) is not data
+            first = fh.readline(MAX_LINE)
     except UnicodeDecodeError as err:
-        raise CorruptLog(f"CSV is not UTF-8 text: {err}", path=path) from err
+        raise CorruptLog(f"CSV is not UTF-8 text (byte {err.start} of its first line)", path=path) from err
+    except OSError as err:
+        raise CorruptLog(f"cannot read CSV: {err.strerror or err}", path=path) from err
     meta: dict[str, JSONValue] | None = None
     skip = 0
     if first.startswith(META_PREFIX):
@@ -46,6 +48,7 @@ def _read(path: Path, spec: CsvSpec | None) -> tuple[pd.DataFrame, dict[str, JSO
         meta = value
     header = spec.header if spec is not None else True
     sep = spec.delimiter if spec is not None else ","
+    width = _check_fields(path, sep, skip, header)
     try:
         df = pd.read_csv(
             path,
@@ -53,15 +56,64 @@ def _read(path: Path, spec: CsvSpec | None) -> tuple[pd.DataFrame, dict[str, JSO
             header=0 if header else None,
             sep=sep,
             engine="c",
-            encoding="utf-8",
+            encoding="utf-8-sig",
             on_bad_lines="error",
+            index_col=False,  # never take a first column as the index because some row has one field more
         )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error, ValueError) as err:
-        raise CorruptLog(f"cannot parse CSV: {str(err).splitlines()[0]}", path=path) from err
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error, ValueError,
+            OverflowError, MemoryError) as err:  # fmt: skip
+        raise CorruptLog(f"cannot parse CSV: {(str(err).splitlines() or [type(err).__name__])[0]}", path=path) from err
     if df.empty:
         raise CorruptLog("CSV has no data rows", path=path)
+    if width is not None and len(df.columns) != width:
+        raise CorruptLog(f"CSV has {len(df.columns)} columns after parsing, its header line {width}", path=path)
     _check_last_row(path, sep, len(df.columns))
     return df, meta
+
+
+MAX_LINE = 1 << 20  # characters of the first line looked at (metadata comment or header)
+
+
+def _check_fields(path: Path, sep: str, skip: int, header: bool) -> int | None:
+    """Return the header's field count after checking every line has as many fields (and no name repeats).
+
+    pandas would take a row with one field more as a sign that the first column is an index, and import
+    the file as one sample; a row with one field less becomes NaNs. Both are refused naming the line.
+    Lines with quotes are left to the csv parser (fields may hold the delimiter).
+    """
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    text = raw.decode("utf-8-sig", errors="replace")
+    lines = text.splitlines()
+    body = lines[skip:]
+    while body and not body[-1].strip():
+        body.pop()
+    if not body:
+        return None
+    first = next(csv.reader([body[0]], delimiter=sep))
+    width = len(first)
+    if header:
+        if width == 1:
+            guess = next((d for d in (";", "\t", "|", ",") if d != sep and d in body[0]), None)
+            if guess is not None:
+                raise CorruptLog(f"header line {skip + 1} has one column; its delimiter looks like {guess!r}, "
+                                 f"not {sep!r} (a topic map's [csv] delimiter sets it)", path=path)  # fmt: skip
+        seen: set[str] = set()
+        for name in first:
+            if name in seen:
+                raise CorruptLog(f"header line {skip + 1} names column {name!r} twice", path=path)
+            seen.add(name)
+    if any('"' in ln for ln in body):
+        return width
+    counts = np.fromiter((ln.count(sep) + 1 for ln in body), dtype=np.int64, count=len(body))
+    blank = np.fromiter((not ln.strip() for ln in body), dtype=bool, count=len(body))
+    bad = np.flatnonzero((counts != width) & ~blank)
+    if bad.size and bad[0] != len(body) - 1:  # the last line short: a cut file, said by _check_last_row
+        i = int(bad[0])
+        raise CorruptLog(f"line {skip + i + 1} has {counts[i]} fields, the header {width}", path=path)
+    if bad.size and counts[bad[0]] > width:
+        raise CorruptLog(f"line {skip + int(bad[0]) + 1} has {counts[bad[0]]} fields, the header {width}", path=path)
+    return width
 
 
 def _check_last_row(path: Path, sep: str, width: int) -> None:
@@ -149,7 +201,7 @@ def _joint_perm(df: pd.DataFrame, spec: TopicSpec, path: Path) -> np.ndarray | N
     return np.array([short.index(j) for j in JOINT_NAMES])
 
 
-def run_columns_map(df: pd.DataFrame) -> TopicMap:
+def run_columns_map(df: pd.DataFrame, path: Path | None = None) -> TopicMap:
     """Return the topic map that reads a CSV already in Run column names (every complete group it has)."""
     fields: dict[str, str | list[str]] = {}
     for g in COLUMN_GROUPS:
@@ -159,7 +211,8 @@ def run_columns_map(df: pd.DataFrame) -> TopicMap:
     if "q" not in fields:
         have = [str(c) for c in df.columns][:24]
         raise MissingField(
-            f"CSV has no Run joint columns q_FR_hip … q_RL_calf and no topic map was given; it has {have}"
+            f"CSV has no Run joint columns q_FR_hip … q_RL_calf and no topic map was given; it has {have}",
+            path=path,
         )
     time = "t_ns" if "t_ns" in df.columns else "t"
     spec = TopicSpec(label="csv", topic="", fields=fields, stamp="log")
@@ -217,7 +270,7 @@ class CsvReader:
         """
         df, meta = _read(path, tmap.csv)
         if tmap.csv is None:
-            tmap = run_columns_map(df)
+            tmap = run_columns_map(df, path)
         assert tmap.csv is not None
         t = self._time(df, tmap.csv, path)
         series: dict[str, Series] = {}

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rina_logs.errors import ConfigError, MissingTopic
+from rina_logs.errors import ConfigError, CorruptLog, MissingTopic
 from rina_logs.importers.assemble import AlignPlan, align_window, plan_alignment, window_columns
 from rina_logs.importers.base import Extracted, LogSummary, detect_importer, get_importer
 from rina_logs.importers.topicmap import TopicMap
@@ -37,6 +37,7 @@ from rina_logs.run import (
     temp_prefix,
 )
 
+NO_CMD_NOTE = "no commanded velocity"  # the note's start: commands that need cmd_* look for it
 DEFAULT_MAX_GAP = 10  # samples of the topic's own period
 DEFAULT_CONTACT_THRESHOLD_N = 1.0
 WINDOW_ROWS = 4096  # clock samples aligned and written at a time by import_to_file (one Parquet row group)
@@ -59,6 +60,7 @@ def import_log(
     extracted = importer.extract(p, tmap)
     used = extracted.topic_map or tmap
     _check_topics(p, used, extracted, importer.summarize)
+    check_stamps(p, extracted, max_gap)
     return _assemble(p, used, extracted, robot or RobotInfo(), max_gap)
 
 
@@ -104,6 +106,7 @@ def import_to_file(
             extracted = importer.extract(p, tmap, spill=Path(spill))
             used = extracted.topic_map or tmap
             _check_topics(p, used, extracted, importer.summarize)
+            check_stamps(p, extracted, max_gap)
             plan, meta = _plan(p, used, extracted, robot, max_gap)
             writer.meta = meta
             for w0 in range(0, len(plan), window):
@@ -112,6 +115,49 @@ def import_to_file(
         t = plan.t_ns
         duration = float((t[-1] - t[0]).astype(np.float64) * 1e-9)
         return Imported(path=writer.close(), samples=len(t), duration_s=duration, meta=meta)
+
+
+YEAR_2100_NS = 4_102_444_800 * 1_000_000_000  # 2100-01-01T00:00:00Z
+SPIKE_MIN_NS = 1_000_000_000  # a stamp this far (and 1000 periods) from both neighbours is not a pause
+
+
+def check_stamps(path: Path, ex: Extracted, max_gap: int) -> None:
+    """Raise CorruptLog naming the topic, message and value of an absurd stamp (beyond 2100, or a lone spike).
+
+    A spike is a stamp far from both of its neighbours (in arrival order) while those two lie within the gap
+    rule of each other: one bad number, not a pause in the recording. Left in, it would stretch the Run
+    over years of NaN-free nonsense; a real pause (both sides continue from the far stamp) is kept.
+    """
+    for series in ex.series.values():
+        t = series.t_ns
+        if not len(t):
+            continue
+        late = np.flatnonzero(t > YEAR_2100_NS)
+        if late.size:
+            i = int(late[0])
+            raise CorruptLog(f"topic {series.topic or series.label!r}: stamp {int(t[i])} ns at message {i} is beyond "
+                             "the year 2100", path=path)  # fmt: skip
+        if len(t) < 3:
+            continue
+        steps = np.abs(np.diff(t).astype(np.float64))
+        period = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
+        far = max(float(SPIKE_MIN_NS), 1000.0 * period)
+        near = (max_gap + 1) * period
+        big = steps > far
+        # interior spike: far from both neighbours, neighbours near each other
+        mid = np.flatnonzero(big[:-1] & big[1:] & (np.abs(t[2:] - t[:-2]).astype(np.float64) <= near)) + 1
+        ends = [i for i, ok in ((0, big[0] and steps[0] > far * 1000), (len(t) - 1, big[-1] and steps[-1] > far * 1000))
+                if ok]  # fmt: skip
+        spikes = sorted({*mid.tolist(), *ends})
+        if spikes:
+            i = spikes[0]
+            j = i - 1 if i > 0 else i + 1
+            raise CorruptLog(
+                f"topic {series.topic or series.label!r}: stamp {int(t[i])} ns at message {i} lies "
+                f"{abs(int(t[i]) - int(t[j])) * 1e-9:.3g} s from its neighbours (period {period * 1e-9:.3g} s); "
+                "refusing an absurd stamp",
+                path=path,
+            )
 
 
 def _check_topics(path: Path, tmap: TopicMap, ex: Extracted, summarize: Any) -> None:
@@ -215,6 +261,11 @@ def _meta(
     )
     md = ex.metadata or {}
     notes = list(ex.notes)
+    for spec in tmap.topics:
+        found = ex.series.get(spec.label)
+        if "cmd" in spec.fields and (found is None or not len(found.t_ns)):
+            notes.append(f"{NO_CMD_NOTE}: the log has no {spec.topic or spec.label!r} messages, so the Run has no "
+                         "cmd_* columns and tracking metrics (b_ex vs actual velocity) are unavailable")  # fmt: skip
     scenario = md.get("scenario")
     if scenario is not None:
         notes.append(f"scenario: {scenario}")  # the twin's tests read this repr

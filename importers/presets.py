@@ -59,7 +59,9 @@ UNITREE_SDK: dict[str, Any] = {
         # tau_cmd is derived: tau + Kp (q_des - q) + Kd (dq_des - dq), the parts are kept
         "low_cmd": {"topic": "/low_cmd", "stamp": "log", "tau_ff": "motorCmd[].tau", "q_des": "motorCmd[].q",
                     "dq_des": "motorCmd[].dq", "kp": "motorCmd[].Kp", "kd": "motorCmd[].Kd"},
-        "cmd_vel": {"topic": "/cmd_vel", "stamp": "log", "cmd": _vec("linear") + _vec("angular")},
+        # optional: real Unitree logs are often driven from the remote and have no /cmd_vel; estimate, dynamics
+        # and diagnose do not need it, and the Run's notes say tracking metrics are unavailable
+        "cmd_vel": {"topic": "/cmd_vel", "stamp": "log", "optional": True, "cmd": _vec("linear") + _vec("angular")},
     },
 }  # fmt: skip
 

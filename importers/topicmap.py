@@ -23,6 +23,7 @@ HOLD_GROUPS = frozenset({"tau_cmd", "tau_ff", "q_des", "dq_des", "kp", "kd", "cm
 SLERP_GROUPS = frozenset({"imu_quat", "gt_quat", "est_quat"})
 TOPIC_KEYS = frozenset({"topic", "stamp", "names", "joints", "interp", "optional", "frame", "scale"})
 STAMPS = ("header", "log")
+MAX_MAP_BYTES = 1 << 20  # a hand-written map is a few KiB
 
 
 def default_interp(group: str) -> str:
@@ -90,11 +91,18 @@ def load_topic_map(path: str | Path) -> TopicMap:
     """Read and validate a TOML topic map file."""
     p = Path(path)
     try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        if not p.is_file():
+            raise ConfigError("topic map is not a regular file" if p.exists() else "no such topic map", path=p)
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_MAP_BYTES + 1)
+        if len(data) > MAX_MAP_BYTES:
+            raise ConfigError(f"topic map is larger than {MAX_MAP_BYTES} bytes", path=p)
+        raw = tomllib.loads(data.decode("utf-8-sig"))
     except OSError as err:
         raise ConfigError(f"cannot read topic map: {err.strerror}", path=p) from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"topic map is not valid TOML: {err}", path=p) from err
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as err:
+        first = (str(err).splitlines() or [type(err).__name__])[0]
+        raise ConfigError(f"topic map is not valid TOML: {first}", path=p) from err
     return parse_topic_map(raw, where=str(p))
 
 

@@ -591,7 +591,8 @@ def read_run(path: str | Path) -> Run:
         pf = pq.ParquetFile(p, page_checksum_verification=True)
         raw_meta = (pf.schema_arrow.metadata or {}).get(PARQUET_META_KEY)
         table = pf.read().to_pandas()
-    except (pa.ArrowException, OSError, ValueError, TypeError, MemoryError) as err:  # damaged pages or footer
+    except (pa.ArrowException, OSError, ValueError, TypeError, MemoryError, KeyError, IndexError,
+            AttributeError, RecursionError) as err:  # damaged pages, footer or pandas metadata  # fmt: skip
         first = (str(err).splitlines() or [""])[0]
         raise SchemaError(f"not a readable Parquet file: {type(err).__name__}: {first}", path=p) from err
     if raw_meta is None:

@@ -69,6 +69,12 @@ def make_streams() -> Callable[..., LogStreams]:
 
 
 @pytest.fixture(scope="session")
+def session_streams() -> Callable[..., LogStreams]:
+    """Return the synthetic stream factory, for module- and session-scoped fixtures."""
+    return synthetic_streams
+
+
+@pytest.fixture(scope="session")
 def corpus() -> Path:
     """Return the shared corpus folder, or skip when this clone has none."""
     if not CORPUS.is_dir():
@@ -147,7 +153,8 @@ def _unitree_messages(store, n: int, ros1: bool):  # type: ignore[no-untyped-def
     return vals, quat, states, cmds
 
 
-def write_unitree_log(tmp_path: Path, *, ros1: bool, strip: bool = False, n: int = 60):  # type: ignore[no-untyped-def]
+def write_unitree_log(tmp_path: Path, *, ros1: bool, strip: bool = False, n: int = 60,  # type: ignore[no-untyped-def]
+                      cmd_vel: bool = True):
     """Write a unitree-sdk log (LowState, LowCmd, /cmd_vel at a fifth of the rate): (path, vals, quat, stamps)."""
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     store.register(bundled_msg_types())
@@ -162,11 +169,11 @@ def write_unitree_log(tmp_path: Path, *, ros1: bool, strip: bool = False, n: int
     with writer:
         c_state = writer.add_connection("/low_state", "unitree_legged_msgs/msg/LowState", typestore=store)
         c_cmd = writer.add_connection("/low_cmd", "unitree_legged_msgs/msg/LowCmd", typestore=store)
-        c_vel = writer.add_connection("/cmd_vel", "geometry_msgs/msg/Twist", typestore=store)
+        c_vel = writer.add_connection("/cmd_vel", "geometry_msgs/msg/Twist", typestore=store) if cmd_vel else None
         for i in range(n):
             writer.write(c_state, int(stamps[i]), ser(states[i], "unitree_legged_msgs/msg/LowState"))
             writer.write(c_cmd, int(stamps[i]), ser(cmds[i], "unitree_legged_msgs/msg/LowCmd"))
-            if i % 5 == 0:
+            if cmd_vel and i % 5 == 0:
                 msg = twist(linear=vec(x=0.5, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.2))
                 writer.write(c_vel, int(stamps[i]), ser(msg, "geometry_msgs/msg/Twist"))
     if strip:  # a recorder that stored no definitions: only the bundled .msg files can decode it
