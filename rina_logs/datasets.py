@@ -27,7 +27,7 @@ import pyarrow.parquet as pq
 from rina_logs import __version__
 from rina_logs.errors import ConfigError, MissingField, OutputExists, SchemaError
 from rina_logs.models.features import build_features, feature_sources, feature_spec
-from rina_logs.run import FloatArray, Run, atomic_write_bytes, read_run, sha256_file
+from rina_logs.run import FloatArray, Run, atomic_write_bytes, check_json_fields, read_run, sha256_file
 
 __all__ = ["Dataset", "DatasetMeta", "DatasetOptions", "build_dataset", "build_features", "load_dataset"]
 
@@ -277,10 +277,12 @@ def load_dataset(path: str | Path) -> Dataset:
     if not meta_path.is_file():
         raise SchemaError("not a dataset folder: dataset.json is missing", path=root)
     try:
-        raw = json.loads(meta_path.read_text())
+        raw = json.loads(meta_path.read_text(encoding="utf-8"))
+        check_json_fields(DatasetMeta, raw, "dataset.json", meta_path)  # every value of its declared type
         meta = DatasetMeta(**raw)
-    except (json.JSONDecodeError, TypeError) as err:
-        raise SchemaError(f"dataset.json is not a valid dataset description: {err}", path=meta_path) from err
+    except (ValueError, TypeError, RecursionError, OSError) as err:  # JSON, UTF-8, keys
+        first = (str(err).splitlines() or [type(err).__name__])[0]
+        raise SchemaError(f"dataset.json is not a valid dataset description: {first}", path=meta_path) from err
     if meta.format > DATASET_FORMAT:
         raise SchemaError(
             f"dataset format {meta.format} is newer than this rina-logs ({DATASET_FORMAT})", path=meta_path
@@ -295,6 +297,6 @@ def load_dataset(path: str | Path) -> Dataset:
             raise SchemaError(f"sha256 {digest[:12]} does not match dataset.json; the file was changed", path=file)
         try:
             tables[s] = pq.read_table(file).to_pandas()
-        except (pa.ArrowException, OSError) as err:
+        except (pa.ArrowException, OSError, ValueError, KeyError, TypeError) as err:
             raise SchemaError(f"not a readable Parquet file: {err}", path=file) from err
     return Dataset(path=root, meta=meta, tables=tables)

@@ -385,6 +385,16 @@ def _check_json_type(value: Any, hint: Any, where: str, path: str | Path | None,
         raise SchemaError(f"{where} = {shown} is not {_type_name(hint)}", path=path)
 
 
+def check_json_fields(cls: type[Any], raw: Any, where: str, path: str | Path | None = None) -> None:
+    """Raise SchemaError naming the key and value where ``raw`` does not match dataclass ``cls``'s field types."""
+    if not isinstance(raw, dict):
+        raise SchemaError(f"{where}: expected an object, got {type(raw).__name__}", path=path)
+    hints = _field_hints(cls)
+    for key, value in raw.items():
+        if key in hints:
+            _check_json_type(value, hints[key], f"{where}.{key}", path)
+
+
 # --- the Run -------------------------------------------------------------------------
 
 

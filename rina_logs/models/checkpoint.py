@@ -243,5 +243,7 @@ def load_model(path: str | Path) -> TrainedModel:
             layers=layers,
             mixing={k: v.astype(np.float64) for k, v in extra.items() if k.startswith("M_")}, path=root,
         )  # fmt: skip
-    except (json.JSONDecodeError, KeyError, OSError, ValueError, TypeError, SafetensorError) as err:
-        raise ModelError(f"cannot load model: {type(err).__name__}: {err}", path=root) from err
+    except (KeyError, OSError, ValueError, TypeError, SafetensorError, AttributeError, IndexError,
+            RecursionError) as err:  # a damaged or hand-edited config.json / weights file  # fmt: skip
+        first = (str(err).splitlines() or [""])[0]
+        raise ModelError(f"cannot load model: {type(err).__name__}: {first}", path=root) from err
