@@ -18,8 +18,10 @@ Each mutant is counted once as:
 - ``wrong``: read without any note and different from the clean import, in a format that carries
   checksums (MCAP chunks, Parquet pages), or a "recovered" Run that disagrees with the clean one;
 - ``unprotected_changed``: read and different from the clean import, in a format with no integrity data
-  (ROS 1 bag, sqlite3, CSV text, metadata.yaml, TOML): a flipped digit there is a valid file with another
-  number, which no reader can tell. Counted apart so that ``wrong`` stays the figure that must be 0.
+  (ROS 1 bag, sqlite3, a ROS 2 bag's CRC-less MCAP storage, CSV text, metadata.yaml, TOML): a flipped
+  digit there is a valid file with another number, which no reader can tell; a cut file is never in this
+  class (its start is intact, so it must read back as the clean import's prefix). Counted apart so
+  that ``wrong`` stays the figure that must be 0.
 
 Usage: ``python benchmarks/fuzz_readers.py [--mutants 1000] [--seed 0] [--timeout 30] [--mem-mb 4096]``
 """
@@ -43,7 +45,7 @@ from typing import Any
 import numpy as np
 
 KINDS = ("mcap", "bag", "bag-lz4", "db3", "ros2-mcap", "ros2-sqlite3", "csv", "run", "map")
-PROTECTED = {"mcap", "ros2-mcap", "run"}  # CRC-checked chunks, Parquet page checksums
+PROTECTED = {"mcap", "run"}  # CRC-checked chunks (the mcap library writes them; rosbags does not), page checksums
 T0_NS = 1_700_000_000_000_000_000
 CSV_MAP = """name = "fuzz-csv"
 clock = "js"
@@ -285,9 +287,10 @@ def _one(task: dict[str, Any], refs: dict[str, Any]) -> dict[str, Any]:
         return {"status": "ok"}
     if damaged and got == "prefix":
         return {"status": "recovered"}
-    if damaged or kind in PROTECTED:
+    cut = str(task.get("what", "")).startswith(("truncate", "storage:truncate"))
+    if kind in PROTECTED or cut:  # checksums, or a cut file (whose start is intact): must be same or prefix
         return {"status": "wrong", "detail": f"{'damaged, ' if damaged else ''}{got}"}
-    return {"status": "unprotected_changed", "detail": got}
+    return {"status": "unprotected_changed", "detail": f"{'flagged damaged, ' if damaged else ''}{got}"}
 
 
 def worker(ref_dir: Path, mem_mb: int) -> None:
@@ -334,12 +337,12 @@ class _Worker:
 
 
 def campaign(mutants: int, seed: int, timeout: float, mem_mb: int, seconds: float = 1.0,
-             keep: int = 20) -> dict[str, Any]:  # fmt: skip
+             keep: int = 20, progress: bool = False) -> dict[str, Any]:  # fmt: skip
     """Return the counts of a campaign of ``mutants`` mutants (seeded), with up to ``keep`` examples per bad class."""
     rng = random.Random(seed)
     counts = dict.fromkeys(("ok", "recovered", "clean_errors", "tracebacks", "hangs", "wrong",
                             "unprotected_changed"), 0)  # fmt: skip
-    examples: dict[str, list[str]] = {"tracebacks": [], "hangs": [], "wrong": []}
+    examples: dict[str, list[str]] = {"tracebacks": [], "hangs": [], "wrong": [], "unprotected_changed": []}
     per_kind: dict[str, dict[str, int]] = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="rina-fuzz-") as tmp:
@@ -349,7 +352,7 @@ def campaign(mutants: int, seed: int, timeout: float, mem_mb: int, seconds: floa
         for i in range(mutants):
             kind = KINDS[i % len(KINDS)]
             what, path = make_mutant(kind, clean[kind], root / "m" / str(i), rng)
-            task = {"id": i, "kind": kind, "path": str(path), "csv": str(clean["csv"])}
+            task = {"id": i, "kind": kind, "path": str(path), "csv": str(clean["csv"]), "what": what}
             answer = work.ask(task, timeout)
             if answer is None or answer.get("id") != i:
                 work.kill()
@@ -362,6 +365,9 @@ def campaign(mutants: int, seed: int, timeout: float, mem_mb: int, seconds: floa
             if status in examples and len(examples[status]) < keep:
                 examples[status].append(f"{kind} {what}: {answer.get('detail', '')}")
             shutil.rmtree(root / "m" / str(i), ignore_errors=True)
+            if progress and (i + 1) % 25 == 0:  # partial counts, for a campaign cut short
+                print(json.dumps({"done": i + 1, **counts, "seconds": round(time.perf_counter() - t0, 1)}),
+                      file=sys.stderr, flush=True)  # fmt: skip
         work.kill()
     return {"mutants": mutants, "seed": seed, **counts, "per_kind": per_kind, "examples": examples,
             "seconds": round(time.perf_counter() - t0, 1), "timeout_s": timeout, "mem_mb": mem_mb}  # fmt: skip
@@ -380,7 +386,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker is not None:
         worker(args.worker, args.mem_mb)
         return 0
-    print(json.dumps(campaign(args.mutants, args.seed, args.timeout, args.mem_mb, args.seconds), indent=1))
+    result = campaign(args.mutants, args.seed, args.timeout, args.mem_mb, args.seconds, progress=True)
+    print(json.dumps(result, indent=1))
     return 0
 
 

@@ -350,7 +350,7 @@ def _check_json_type(value: Any, hint: Any, where: str, path: str | Path | None,
             for i, v in enumerate(value):
                 _check_json_type(v, JSONValue, f"{where}[{i}]", path, depth + 1)
     elif hint is float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)  # NaN allowed: a rate may be unknown
     elif hint is int:
         ok = isinstance(value, int) and not isinstance(value, bool)
     elif hint is str or hint is bool:
@@ -612,8 +612,8 @@ def read_run(path: str | Path) -> Run:
         raise SchemaError(
             f"schema_version {meta.schema_version} is newer than this rina-logs ({SCHEMA_VERSION})", path=p
         )
-    if meta.sample_rate_hz < 0:
-        raise SchemaError(f"metadata.sample_rate_hz = {meta.sample_rate_hz!r} is negative", path=p)
+    if not (np.isfinite(meta.sample_rate_hz) and meta.sample_rate_hz >= 0):
+        raise SchemaError(f"metadata.sample_rate_hz = {meta.sample_rate_hz!r} is negative or not finite", path=p)
     run = Run(table=table, meta=meta, path=p)
     validate(run, p)
     return run

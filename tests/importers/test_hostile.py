@@ -138,7 +138,7 @@ def test_run_metadata_types_checked_at_read(tmp_path: Path, logs: dict[str, Path
     table = pq.read_table(good)
     for key, value, match in [
         ("sample_rate_hz", "fast", r"metadata\.sample_rate_hz = 'fast' is not float"),
-        ("sample_rate_hz", -250.0, r"sample_rate_hz = -250\.0 is negative"),
+        ("sample_rate_hz", -250.0, r"sample_rate_hz = -250\.0 is negative or not finite"),
         ("terrain", 5, r"metadata\.terrain = 5 is not str"),
         ("notes", "x", r"metadata\.notes = 'x' is not list"),
     ]:
