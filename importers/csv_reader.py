@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rina_logs.errors import CorruptLog, MissingField
+from rina_logs.errors import ConfigError, CorruptLog, MissingField
 from rina_logs.importers.base import Extracted, LogSummary, Series, TopicSummary
 from rina_logs.importers.topicmap import GROUPS, CsvSpec, TopicMap, TopicSpec
 from rina_logs.run import COLUMN_GROUPS, JOINT_NAMES, JSONValue
@@ -168,6 +168,9 @@ def _group_array(df: pd.DataFrame, spec: TopicSpec, group: str, path: Path, perm
         cols = [value]
     else:
         cols = _prefixed(df, value, path)
+    twice = next((c for i, c in enumerate(cols) if c in cols[:i]), None)
+    if twice is not None:  # by name and by index, or a name listed twice: one column cannot feed two
+        raise ConfigError(f"topic map field {group!r} reads CSV column {twice!r} twice", path=path)
     arr = _numeric(df, cols, path)
     if width is None:
         if perm is not None:
