@@ -146,7 +146,7 @@ def test_twin_lcm_log_imports_equal_to_its_mcap_log(tmp_path: Path) -> None:
     assert run_l.meta.payload == run_m.meta.payload and run_l.meta.terrain == run_m.meta.terrain
     assert run_l.meta.effects == run_m.meta.effects
     assert run_l.meta.sources[0].format == "lcm" and run_l.meta.stage("import").params["format"] == "lcm"
-    assert "damaged" not in run_l.meta.stage("import").params
+    assert "damaged_source" not in run_l.meta.stage("import").params
 
 
 def test_twin_cli_writes_lcm_and_import_picks_cheetah_lcm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -191,7 +191,7 @@ def test_truncated_log_keeps_its_valid_prefix(tmp_path: Path, capsys: pytest.Cap
     assert kept >= 0.45
     n = len(run.table)
     np.testing.assert_array_equal(run.table["q_FR_hip"], whole.table["q_FR_hip"][:n])  # what is kept is exact
-    damaged = run.meta.stage("import").params["damaged"]
+    damaged = run.meta.stage("import").params["damaged_source"]
     assert damaged["file_size"] == len(data) // 2 and damaged["events_recovered"] > 0
     assert any(note.startswith("damaged: event framing breaks") for note in run.meta.notes)
     assert cut.read_bytes() == data[: len(data) // 2]  # input never modified
@@ -225,7 +225,7 @@ def test_events_that_do_not_fit_their_type_are_dropped_and_counted(tmp_path: Pat
     with pytest.warns(DamagedLogWarning, match=r"channel 'leg_control_data': 1 event\(s\) do not decode as their type"):
         run = import_log(bad, get_preset("cheetah-lcm"))
     assert len(run.table) == 100 - 1
-    assert run.meta.stage("import").params["damaged"]["undecodable_events"] == {"leg_control_data": 1}
+    assert run.meta.stage("import").params["damaged_source"]["undecodable_events"] == {"leg_control_data": 1}
 
 
 def test_not_an_lcm_log_and_empty_log_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
