@@ -4,16 +4,19 @@ Closed loop: every trial is one twin run (``replay.twin.sim.simulate``) with the
 loop; the metric is the RMSE between b_ex and the true base velocity (linear m/s over vx, vy; angular rad/s on
 the yaw rate, ``TwinLog.tracking_rmse``), plus per-axis RMSE (x, y, z / roll, pitch, yaw, base frame) for the
 radar plots. A trial whose robot fell is a failure: its RMSE covers the time before the fall and is marked †.
-Trials are independent, so they run in worker processes (``jobs``).
+Trials are independent: they run through ``rina_logs.execution`` (in process, a local or an existing dask
+cluster); with a ``store`` folder each trial's result is a JSON file there, so a rerun skips the finished ones.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -195,49 +198,74 @@ def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
     try:
         return run_trial(trial, config)
     except Exception as err:
-        nan = math.nan
-        return TrialResult(
-            trial.condition,
-            trial.terrain,
-            trial.method.spec,
-            trial.method.label,
-            trial.seed,
-            nan,
-            nan,
-            [nan] * 3,
-            [nan] * 3,
-            False,
-            None,
-            0.0,
-            0.0,
-            None,
-            f"{type(err).__name__}: {err}",
-        )
+        return _failed(trial, f"{type(err).__name__}: {err}")
+
+
+def _failed(trial: Trial, error: str) -> TrialResult:
+    nan = math.nan
+    return TrialResult(
+        trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, nan, nan, [nan] * 3,
+        [nan] * 3, False, None, 0.0, 0.0,
+        None,
+        error,
+    )
+
+
+def trial_name(trial: Trial) -> str:
+    """Return a file-safe name unique to the trial's condition, terrain, method, seed, profile and length."""
+    method = re.sub(r"[^A-Za-z0-9.+-]+", "_", trial.method.spec).strip("_")
+    length = "full" if trial.duration is None else f"{trial.duration:g}s"
+    return f"{trial.terrain}_{trial.condition}_{method}_seed{trial.seed}_{trial.profile}_{trial.realism}_{length}"
+
+
+def _spec_inputs(trial: Trial) -> tuple[Path, ...]:
+    arg = trial.method.for_condition(trial.condition).partition(":")[2]
+    return (Path(arg),) if arg and Path(arg).exists() else ()
+
+
+def run_trial_to(trial: Trial, config: AdaptationConfig, target: Path | None) -> TrialResult:
+    """Return the trial's result; a successful one is also written to ``target`` (JSON, atomically)."""
+    from rina_logs.run import atomic_write_bytes
+
+    result = _safe_trial((trial, config))
+    if target is not None and result.error is None:
+        atomic_write_bytes(target, json.dumps(asdict(result), sort_keys=True).encode(), overwrite=True)
+    return result
 
 
 def run_trials(
     trials: Sequence[Trial],
     config: AdaptationConfig,
     *,
-    jobs: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    jobs: int | None = 1,
+    scheduler: str | None = None,
+    store: Path | None = None,
+    desc: str = "compare",
 ) -> list[TrialResult]:
-    """Return the results of all trials, in order, using ``jobs`` worker processes."""
-    if jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1, got {jobs}")
-    work = [(t, config) for t in trials]
+    """Return the results of all trials, in order, through the execution layer (``jobs`` workers or ``scheduler``).
+
+    With ``store``, each finished trial is kept as ``store/<trial_name>.json`` with its inputs' hashes and
+    parameters; a rerun with the same trials reads those back and runs only the rest.
+    """
+    from rina_logs import __version__, execution
+
+    tasks = []
+    for trial in trials:
+        target = None if store is None else store / f"{trial_name(trial)}.json"
+        params: dict[str, JSONValue] = {"trial": repr(trial), "adaptation": repr(config), "stage": "compare",
+                                        "version": __version__}
+        tasks.append(execution.Task(trial_name(trial), run_trial_to, (trial, config, target), output=target,
+                                    inputs=_spec_inputs(trial), params=params, force=True))  # fmt: skip
+    batch = execution.run_tasks(tasks, jobs=jobs, scheduler=scheduler, desc=desc)
+    execution.report(batch, verb="compare")
     out: list[TrialResult] = []
-    if jobs == 1:
-        for i, w in enumerate(work):
-            out.append(_safe_trial(w))
-            if progress is not None:
-                progress(i + 1, len(work))
-        return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for i, res in enumerate(pool.map(_safe_trial, work)):
-            out.append(res)
-            if progress is not None:
-                progress(i + 1, len(work))
+    for trial, task, outcome in zip(trials, tasks, batch.outcomes, strict=True):
+        if outcome.skipped and task.output is not None:
+            out.append(TrialResult(**json.loads(task.output.read_text())))
+        elif outcome.error is not None:  # the worker died RETRIES times: a failed trial, like one that raised
+            out.append(_failed(trial, outcome.error))
+        else:
+            out.append(outcome.value)
     return out
 
 

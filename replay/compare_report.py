@@ -63,8 +63,6 @@ def _labels(methods: list[MethodSpec]) -> list[str]:
 
 def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, specs: list[str]) -> int:
     """Run conditions × methods × terrains × seeds in the twin; write report.md, results.json, radar.png."""
-    from tqdm import tqdm
-
     out: Path = args.out
     conditions, terrains, profile = TABLES[args.table]
     conditions = tuple(args.conditions or conditions)
@@ -81,13 +79,9 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     trials = plan_trials(
         conditions, terrains, methods, args.seeds, profile=profile, realism=args.realism, duration=args.duration
     )
-    bar = tqdm(total=len(trials), unit="run", desc=f"compare {args.table}")
-
-    def progress(done: int, total: int) -> None:
-        bar.update(done - bar.n)
-
-    results = run_trials(trials, config, jobs=args.jobs, progress=progress)
-    bar.close()
+    # each finished trial is kept under trials/: an interrupted compare resumes where it stopped
+    results = run_trials(trials, config, jobs=args.jobs, scheduler=args.scheduler, store=out / "trials",
+                         desc=f"compare {args.table}")  # fmt: skip
     labels = _labels(methods)
     table = table_data(results, conditions, labels)
     md_table = table_markdown(results, conditions, labels)

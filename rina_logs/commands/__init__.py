@@ -10,6 +10,7 @@ EXIT_OK, EXIT_PARTIAL, EXIT_BAD_INPUT = 0, 1, 2
 COMMAND_MODULES: tuple[str, ...] = (
     "import_cmd",
     "inspect_cmd",
+    "catalog_cmd",
     "twin_cmd",
     "estimate_cmd",
     "dataset_cmd",

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rina_logs import execution
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
 from rina_logs.errors import ConfigError, OutputExists
 
@@ -44,7 +45,6 @@ def register(sub: Any) -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the whole profile)")
     p.add_argument("--realism", default="ideal", help="twin realism preset (default ideal)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes for independent runs (default 1)")
     p.add_argument(
         "--drop-at",
         type=float,
@@ -65,6 +65,7 @@ def register(sub: Any) -> None:
         help="instead of the twin: residual prediction over these residual Runs",
     )
     add_adaptation_args(p)
+    execution.add_execution_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.set_defaults(func=run)
@@ -101,7 +102,4 @@ def run(args: argparse.Namespace) -> int:
 
         return int(open_loop_compare(args, config))
     from rina_logs.replay.compare_report import closed_loop_compare
-
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     return int(closed_loop_compare(args, config, _method_specs(args)))

@@ -7,14 +7,15 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from rina_logs import __version__, execution
 from rina_logs._api import estimate_with_notes
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
+from rina_logs.catalog import add_where_args, select_runs
+from rina_logs.commands import EXIT_OK, error_line
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
-from rina_logs.errors import OutputExists, RinaLogsError
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
 from rina_logs.robots.model import RobotModel
-from rina_logs.run import read_run, run_filename, write_run
+from rina_logs.run import JSONValue, read_run, run_filename, write_run
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -29,7 +30,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "stages 'estimate' and 'dynamics'. A Run without tau_cmd gets the state estimate and a_act only (a note "
         "says so). Inputs are never modified. Exit code 0: all done; 1: some failed; 2: all failed or bad usage.",
     )
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="canonical Run files (.parquet)")
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
+                   help="canonical Run files (.parquet); none with --catalog: every catalogued Run --where selects")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
@@ -55,7 +57,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--stance-prior", choices=STANCE_PRIORS, default="auto",
                    help="start the stance-force estimate f̂ from the foot-force sensors (N) ('foot_force'; 'auto', "
                         "default: when the Run has them) or use the minimum-norm split ('none')")
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
+    execution.add_execution_args(p)
+    add_where_args(p)
     p.set_defaults(func=run)
 
 
@@ -73,31 +77,34 @@ def config_from_args(args: argparse.Namespace) -> EstimateConfig:
     return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
 
 
-def process(path: Path, args: argparse.Namespace, config: EstimateConfig, cache: dict[str, RobotModel]) -> Path:
-    """Estimate one Run and write it; return the output path."""
-    target = args.out / run_filename(path.stem)
-    if target.exists() and not args.force:
-        raise OutputExists(path=target)
+_ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): a model is loaded once
+
+
+def estimate_one(path: Path, target: Path, args: argparse.Namespace, config: EstimateConfig) -> list[str]:
+    """Return the lines to print for one Run estimated into ``target`` (warnings first)."""
     result, notes = estimate_with_notes(read_run(path), robot=args.robot, config=config, kalman=args.kalman,
-                                        alignment=args.alignment, stance_prior=args.stance_prior, cache=cache)
-    for note in notes:
-        print(f"warning: {path}: {note}", file=sys.stderr)
-    return write_run(result, target, inputs=[path], overwrite=args.force)
+                                        alignment=args.alignment, stance_prior=args.stance_prior, cache=_ROBOTS)
+    out = write_run(result, target, inputs=[path], overwrite=True)
+    return [f"warning: {path}: {note}" for note in notes] + [f"{path} -> {out}"]
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``rina-logs estimate``; return the exit code."""
+    """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
-    cache: dict[str, RobotModel] = {}
-    failed = 0
-    for path in args.runs:
-        try:
-            out = process(path, args, config, cache)
-        except RinaLogsError as err:
-            failed += 1
-            print(f"error: {error_line(err)}", file=sys.stderr)
-            continue
-        print(f"{path} -> {out}")
-    if failed == 0:
+    runs = select_runs(list(args.runs), args.where, args.catalog)
+    if not runs:
+        print("estimate: no Run matches --where", file=sys.stderr)
         return EXIT_OK
-    return EXIT_BAD_INPUT if failed == len(args.runs) else EXIT_PARTIAL
+    params: dict[str, JSONValue] = {
+        "stage": "estimate", "version": __version__, "config": repr(config), "kalman": args.kalman,
+        "alignment": args.alignment, "stance_prior": args.stance_prior, "robot": str(args.robot),
+    }  # fmt: skip
+    tasks = []
+    for path in runs:
+        target = args.out / run_filename(path.stem)
+        tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config), output=target,
+                                    inputs=(path,), params=params, force=args.force))  # fmt: skip
+    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="estimate",
+                                on_outcome=execution.echo)  # fmt: skip
+    execution.report(batch, verb="estimate")
+    return batch.exit_code()

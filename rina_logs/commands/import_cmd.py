@@ -6,16 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
+from rina_logs import __version__, execution
 from rina_logs._api import collect_logs
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
-from rina_logs.errors import ConfigError, RinaLogsError
+from rina_logs.errors import ConfigError
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
 from rina_logs.robots.model import load_robot
-from rina_logs.run import RobotInfo, run_filename
+from rina_logs.run import JSONValue, RobotInfo, run_filename
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -53,8 +52,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="N",
         help=f"a topic silent for more than N of its samples is a gap (default {DEFAULT_MAX_GAP})",
     )
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    execution.add_execution_args(p)
     p.set_defaults(func=run)
 
 
@@ -87,28 +87,30 @@ def run(args: argparse.Namespace) -> int:
     logs, errors = collect_logs(list(args.paths))
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
-    ok = 0
-    for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
-                          disable=None, leave=False):  # fmt: skip
-        try:  # streamed: memory stays bounded however long the log (import_log gives the same Run in memory)
-            done = import_to_file(log, tmap, args.out / name, robot=robot, max_gap=args.max_gap, overwrite=args.force)
-        except RinaLogsError as err:
-            errors.append(str(err))
-            print(f"error: {error_line(err)}", file=sys.stderr)
-            continue
-        except Exception as err:  # a decoder failing on a damaged file must not stop the other logs
-            errors.append(f"{log}: {type(err).__name__}: {err}")
-            print(
-                f"error: {log}: cannot read ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})",
-                file=sys.stderr,
-            )
-            continue
-        ok += 1
-        m = done.meta
-        print(
-            f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
-            f"{len(m.gaps)} gap(s), payload {m.payload.label}"
-        )
+    tasks = [
+        execution.Task(str(log), import_one, (log, tmap, args.out / name, robot, args.max_gap), output=args.out / name,
+                       inputs=(log,), params=import_params(tmap, robot, args.max_gap), force=args.force)
+        for log, name in zip(logs, _out_names(logs), strict=True)
+    ]  # fmt: skip
+    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",
+                                on_outcome=execution.echo)  # fmt: skip
+    execution.report(batch, verb="import")
+    errors += [o.error or "" for o in batch.failed]
+    ok = len(batch.outcomes) - len(batch.failed)
     if not errors:
         return EXIT_OK
     return EXIT_PARTIAL if ok else EXIT_BAD_INPUT
+
+
+def import_params(tmap: TopicMap, robot: RobotInfo, max_gap: int) -> dict[str, JSONValue]:
+    """Return the parameters an import output depends on (recorded for resume)."""
+    return {"stage": "import", "version": __version__, "topic_map": repr(tmap), "robot": repr(robot),
+            "max_gap": max_gap}  # fmt: skip
+
+
+def import_one(log: Path, tmap: TopicMap, target: Path, robot: RobotInfo, max_gap: int) -> str:
+    """Return the summary line of one log imported to ``target`` (streamed: memory bounded however long the log)."""
+    done = import_to_file(log, tmap, target, robot=robot, max_gap=max_gap, overwrite=True)
+    m = done.meta
+    return (f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
+            f"{len(m.gaps)} gap(s), payload {m.payload.label}")  # fmt: skip

@@ -1,0 +1,172 @@
+"""A catalog of Runs (one row per Run, from Parquet footers only) and ``--where`` selection through DuckDB.
+
+A row is built from the Run file's footer (its metadata and row-group statistics), never its data, so a catalog
+of thousands of Runs reads a few kilobytes per file. The diagnosis summary comes from any ``results.json`` of
+``rina-logs diagnose`` found under the catalogued folders, matched to the Run it names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from rina_logs.errors import ConfigError, SchemaError
+from rina_logs.run import PARQUET_META_KEY, RunMeta
+
+SCHEMA = pa.schema([
+    ("path", pa.string()), ("source_path", pa.string()), ("source_sha256", pa.string()),
+    ("source_format", pa.string()), ("robot", pa.string()), ("samples", pa.int64()), ("duration_s", pa.float64()),
+    ("rate_hz", pa.float64()), ("payload_label", pa.string()), ("payload_mass_kg", pa.float64()),
+    ("terrain", pa.string()), ("stages", pa.list_(pa.string())), ("n_gaps", pa.int64()),
+    ("gap_samples", pa.int64()), ("effects", pa.list_(pa.string())), ("diagnosis", pa.string()),
+])  # fmt: skip
+
+
+def _time_span_s(md: pq.FileMetaData) -> float:
+    """Return last minus first ``t_ns`` (s) from the row groups' statistics; NaN where a writer kept none."""
+    names = [md.schema.column(i).name for i in range(md.num_columns)]
+    if "t_ns" not in names or md.num_row_groups == 0:
+        return float("nan")
+    col = names.index("t_ns")
+    lo: int | None = None
+    hi: int | None = None
+    for g in range(md.num_row_groups):
+        stats = md.row_group(g).column(col).statistics
+        if stats is None or not stats.has_min_max:
+            return float("nan")
+        lo = int(stats.min) if lo is None else min(lo, int(stats.min))
+        hi = int(stats.max) if hi is None else max(hi, int(stats.max))
+    return float((hi or 0) - (lo or 0)) * 1e-9
+
+
+def catalog_row(path: Path) -> dict[str, Any]:
+    """Return the catalog row of one Run file, read from its Parquet footer only."""
+    try:
+        md = pq.read_metadata(path)
+    except (pa.ArrowException, OSError) as err:
+        raise SchemaError(f"not a readable Parquet file: {err}", path=path) from err
+    raw = (md.metadata or {}).get(PARQUET_META_KEY)
+    if raw is None:
+        raise SchemaError("Parquet file has no 'rina_logs' metadata: not a Run", path=path)
+    meta = RunMeta.from_json(raw, path=path)
+    src = meta.sources[0] if meta.sources else None
+    return {
+        "path": str(path.resolve()), "source_path": src.path if src else None,
+        "source_sha256": src.sha256 if src else None,
+        "source_format": src.format if src else None, "robot": meta.robot.name, "samples": md.num_rows,
+        "duration_s": _time_span_s(md), "rate_hz": meta.sample_rate_hz, "payload_label": meta.payload.label,
+        "payload_mass_kg": meta.payload.mass_kg, "terrain": meta.terrain, "stages": [s.name for s in meta.stages],
+        "n_gaps": len(meta.gaps), "gap_samples": sum(g.missing_samples for g in meta.gaps),
+        "effects": [e.name for e in meta.effects], "diagnosis": None,
+    }  # fmt: skip
+
+
+def find_runs(folders: Sequence[Path]) -> list[Path]:
+    """Return every ``*.parquet`` under ``folders`` (files given directly are kept), skipping hidden folders."""
+    found: list[Path] = []
+    for folder in folders:
+        if folder.is_file():
+            found.append(folder)
+        elif folder.is_dir():
+            found += sorted(p for p in folder.rglob("*.parquet")
+                            if not any(part.startswith(".") for part in p.relative_to(folder).parts))  # fmt: skip
+        else:
+            raise ConfigError(f"{folder}: no such file or folder")
+    return found
+
+
+def diagnosis_summaries(folders: Sequence[Path]) -> dict[str, str]:
+    """Return {resolved Run path: 'effect@target, ...' or 'none'} from the diagnose results.json under ``folders``."""
+    out: dict[str, str] = {}
+    for folder in folders:
+        if not folder.is_dir():
+            continue
+        for res in folder.rglob("results.json"):
+            try:
+                doc = json.loads(res.read_text())
+            except (OSError, ValueError):
+                continue
+            for run in doc.get("runs", []) if isinstance(doc, dict) else []:
+                if not isinstance(run, dict) or "run" not in run or "effects" not in run:
+                    continue
+                found = [f"{e.get('effect')}@{e.get('target')}" for e in run["effects"] if isinstance(e, dict)]
+                out[str(Path(str(run["run"])).resolve())] = ", ".join(found) or "none"
+    return out
+
+
+def catalog_table(rows: Sequence[dict[str, Any]]) -> pa.Table:
+    """Return the rows as an Arrow table with the catalog schema."""
+    return pa.Table.from_pylist(list(rows), schema=SCHEMA)
+
+
+def query(table: pa.Table, where: str, *, source: str = "the catalog") -> list[str]:
+    """Return the ``path`` of every row where the SQL predicate ``where`` holds (DuckDB parses and runs it)."""
+    import duckdb
+
+    sql = f"SELECT path FROM runs WHERE ({where}) ORDER BY path"
+    con = duckdb.connect()
+    try:
+        con.register("runs", table)
+        con.execute("SET enable_external_access = false")  # a predicate reads the catalog, no other file
+        try:
+            statements = con.extract_statements(sql)
+            if len(statements) != 1:
+                raise ConfigError(f"--where {where!r}: must be one SQL predicate, not several statements")
+            rows = con.execute(sql).fetchall()
+        except duckdb.Error as err:
+            first = str(err).splitlines()[0]
+            cols = ", ".join(SCHEMA.names)
+            raise ConfigError(f"--where {where!r} over {source}: {first} (columns: {cols})") from None
+    finally:
+        con.close()
+    return [str(r[0]) for r in rows]
+
+
+def add_where_args(parser: argparse.ArgumentParser) -> None:
+    """Add ``--where`` and ``--catalog`` to a verb that takes Runs."""
+    parser.add_argument("--where", metavar="SQL", default=None,
+                        help="keep only the Runs where this SQL predicate holds (DuckDB) over the catalog columns, "
+                        "e.g. \"payload_label = '5lb-F' AND terrain = 'grass'\" (see `rina-logs catalog`)")  # fmt: skip
+    parser.add_argument("--catalog", type=Path, metavar="FILE", default=None,
+                        help="catalog (rina-logs catalog) that --where reads instead of the Runs' footers; with no "
+                        "RUN given, every catalogued Run that matches is processed")  # fmt: skip
+
+
+def read_catalog(path: Path) -> pa.Table:
+    """Return a catalog file's table."""
+    try:
+        return pq.read_table(path)
+    except (pa.ArrowException, OSError) as err:
+        raise ConfigError(f"{path}: not a readable catalog: {err}") from None
+
+
+def select_runs(runs: Sequence[Path], where: str | None, catalog: Path | None) -> list[Path]:
+    """Return the Runs to process: ``runs`` (or all catalogued Runs) filtered by ``where``, in the given order."""
+    if catalog is None and not runs:
+        raise ConfigError("give at least one RUN, or --catalog FILE")
+    if where is None and catalog is None:
+        return list(runs)
+    unreadable: list[Path] = []
+    if catalog is not None:
+        table = read_catalog(catalog)
+        source = str(catalog)
+    else:
+        # no catalog: the Runs' own footers; an unreadable one is kept so that its task reports it by name
+        rows = []
+        for p in runs:
+            try:
+                rows.append(catalog_row(p))
+            except (SchemaError, OSError):
+                unreadable.append(p)
+        table, source = catalog_table(rows), "the Runs' metadata"
+    selected = set(query(table, where, source=source)) if where is not None else set(table.column("path").to_pylist())
+    if not runs:
+        return [Path(p) for p in sorted(selected)]
+    keep = [p for p in runs if str(p.resolve()) in selected]
+    return keep + [p for p in unreadable if p not in keep]
