@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from rina_logs.errors import RinaLogsError
+from rina_logs import execution
+from rina_logs.catalog import select_runs
 from rina_logs.replay.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
     CONDITION_FIELD,
@@ -177,28 +178,33 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     return 1 if errors else 0
 
 
-def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int:
-    """Residual prediction over residual Runs per method: the table from logs instead of tracking."""
-    import sys
-
+def replay_one(path: Path, model_paths: tuple[Path, ...], config: AdaptationConfig,
+               laws: tuple[str, ...]) -> tuple[str, dict[str, Any]]:
+    """Return (row label, {method: metrics}) of the open-loop replay of every method over one residual Run."""
     from rina_logs.models import load_model
     from rina_logs.replay.open_loop import methods_for, replay_run
     from rina_logs.run import read_run
 
+    r = read_run(path)
+    methods = methods_for([(Path(m).name, load_model(m)) for m in model_paths], config, laws)
+    label = r.meta.payload.label if r.meta.payload.declared else path.stem
+    return f"{label} ({path.name})", {res.method.name: res.metrics for res in replay_run(r, methods)}
+
+
+def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int:
+    """Residual prediction over residual Runs per method: the table from logs instead of tracking."""
+    from rina_logs.models import load_model
+    from rina_logs.replay.open_loop import methods_for
+
     out: Path = args.out
-    models = [(Path(m).name, load_model(m)) for m in args.model]
-    methods = methods_for(models, config, args.law)
-    names = [m.name for m in methods]
-    per_run: dict[str, dict[str, Any]] = {}
-    failed = 0
-    for path in args.open_loop:
-        try:
-            r = read_run(path)
-            label = r.meta.payload.label if r.meta.payload.declared else path.stem
-            per_run[f"{label} ({path.name})"] = {res.method.name: res.metrics for res in replay_run(r, methods)}
-        except RinaLogsError as err:
-            failed += 1
-            print(f"error: {err}", file=sys.stderr)
+    models = [(Path(m).name, load_model(m)) for m in args.model]  # loaded here first: a bad model fails at once
+    names = [m.name for m in methods_for(models, config, args.law)]
+    runs = select_runs(list(args.open_loop), getattr(args, "where", None), getattr(args, "catalog", None))
+    tasks = [execution.Task(str(p), replay_one, (p, tuple(args.model), config, tuple(args.law))) for p in runs]
+    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="compare open loop",
+                                on_outcome=lambda o: execution.echo(o) if o.error else None)  # fmt: skip
+    per_run: dict[str, dict[str, Any]] = dict(o.value for o in batch.outcomes if o.error is None)
+    failed = len(batch.failed)
     if not per_run:
         return 2
     header = ["Run", *(f"{n} RMSE (N·m)" for n in names), *(f"{n} removed" for n in names)]

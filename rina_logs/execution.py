@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
-from rina_logs.run import JSONValue, atomic_write_bytes, sha256_file
+from rina_logs.run import JSONValue, atomic_write, atomic_write_bytes, sha256_file
 
 SCHEDULER_ENV = "RINA_LOGS_SCHEDULER"
 JOBS_ENV = "RINA_LOGS_JOBS"  # default --jobs (e.g. 1 in a test suite that must not start clusters)
@@ -362,3 +362,27 @@ def report(batch: Batch, *, verb: str) -> None:
     if batch.skipped:
         print(f"{verb}: skipped {batch.skipped} of {len(batch.outcomes)} input(s) whose outputs are current",
               file=sys.stderr)
+
+
+def probe_task(seconds: float, target: Path | None = None, size: int = 1 << 20) -> float:
+    """Return the seconds a task of known length took: sleep ``seconds``, then write ``size`` bytes to ``target``.
+
+    The output is written atomically in small steps over the sleep, so a worker killed mid-task leaves a
+    temporary file (which the batch removes) and never a partial ``target``. For benchmarks and fault checks.
+    """
+    start = time.perf_counter()
+    if target is None:
+        time.sleep(seconds)
+        return time.perf_counter() - start
+    steps = 10
+    chunk = b"\x5a" * (size // steps)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            for _ in range(steps):
+                fh.write(chunk)
+                fh.flush()
+                time.sleep(seconds / steps)
+
+    atomic_write(target, write, overwrite=True)
+    return time.perf_counter() - start

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from rina_logs import execution
+from rina_logs.catalog import add_where_args
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
 from rina_logs.errors import ConfigError, OutputExists
 
@@ -66,6 +67,7 @@ def register(sub: Any) -> None:
     )
     add_adaptation_args(p)
     execution.add_execution_args(p)
+    add_where_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.set_defaults(func=run)
@@ -101,5 +103,7 @@ def run(args: argparse.Namespace) -> int:
         from rina_logs.replay.compare_report import open_loop_compare
 
         return int(open_loop_compare(args, config))
+    if args.where is not None or args.catalog is not None:
+        raise ConfigError("--where/--catalog select residual Runs: they need --open-loop")
     from rina_logs.replay.compare_report import closed_loop_compare
     return int(closed_loop_compare(args, config, _method_specs(args)))

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from rina_logs._api import load_for_diagnosis
+from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.commands import error_line
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
@@ -51,6 +52,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="seconds the controller holds each torque command (e.g. 0.002 for 500 Hz); default: fitted "
                    "on the training blocks between 0 and the log's sample period")
     p.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    add_where_args(p)
     p.set_defaults(func=run)
 
 
@@ -75,8 +77,12 @@ def run(args: argparse.Namespace) -> int:
     """Diagnose every RUN into --out; return 0, or 1 when some Runs failed."""
     if args.list_effects:
         return _list_effects()
-    if not args.runs or args.out is None:
-        raise ConfigError("give at least one RUN and --out DIR (or --list-effects)")
+    if (not args.runs and args.catalog is None) or args.out is None:
+        raise ConfigError("give at least one RUN (or --catalog FILE) and --out DIR (or --list-effects)")
+    args.runs = select_runs(list(args.runs), args.where, args.catalog)
+    if not args.runs:
+        print("diagnose: no Run matches --where", file=sys.stderr)
+        return 0
     config = _config(args)
     if args.robot is not None:
         load_robot(args.robot)  # a bad --robot fails before any Run is read

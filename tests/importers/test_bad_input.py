@@ -156,11 +156,14 @@ def test_some_bad_some_good_exit_1_and_outputs(tmp_path: Path, capsys, good_logs
     assert sorted(p.name for p in out.iterdir()) == [
         "good_bag.parquet", "good_csv.parquet", "good_db3.parquet", "good_mcap.parquet"]  # fmt: skip
     assert stdout.count("samples") == 4
-    # a second run refuses to overwrite, --force replaces
+    # a second run skips the current output; one it has no record of making is refused, --force replaces
     code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"))
     assert code == 0
     code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"))
-    assert code == 2 and "output exists; pass --force" in err
+    assert code == 0 and "skipped 1 of 1" in err
+    shutil.rmtree(out / "again" / ".tasks")
+    code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"))
+    assert code == 2 and "output exists and is not current; pass --force" in err
     code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"), "--force")
     assert code == 0
 
