@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 import sys
@@ -225,7 +226,8 @@ def _client(jobs: int, scheduler: str | None) -> Iterator[Any]:
                 client.close()  # type: ignore[no-untyped-call]
             return
         with (
-            LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,  # type: ignore[no-untyped-call]
+            LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,  # type: ignore[no-untyped-call]
+                         silence_logs=logging.ERROR) as cluster,
             Client(cluster) as client,  # type: ignore[no-untyped-call]
         ):
             yield client

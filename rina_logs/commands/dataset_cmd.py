@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
+from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.datasets import DatasetOptions, build_dataset_from_paths, load_dataset
+from rina_logs.errors import ConfigError
 from rina_logs.models.features import FEATURES
 
 
@@ -23,7 +26,7 @@ def register(sub: Any) -> None:
         description="Build DATASET/{train,val}.parquet + dataset.json from residual Runs (output of "
                     "`rina-logs estimate`). Runs with an undeclared payload are refused.",
     )  # fmt: skip
-    build.add_argument("runs", nargs="+", metavar="RUN", help="residual Run Parquet files")
+    build.add_argument("runs", nargs="*", metavar="RUN", help="residual Run Parquet files (none with --catalog)")
     build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
     build.add_argument(
         "--features",
@@ -41,6 +44,7 @@ def register(sub: Any) -> None:
     )
     build.add_argument("--seed", type=int, default=0, help="seed of the block assignment (0)")
     build.add_argument("--force", action="store_true", help="replace an existing dataset folder")
+    add_where_args(build)
     build.set_defaults(func=run_build)
     info = actions.add_parser(
         "info",
@@ -56,7 +60,10 @@ def run_build(args: argparse.Namespace) -> int:
     options = DatasetOptions(
         features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
     )
-    ds = build_dataset_from_paths(args.runs, args.out, options, overwrite=args.force)
+    runs = select_runs([Path(r) for r in args.runs], args.where, args.catalog)
+    if not runs:
+        raise ConfigError(f"--where {args.where!r}: no Run matches")
+    ds = build_dataset_from_paths(runs, args.out, options, overwrite=args.force)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")
     print(f"wrote {ds.path} ({ds.meta.features}: d = {len(ds.meta.feature_names)}, hash {ds.meta.dataset_hash[:12]})")

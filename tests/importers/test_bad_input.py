@@ -153,7 +153,7 @@ def test_some_bad_some_good_exit_1_and_outputs(tmp_path: Path, capsys, good_logs
     assert code == 1
     one_error_line(err, folder / "broken.mcap", r"cannot")
     # four logs share the stem "good": each gets its own name
-    assert sorted(p.name for p in out.iterdir()) == [
+    assert sorted(p.name for p in out.iterdir() if p.name != ".tasks") == [  # .tasks: resume records
         "good_bag.parquet", "good_csv.parquet", "good_db3.parquet", "good_mcap.parquet"]  # fmt: skip
     assert stdout.count("samples") == 4
     # a second run skips the current output; one it has no record of making is refused, --force replaces
