@@ -163,7 +163,8 @@ def execute(task: Task) -> Outcome:
             side = _read_sidecar(task.output)
             ours = side is not None and side.get("state") == "running" and side.get("inputs") == fp["inputs"]
             if task.output.exists() and not (task.force or ours):
-                raise OutputExists("output exists and is not current; pass --force to replace it", path=task.output)
+                raise OutputExists("output exists; pass --force to replace it (not current: made from other inputs "
+                                   "or parameters, or not by rina-logs)", path=task.output)
             _write_sidecar(task.output, fp, "running")
         value = task.func(*task.args)
         if task.output is not None and fp is not None:
