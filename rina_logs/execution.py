@@ -54,6 +54,7 @@ class Task:
     inputs: tuple[Path, ...] = ()
     params: dict[str, JSONValue] = field(default_factory=dict)
     force: bool = False  # replace an output that is not current (otherwise: error OutputExists)
+    describe: Callable[[Exception], str] | None = None  # the error's text (the CLI adds the flag that fixes it)
 
 
 @dataclass
@@ -163,15 +164,15 @@ def execute(task: Task) -> Outcome:
             side = _read_sidecar(task.output)
             ours = side is not None and side.get("state") == "running" and side.get("inputs") == fp["inputs"]
             if task.output.exists() and not (task.force or ours):
-                raise OutputExists("output exists; pass --force to replace it (not current: made from other inputs "
-                                   "or parameters, or not by rina-logs)", path=task.output)
+                raise OutputExists(path=task.output)  # made from other inputs or parameters, or not by rina-logs
             _write_sidecar(task.output, fp, "running")
         value = task.func(*task.args)
         if task.output is not None and fp is not None:
             _write_sidecar(task.output, fp, "done")
         return Outcome(task.name, value=value, wall_s=time.perf_counter() - start)
     except RinaLogsError as err:
-        message = str(err) if err.path is not None else f"{task.name}: {err}"
+        text = task.describe(err) if task.describe is not None else str(err)
+        message = text if err.path is not None else f"{task.name}: {text}"
         return Outcome(task.name, error=message, wall_s=time.perf_counter() - start)
     except Exception as err:  # one damaged input must not stop the batch: report it by name
         first = str(err).splitlines()[0] if str(err) else ""

@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     for path in runs:
         target = args.out / run_filename(path.stem)
         tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config), output=target,
-                                    inputs=(path,), params=params, force=args.force))  # fmt: skip
+                                    inputs=(path,), params=params, force=args.force, describe=error_line))  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="estimate",
                                 on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="estimate")

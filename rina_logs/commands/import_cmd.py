@@ -89,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {line}", file=sys.stderr)
     tasks = [
         execution.Task(str(log), import_one, (log, tmap, args.out / name, robot, args.max_gap), output=args.out / name,
-                       inputs=(log,), params=import_params(tmap, robot, args.max_gap), force=args.force)
+                       inputs=(log,), params=import_params(tmap, robot, args.max_gap), force=args.force,
+                       describe=error_line)
         for log, name in zip(logs, _out_names(logs), strict=True)
     ]  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",

@@ -75,7 +75,7 @@ def test_resume_runs_only_what_is_left(tmp_path: Path, capsys) -> None:
     make_logs(tmp_path / "other", 2)
     (logs / "log0.mcap").write_bytes((tmp_path / "other" / "log1.mcap").read_bytes())
     assert main(["import", str(logs), "--out", str(out), "--jobs", "1"]) == 1
-    assert "log0.parquet: output exists; pass --force to replace it (not current" in capsys.readouterr().err
+    assert "log0.parquet: output exists; pass --force to replace it" in capsys.readouterr().err
     assert main(["import", str(logs), "--out", str(out), "--jobs", "1", "--force"]) == 0
     cap = capsys.readouterr()
     assert cap.out.count("samples") == 1 and "log0.parquet" in cap.out and "skipped 3 of 4" in cap.err

@@ -163,7 +163,7 @@ def test_some_bad_some_good_exit_1_and_outputs(tmp_path: Path, capsys, good_logs
     assert code == 0 and "skipped 1 of 1" in err
     shutil.rmtree(out / "again" / ".tasks")
     code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"))
-    assert code == 2 and "output exists; pass --force to replace it (not current" in err
+    assert code == 2 and "output exists; pass --force to replace it" in err
     code, _, err = run_cli(capsys, "import", str(good_logs["bag"]), "--out", str(out / "again"), "--force")
     assert code == 0
 
