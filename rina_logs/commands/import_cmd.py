@@ -1,4 +1,4 @@
-"""``rina-logs import``: field logs (ROS 1/2 bags, MCAP, CSV, LCM) -> canonical Runs, one Parquet file per log."""
+"""``rina-logs import``: field logs (ROS 1/2 bags, MCAP, CSV) -> canonical Runs, one Parquet file per log."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from tqdm import tqdm
-
+from rina_logs import __version__, execution
 from rina_logs._api import collect_logs
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
@@ -18,7 +17,7 @@ from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
 from rina_logs.robots.model import load_robot
-from rina_logs.run import RobotInfo, run_filename
+from rina_logs.run import JSONValue, RobotInfo, run_filename
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -27,8 +26,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "import",
         help="import field logs into canonical Runs (Parquet)",
         description="Import ROS 1 bags (.bag, plain/bz2/lz4), ROS 2 bags (folders with metadata.yaml, sqlite3 or "
-        "MCAP storage, split), bare .mcap/.db3 files, CSV and LCM event logs (.lcm, lcmlog-*) into canonical Runs, "
-        "one DIR/<stem>.parquet per log. "
+        "MCAP storage, split), bare .mcap/.db3 files and CSV into canonical Runs, one DIR/<stem>.parquet per log. "
         "A folder argument imports every log in it. Topics are resampled onto the joint-state clock; gaps longer "
         "than --max-gap samples are recorded and left as NaN. Exit code 0: all imported; 1: some failed; "
         "2: all failed or bad usage.",
@@ -49,6 +47,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="FILE",
         help="TOML topic map for any other layout (see the README, section Topic maps)",
     )
+    p.add_argument("--robot", type=Path, metavar="PATH", help="robot model (MJCF or URDF); default the bundled Go1")
+    p.add_argument(
+        "--max-gap",
+        type=int,
+        default=DEFAULT_MAX_GAP,
+        metavar="N",
+        help=f"a topic silent for more than N of its samples is a gap (default {DEFAULT_MAX_GAP})",
+    )
     p.add_argument(
         "--lcm-types",
         type=Path,
@@ -58,16 +64,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="folder of .lcm type files for LCM logs, matched by fingerprint (repeatable; bundled: Cheetah-software "
         "leg, estimator and IMU types). LCM logs use the cheetah-lcm preset unless --preset/--map says otherwise",
     )
-    p.add_argument("--robot", type=Path, metavar="PATH", help="robot model (MJCF or URDF); default the bundled Go1")
-    p.add_argument(
-        "--max-gap",
-        type=int,
-        default=DEFAULT_MAX_GAP,
-        metavar="N",
-        help=f"a topic silent for more than N of its samples is a gap (default {DEFAULT_MAX_GAP})",
-    )
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    execution.add_execution_args(p)
     p.set_defaults(func=run)
 
 
@@ -117,39 +116,45 @@ def run(args: argparse.Namespace) -> int:
     logs, errors = collect_logs(list(args.paths))
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
-    ok = 0
-    for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
-                          disable=None, leave=False):  # fmt: skip
-        try:  # streamed: memory stays bounded however long the log (import_log gives the same Run in memory)
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", DamagedLogWarning)
-                done = import_to_file(log, _map_for(log, args, tmap, lcm_map), args.out / name, robot=robot,
-                                      max_gap=args.max_gap, overwrite=args.force)  # fmt: skip
-            for w in caught:  # a damaged log's warning as one line; any other warning as Python shows it
-                if issubclass(w.category, DamagedLogWarning):
-                    print(f"warning: {w.message}", file=sys.stderr)
-                else:
-                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-        except RinaLogsError as err:
-            errors.append(str(err))
-            print(f"error: {error_line(err)}", file=sys.stderr)
-            continue
-        except Exception as err:  # a decoder failing on a damaged file must not stop the other logs
-            errors.append(f"{log}: {type(err).__name__}: {err}")
-            print(
-                f"error: {log}: cannot read ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})",
-                file=sys.stderr,
-            )
-            continue
-        ok += 1
-        m = done.meta
-        for note in m.notes:
-            if note.startswith("damaged file:"):  # the valid start was imported: say what was lost
-                print(f"warning: {log}: {note}", file=sys.stderr)
-        print(
-            f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
-            f"{len(m.gaps)} gap(s), payload {m.payload.label}"
-        )
+    tasks = [
+        execution.Task(str(log), import_one, (log, lmap, args.out / name, robot, args.max_gap), output=args.out / name,
+                       inputs=(log,), params=import_params(lmap, robot, args.max_gap), force=args.force,
+                       describe=error_line)
+        for log, name in zip(logs, _out_names(logs), strict=True)
+        for lmap in [_map_for(log, args, tmap, lcm_map)]
+    ]  # fmt: skip
+    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",
+                                on_outcome=execution.echo)  # fmt: skip
+    execution.report(batch, verb="import")
+    errors += [o.error or "" for o in batch.failed]
+    ok = len(batch.outcomes) - len(batch.failed)
     if not errors:
         return EXIT_OK
     return EXIT_PARTIAL if ok else EXIT_BAD_INPUT
+
+
+def import_params(tmap: TopicMap, robot: RobotInfo, max_gap: int) -> dict[str, JSONValue]:
+    """Return the parameters an import output depends on (recorded for resume)."""
+    return {"stage": "import", "version": __version__, "topic_map": repr(tmap), "robot": repr(robot),
+            "max_gap": max_gap}  # fmt: skip
+
+
+def import_one(log: Path, tmap: TopicMap, target: Path, robot: RobotInfo, max_gap: int) -> list[str]:
+    """Return the lines of one log imported to ``target``: damage warnings, then its summary.
+
+    Streamed: memory stays bounded however long the log. Runs on a worker, so what it has to say is returned.
+    """
+    lines: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DamagedLogWarning)
+        done = import_to_file(log, tmap, target, robot=robot, max_gap=max_gap, overwrite=True)
+    for w in caught:  # a damaged log's warning as one line; any other warning as Python shows it
+        if issubclass(w.category, DamagedLogWarning):
+            lines.append(f"warning: {w.message}")
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    m = done.meta
+    lines += [f"warning: {log}: {note}" for note in m.notes if note.startswith("damaged file:")]
+    lines.append(f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
+                 f"{len(m.gaps)} gap(s), payload {m.payload.label}")  # fmt: skip
+    return lines
