@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp)
         for case in args.cases.split(","):
             effect = CASES[case]
-            scenario = get_scenario("mount").with_overrides(
+            scenario = get_scenario("mount").with_overrides(twin="legacy",
                 effects=(parse_effect(effect, declared=False),) if effect else ())
             t0 = time.perf_counter()
             log = simulate(scenario, duration=args.duration, seed=0)

@@ -32,7 +32,8 @@ def twin_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Run]:
 
     def make(name: str) -> Run:
         if name not in cache:
-            log = simulate(get_scenario(name), duration=TWIN_SECONDS, seed=0)
+            # the nominal (legacy) twin: its plant is the model the estimator assumes, so errors are the estimator's
+            log = simulate(get_scenario(name).with_overrides(twin="legacy"), duration=TWIN_SECONDS, seed=0)
             assert not log.fell, f"twin scenario {name} fell"
             path = log.write(folder / f"{name}.mcap")
             cache[name] = import_log(path, get_preset("ros2-standard"))

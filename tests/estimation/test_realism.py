@@ -35,7 +35,7 @@ def twin_log(effect: str, duration: float = SECONDS) -> TwinLog:
     if key not in _LOGS:
         from rina_logs.replay.twin.sim import simulate
 
-        scenario = get_scenario("mount").with_overrides(
+        scenario = get_scenario("mount").with_overrides(twin="legacy",
             effects=(parse_effect(effect, declared=False),) if effect else ())
         _LOGS[key] = simulate(scenario, duration=duration, seed=0)
         assert not _LOGS[key].fell
@@ -134,7 +134,7 @@ def test_config_rejects_bad_count_thresholds() -> None:
 
 
 def _lowest_sole(plant_effect: str) -> tuple[float, float, mujoco.MjModel, np.ndarray]:
-    scenario = get_scenario("mount").with_overrides(effects=(parse_effect(plant_effect),) if plant_effect else ())
+    scenario = get_scenario("mount").with_overrides(twin="legacy", effects=(parse_effect(plant_effect),) if plant_effect else ())
     plant = build_plant(scenario)
     m, d, feet = plant.model, plant.data, plant.index.foot_geom
     sole = float(np.min(d.geom_xpos[feet, 2] - m.geom_size[feet, 0]))
