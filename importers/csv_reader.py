@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from rina_logs.errors import CorruptLog, MissingField
-from rina_logs.importers.base import Extracted, LogSummary, Series, TopicSummary
+from rina_logs.importers.base import Extracted, FloatArray, LogSummary, Series, SpilledGroup, TopicSummary
 from rina_logs.importers.topicmap import GROUPS, CsvSpec, TopicMap, TopicSpec
 from rina_logs.run import COLUMN_GROUPS, JOINT_NAMES, JSONValue
 
@@ -223,7 +223,9 @@ class CsvReader:
         series: dict[str, Series] = {}
         for spec in tmap.topics:
             perm = _joint_perm(df, spec, path)
-            groups = {g: _group_array(df, spec, g, path, perm) * spec.scale.get(g, 1.0) for g in spec.fields}
+            groups: dict[str, FloatArray | SpilledGroup] = {
+                g: _group_array(df, spec, g, path, perm) * spec.scale.get(g, 1.0) for g in spec.fields
+            }
             series[spec.label] = Series(label=spec.label, topic=spec.topic or "csv", t_ns=t, groups=groups)
         ts = TopicSummary(topic="csv", msgtype="csv", count=len(df), encoding="csv")
         summary = LogSummary(path=path, format="csv", topics=[ts])

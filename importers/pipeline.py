@@ -203,7 +203,8 @@ def _meta(
     stats: list[TopicStats],
 ) -> RunMeta:
     counts = {t.topic: t.count for t in ex.summary.topics}
-    used = sorted({s.topic for s in tmap.topics if s.topic} | ({tmap.metadata_topic} & set(counts) - {None}))
+    meta_topic = {tmap.metadata_topic} if tmap.metadata_topic in counts else set()
+    used = sorted({s.topic for s in tmap.topics if s.topic} | meta_topic)
     source = SourceInfo(
         path=str(path),
         sha256=_sha256(path),

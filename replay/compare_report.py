@@ -8,7 +8,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from rina_logs.replay.compare import (
 from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
-from rina_logs.run import atomic_write_bytes
+from rina_logs.run import JSONValue, atomic_write_bytes
 
 ORACLE_NOTE = (
     "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model: what knowing "
@@ -121,8 +121,8 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     repeated = seeds_repeat(results)
     write_json(
         out / "results.json",
-        {"command": cmd, "parameters": params, "table": table, "trials": results_json(results), "payload_drop": drops,
-         "seeds_repeat_exactly": repeated},
+        {"command": cmd, "parameters": params, "table": table, "trials": results_json(results),
+         "payload_drop": cast("JSONValue", drops), "seeds_repeat_exactly": repeated},
         overwrite=True,
     )  # fmt: skip
     errors = [r for r in results if r.error]
@@ -239,7 +239,9 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
         md,
         "",
     ]
-    write_json(out / "results.json", {"command": cmd, "runs": per_run, "average_rmse": avg}, overwrite=True)
+    runs, average = cast("JSONValue", per_run), cast("JSONValue", avg)
+    doc: dict[str, JSONValue] = {"command": cmd, "runs": runs, "average_rmse": average}
+    write_json(out / "results.json", doc, overwrite=True)
     write_text(out / "report.md", "\n".join(lines), overwrite=True)
     print(md)
     print(f"wrote {out / 'report.md'}")

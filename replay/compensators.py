@@ -19,7 +19,7 @@ from rina_logs.errors import ConfigError
 from rina_logs.replay.adaptation import AdaptationConfig
 from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
 from rina_logs.replay.open_loop import ResidualModel
-from rina_logs.replay.twin.compensator import Compensator, register_compensator
+from rina_logs.replay.twin.compensator import Compensator, CompensatorFactory, register_compensator
 
 KINDS: tuple[str, ...] = ("rina", "rina-kalman", "rina-eq5", "rina-mpc", "mlp")
 
@@ -79,5 +79,14 @@ def stale_twin_models(specs: list[str]) -> list[str]:
     return out
 
 
+def _factory(kind: str) -> CompensatorFactory:
+    """Return the factory ``arg -> compensator`` of one learned kind."""
+
+    def build(arg: str | None) -> Compensator:
+        return build_compensator(kind, arg)
+
+    return build
+
+
 for _kind in KINDS:
-    register_compensator(_kind, lambda arg, _k=_kind: build_compensator(_k, arg))
+    register_compensator(_kind, _factory(_kind))

@@ -13,7 +13,7 @@ from rina_logs.run import JSONValue
 
 def rmse(a: FloatArray, axis: int | None = 0) -> FloatArray:
     """Return the root mean square of ``a`` along ``axis`` (all entries when None)."""
-    return np.sqrt(np.mean(np.square(a), axis=axis))
+    return np.asarray(np.sqrt(np.mean(np.square(a), axis=axis)), dtype=np.float64)
 
 
 def residual_metrics(y: FloatArray, yhat: FloatArray, joints: Sequence[str]) -> dict[str, JSONValue]:

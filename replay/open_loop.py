@@ -12,7 +12,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 
@@ -145,7 +145,7 @@ def replay_method(run: Run, method: Method, y: FloatArray, features: dict[str, F
                 raise ConfigError(f"model {method.model_name!r} stores no training fit 'M_all' to start M from")
             res = adapt_batch(model.basis(X), y, cfg, m0)
             yhat = res.yhat
-            params["adaptation"] = dict(res.method)
+            params["adaptation"] = cast("JSONValue", dict(res.method))
             params["adaptation_updates"] = res.n_updates
             params["adaptation_clipped"] = res.n_clipped
             params["initial_M"] = "training fit M_all" if m0 is not None else "none (M = ∅ until the first update)"

@@ -226,7 +226,7 @@ def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: floa
     effects: list[JSONValue] = [payload_effect, *(e.to_json() for e in scenario.all_effects())]
     meta: dict[str, JSONValue] = {
         "terrain": scenario.terrain,
-        "terrain_params": get_terrain(scenario.terrain).to_json(),
+        "terrain_params": cast("JSONValue", get_terrain(scenario.terrain).to_json()),
         "effects": effects,
         "scenario": {
             "name": scenario.name, "payload": scenario.payload, "terrain": scenario.terrain,
@@ -234,7 +234,7 @@ def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: floa
             "plant": plant.path.name, "plant_sha256": sha256_file(plant.path), "compensator": compensator,
             "declare_payload": scenario.declare_payload,
             "payload_events": [{"t": e.t, "action": e.action} for e in scenario.payload_events],
-            "noise": scenario.noise.to_json(),
+            "noise": cast("JSONValue", scenario.noise.to_json()),
             "twin": scenario.twin, "twin_preset": cast(JSONValue, get_preset(scenario.twin).as_dict()),
             "fell_at_s": fell_at, "fall_reason": fall_reason, "mujoco_warnings": dict(warnings or {}),
         },

@@ -1,0 +1,1 @@
+../../rina_logs/__init__.py
