@@ -55,6 +55,7 @@ test-slow: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check rina_logs importers replay tests benchmarks scripts
+	$(BIN)/ruff format --check rina_logs importers replay tests benchmarks scripts
 	$(BIN)/mypy
 
 # speed figures (each script prints JSON); minutes, not seconds
