@@ -22,7 +22,6 @@ m/s, yaw 0.023 / 0.007 / 0.011 rad/s; the Kalman law's defaults were tuned for "
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +31,7 @@ from rina_logs.errors import ConfigError
 from rina_logs.replay.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
 from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
+from rina_logs.spatial import quat_to_matrix
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.compensator import Compensator
@@ -43,21 +43,10 @@ CLOSED_LOOP_FEATURES: tuple[str, ...] = ("paper", "qdq_tau")
 RESIDUAL_REFERENCES: tuple[str, ...] = ("command", "nominal")
 
 
-def _rotation(quat_wxyz: FloatArray) -> FloatArray:
-    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64) / math.sqrt(float(np.dot(quat_wxyz, quat_wxyz)))
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def features_from_obs(spec: str, obs: ControllerObs, a_ex: FloatArray, a_ex_prev: FloatArray) -> FloatArray:
     """Return one feature vector of ``spec`` from a controller observation (same layout as build_features)."""
     if spec == "paper":
-        rot = _rotation(obs.base_quat_wxyz)
+        rot = quat_to_matrix(obs.base_quat_wxyz)
         parts = [rot.T @ obs.base_linvel_world, -rot[2, :], obs.base_angvel_body, obs.q, obs.dq, a_ex_prev]
     elif spec == "qdq_tau":
         parts = [obs.q, obs.dq, a_ex]

@@ -33,6 +33,7 @@ from rina_logs.replay.twin.swing import swing_reference
 from rina_logs.replay.twin.wbic import Task, prioritised_accelerations, relax_and_solve
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS
+from rina_logs.spatial import quat_to_matrix
 
 Vec = npt.NDArray[np.float64]
 GRAVITY = 9.81
@@ -78,14 +79,7 @@ def with_armature(robot: RobotModel, armature: tuple[float, float, float]) -> Ro
 
 def rotation_from_quat_wxyz(quat: Vec) -> Vec:
     """Return the 3x3 rotation matrix of a (w, x, y, z) quaternion (normalised first)."""
-    w, x, y, z = quat.tolist()
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+    return quat_to_matrix(quat)
 
 
 class WBICController:

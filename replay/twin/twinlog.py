@@ -20,6 +20,7 @@ from rina_logs.replay.twin.presets import get_preset
 from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
 from rina_logs.replay.twin.terrain import get_terrain
 from rina_logs.run import JOINT_NAMES, JSONValue, model_joint_name, sha256_file
+from rina_logs.spatial import quat_to_matrix
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.controller import ControllerObs
@@ -48,15 +49,6 @@ class TrackingRMSE(NamedTuple):
 
     linear: float
     angular: float
-
-
-def _quat_to_matrices(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = (quat / np.linalg.norm(quat, axis=1, keepdims=True)).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], 1)  # fmt: skip
 
 
 @dataclass
@@ -132,7 +124,7 @@ class TwinLog:
 
     def body_linvel(self) -> np.ndarray:
         """Return the true base linear velocity in the base frame (N, 3)."""
-        out: np.ndarray = np.einsum("nji,nj->ni", _quat_to_matrices(self.gt_quat), self.gt_linvel)
+        out: np.ndarray = np.einsum("nji,nj->ni", quat_to_matrix(self.gt_quat), self.gt_linvel)
         return out
 
     def tracking_rmse(self, skip_s: float = 1.0) -> TrackingRMSE:
@@ -186,7 +178,7 @@ class TwinLog:
         stamps = T0_NS + np.round(self.t * 1e9).astype(np.int64)
         ts = stamps[sel]
         cmd_sel = sel[:: max(1, CMD_VEL_EVERY // every)]
-        rot = _quat_to_matrices(self.gt_quat[sel])
+        rot = quat_to_matrix(self.gt_quat[sel])
         return LogStreams(
             joint_names=[model_joint_name(j) for j in JOINT_NAMES],
             joint_t_ns=ts, q=self.q[sel], dq=self.dq[sel], tau_meas=self.tau_meas[sel],

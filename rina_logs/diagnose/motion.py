@@ -17,6 +17,7 @@ from scipy.signal import savgol_filter
 
 from rina_logs.errors import MissingField
 from rina_logs.run import LEGS, Run
+from rina_logs.spatial import quat_to_matrix
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -50,17 +51,8 @@ class Motion:
 
 
 def rotation_matrices(quat_wxyz: FloatArray) -> FloatArray:
-    """Return (N, 3, 3) rotation matrices (world from base) of unit quaternions (w, x, y, z)."""
-    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=1,
-    )
+    """Return (N, 3, 3) rotation matrices (world from base) of quaternions (w, x, y, z)."""
+    return quat_to_matrix(quat_wxyz)
 
 
 def derivative(x: FloatArray, dt: float, window_s: float = 0.01, order: int = 3) -> FloatArray:

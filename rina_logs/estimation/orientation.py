@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.estimation.jit import kernel
+from rina_logs.spatial import quat_to_matrix
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -22,19 +23,8 @@ def normalize_quaternions(quat_wxyz: FloatArray) -> FloatArray:
 
 
 def rotation_matrices(quat_wxyz: FloatArray) -> FloatArray:
-    """Return rotation matrices world-from-base (N, 3, 3) from unit quaternions (w, x, y, z)."""
-    w, x, y, z = (quat_wxyz[:, i] for i in range(4))
-    r = np.empty((quat_wxyz.shape[0], 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - w * z)
-    r[:, 0, 2] = 2 * (x * z + w * y)
-    r[:, 1, 0] = 2 * (x * y + w * z)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - w * x)
-    r[:, 2, 0] = 2 * (x * z - w * y)
-    r[:, 2, 1] = 2 * (y * z + w * x)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+    """Return rotation matrices world-from-base (N, 3, 3) from quaternions (w, x, y, z)."""
+    return quat_to_matrix(quat_wxyz)
 
 
 def tilt_from_gravity(specific_force: FloatArray) -> FloatArray:

@@ -24,25 +24,11 @@ import numpy as np
 
 from rina_logs.errors import ConfigError, MissingField
 from rina_logs.run import FloatArray, Run
+from rina_logs.spatial import quat_to_matrix as quat_to_matrix  # re-exported: its old home
 
 LINVEL_SOURCES: tuple[str, ...] = ("est_linvel", "est_linvel_causal", "gt_linvel")
 QUAT_SOURCES: tuple[str, ...] = ("est_quat", "imu_quat", "gt_quat")
 ANGVEL_SOURCES: tuple[str, ...] = ("est_angvel", "imu_gyro", "gt_angvel")
-
-
-def quat_to_matrix(quat_wxyz: FloatArray) -> FloatArray:
-    """Return (N, 3, 3) rotation matrices (world from base) from (N, 4) quaternions (w, x, y, z)."""
-    q = np.asarray(quat_wxyz, dtype=np.float64)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q / np.where(norm > 0, norm, 1.0), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
 
 
 def _first_present(run: Run, sources: Sequence[str], what: str) -> str:

@@ -19,7 +19,6 @@ import pinocchio as pin
 from scipy.signal import lfilter
 
 from rina_logs.errors import ConfigError
-from rina_logs.models.features import quat_to_matrix
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import (
     JOINT_NAMES,
@@ -32,6 +31,7 @@ from rina_logs.run import (
     columns,
     make_run,
 )  # fmt: skip
+from rina_logs.spatial import quat_to_matrix
 
 LB_KG = 0.45359237
 INCH_M = 0.0254
