@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -56,7 +56,7 @@ def cells(results: Sequence[TrialResult]) -> dict[tuple[str, str], Cell]:
         # per-axis RMSEs over the same samples: the RMSE of the 3-vector is the root of their squares' sum
         lin3 = float(np.mean([math.hypot(*r.linear_axes) for r in ok])) if ok else math.nan
         ang3 = float(np.mean([math.hypot(*r.angular_axes) for r in ok])) if ok else math.nan
-        paper = [float(np.mean([float(r.extra.get(k, math.nan)) for r in ok])) if ok else math.nan
+        paper = [float(np.mean([float(cast(float, r.extra.get(k, math.nan))) for r in ok])) if ok else math.nan
                  for k in PAPER_KEYS]
         out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok), lin3, ang3, *paper)
     return out

@@ -97,4 +97,5 @@ def controller_config(name: str) -> ControllerConfig:
     from rina_logs.replay.twin.controller import ControllerConfig
 
     preset = get_preset(name)
-    return ControllerConfig(**{**preset.controller, "armature": preset.armature})
+    # the preset keeps its overrides as dict[str, object]: a wrong key fails here with a TypeError at run time
+    return ControllerConfig(**{**preset.controller, "armature": preset.armature})  # type: ignore[arg-type]

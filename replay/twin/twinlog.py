@@ -153,7 +153,7 @@ class TwinLog:
         quat = self.imu_quat if use_est else self.gt_quat
         vel = self.est_linvel if use_est else self.gt_linvel
         omega = self.imu_gyro if reference == "estimate" else self.gt_angvel
-        rot = _quat_to_matrices(quat[keep])
+        rot = quat_to_matrix(quat[keep])
         cmd_world = rot[:, :, 0] * self.b_ex[keep, 0:1] + rot[:, :, 1] * self.b_ex[keep, 1:2]
         lin = np.sqrt(np.sum(np.mean((vel[keep] - cmd_world) ** 2, axis=0)))
         ang = np.sqrt(np.sum(np.mean((omega[keep] - self.b_ex[keep, 3:6]) ** 2, axis=0)))
