@@ -30,6 +30,7 @@ def test_no_other_module_reimplements_it() -> None:
     offenders = []
     for base in ("rina_logs", "importers", "replay"):
         for py in (ROOT / base).rglob("*.py"):
-            if py.name != "spatial.py" and "1 - 2 * (y * y + z * z)" in py.read_text():
+            # R[0, 1] of the matrix formula (a quaternion -> roll-pitch-yaw conversion does not contain it)
+            if py.name != "spatial.py" and "2 * (x * y - w * z)" in py.read_text():
                 offenders.append(str(py.relative_to(ROOT)))
     assert offenders == []
