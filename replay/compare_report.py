@@ -44,6 +44,11 @@ SEEDS_NOTE = (
 )
 
 
+# compare options that only the twin's closed loop reads: an open-loop "Regenerate" line leaves them out
+CLOSED_LOOP_ONLY = ("table", "oracle", "methods", "conditions", "terrains", "seeds", "duration", "realism", "jobs",
+                    "drop_at", "drop_duration", "drop_profile")  # fmt: skip
+
+
 def seeds_repeat(results: Sequence[TrialResult]) -> bool:
     """Return True when several seeds were run and every (condition, terrain, method) gave the same numbers."""
     groups: dict[tuple[str, str, str], set[tuple[float, float]]] = {}
@@ -207,26 +212,28 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
             print(f"error: {err}", file=sys.stderr)
     if not per_run:
         return 2
-    header = ["Run", *(f"{n} RMSE (N·m)" for n in names), *(f"{n} removed" for n in names)]
+    # "removed" is 1 − RMSE(y − ŷ)/RMSE(y): 0 % by definition for the zero predictor, so it gets no column
+    removed = [n for n in names if n != "zero"]
+    header = ["Run", *(f"{n} RMSE (N·m)" for n in names), *(f"{n} removed" for n in removed)]
     rows = [
         [
             run,
             *(fmt(m[n]["rmse"]) for n in names),
-            *(f"{100 * float(m[n]['share_removed']):.1f}%" for n in names),
+            *(f"{100 * float(m[n]['share_removed']):.1f}%" for n in removed),
         ]
         for run, m in per_run.items()
     ]
     avg = {n: float(np.mean([float(m[n]["rmse"]) for m in per_run.values()])) for n in names}
     base = avg.get("zero", math.nan)
-    rows.append(["Avg.", *(fmt(avg[n]) for n in names), *("" for _ in names)])
+    rows.append(["Avg.", *(fmt(avg[n]) for n in names), *("" for _ in removed)])
     rows.append(
         [
             "% Im. over zero",
             *(f"{100 * (base - avg[n]) / base:.2f}%" if base > 0 else "–" for n in names),
-            *("" for _ in names),
+            *("" for _ in removed),
         ]
     )
-    cmd = command_line("compare", args, [], skip=["force"])
+    cmd = command_line("compare", args, [], skip=["force", *CLOSED_LOOP_ONLY])
     md = markdown_table(header, rows)
     lines = [
         "# Compensator comparison over logs (open loop, residual prediction)",

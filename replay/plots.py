@@ -5,10 +5,14 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rina_logs.replay.compare import TrialResult
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 LIN_AXES = ("x", "y", "z")
 ANG_AXES = ("roll", "pitch", "yaw")
@@ -24,12 +28,25 @@ def mean_axes(results: Sequence[TrialResult], label: str, attr: str, terrain: st
 def radar_png(results: Sequence[TrialResult], labels: Sequence[str], groups: Sequence[str | None],
               title: str) -> bytes:  # fmt: skip
     """Return a PNG: for each group (terrain or None = all) two radars, linear (x, y, z) and angular (r, p, y)."""
+    from matplotlib import pyplot as plt
+
+    fig = radar_figure(results, labels, groups, title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def radar_figure(results: Sequence[TrialResult], labels: Sequence[str], groups: Sequence[str | None],
+                 title: str) -> Figure:  # fmt: skip
+    """Return the radar figure of :func:`radar_png` (Agg backend), for callers that lay it out or test it."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
-    fig, axes = plt.subplots(len(groups), 2, subplot_kw={"projection": "polar"}, figsize=(8, 3.8 * len(groups)),
+    fig, axes = plt.subplots(len(groups), 2, subplot_kw={"projection": "polar"}, figsize=(8, 3.8 * len(groups) + 0.8),
                              squeeze=False, dpi=100)  # fmt: skip
     angles = np.linspace(0, 2 * np.pi, 3, endpoint=False)
     closed = np.concatenate([angles, angles[:1]])
@@ -43,12 +60,16 @@ def radar_png(results: Sequence[TrialResult], labels: Sequence[str], groups: Seq
                 ax.fill(closed, [*vals, vals[0]], alpha=0.08)
             ax.set_xticks(angles)
             ax.set_xticklabels(names)
+            # three radial rings, labelled between two spokes, so their labels neither crowd nor cross a line
+            ax.yaxis.set_major_locator(MaxNLocator(3, min_n_ticks=2))
+            ax.yaxis.set_major_formatter(lambda v, _pos: f"{v:.3g}")
+            ax.set_rlabel_position(60)
+            ax.tick_params(axis="y", labelsize=7, colors="0.35")
             kind = "linear" if col == 0 else "angular"
-            ax.set_title(f"{group or 'all conditions'}: {kind} velocity RMSE ({unit})", fontsize=9)
-    axes[0][1].legend(loc="upper right", bbox_to_anchor=(1.35, 1.15), fontsize=8)
+            ax.set_title(f"{group or 'all conditions'}: {kind} velocity RMSE ({unit})", fontsize=9, pad=14)
+    # one legend for all panels, under them: inside a panel's corner it covered the right-hand title
+    handles, names_ = axes[0][0].get_legend_handles_labels()
     fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
+    fig.legend(handles, names_, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
+    return fig

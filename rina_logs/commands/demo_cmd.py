@@ -8,15 +8,15 @@ type (the exact command lines are in the report), so the demo is also an end-to-
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rina_logs.commands.demo_report import write_report
 from rina_logs.errors import ConfigError
-from rina_logs.run import Run, atomic_write_bytes, read_run
+from rina_logs.run import read_run
 
 CENTRED_TOLERANCE_M = 0.005  # a declared payload closer than this to the trunk origin (x, y) counts as centred
 
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         view_argv += ["--diagnosis", str(diagnosis)]
     _call(Step("rerun recording", view_argv), steps, main)
     elapsed = time.perf_counter() - total
-    report = _write_report(out, steps, elapsed, samples)
+    report = write_report(out, steps, elapsed, samples)
     failed = [s for s in steps if s.code != 0]
     print(f"\n[demo] done in {elapsed:.0f} s; {len(failed)} step(s) reported partial failures")
     print(f"[demo] report:          {report}")
@@ -141,50 +141,3 @@ def run(args: argparse.Namespace) -> int:
         if (out / name).exists():
             print(f"[demo] {name:<23} {out / name}")
     return 1 if failed else 0
-
-
-def _first_lines(path: Path, limit: int = 60) -> str:
-    if not path.exists():
-        return f"_({path.name} not written)_\n"
-    lines = path.read_text().splitlines()
-    return "\n".join(lines[:limit]) + ("\n…\n" if len(lines) > limit else "\n")
-
-
-def _write_report(out: Path, steps: list[Step], elapsed: float, samples: Path) -> Path:
-    def rel(p: Path) -> Path:
-        return p.relative_to(out) if p.is_relative_to(out) else p
-
-    lines = [
-        "# rina-logs demo report",
-        "",
-        f"Sample logs: `{samples}`. Total time {elapsed:.0f} s. Regenerate with `rina-logs demo --out {out}`"
-        " (or `make demo`).",
-        "",
-        "## Steps",
-        "",
-        "| step | command | s | exit |",
-        "|---|---|---:|---:|",
-    ]
-    for s in steps:
-        lines.append(f"| {s.title} | `rina-logs {shlex.join(s.argv)}` | {s.seconds:.1f} | {s.code} |")
-    runs = sorted((out / "estimated").glob("*.parquet"))
-    lines += ["", "## Runs", "", "| run | samples | rate Hz | payload | terrain |", "|---|---:|---:|---|---|"]
-    for path in runs:
-        r: Run = read_run(path)
-        p = r.meta.payload
-        what = p.label + (f" ({p.mass_kg:g} kg at {p.offset_m})" if p.declared and p.mass_kg is not None else "")
-        lines.append(f"| {rel(path)} | {len(r)} | {r.meta.sample_rate_hz:.0f} | {what} | {r.meta.terrain} |")
-    for title, name in (
-        ("Residual prediction (evaluate)", "evaluate/evaluation.md"),
-        ("Open-loop comparison (compare)", "compare/report.md"),
-        ("Diagnosis", "diagnose/report.md"),
-    ):
-        lines += ["", f"## {title}", "", f"Full file: `{name}`", "", _first_lines(out / name)]
-    pngs = sorted(p for p in out.rglob("*.png"))
-    if pngs:
-        lines += ["", "## Plots", ""] + [f"![{p.stem}]({rel(p)})" for p in pngs[:12]]
-    lines += ["", f"Rerun recording: `{rel(out / 'demo.rrd')}` — open with `rerun {out / 'demo.rrd'}`.", ""]
-    summary = {"elapsed_s": round(elapsed, 1), "steps": [s.__dict__ for s in steps]}
-    atomic_write_bytes(out / "demo.json", json.dumps(summary, indent=2).encode())
-    return atomic_write_bytes(out / "report.md", "\n".join(lines).encode())
-

@@ -6,7 +6,6 @@ import argparse
 from typing import Any
 
 from rina_logs.datasets import load_dataset
-from rina_logs.errors import ConfigError
 from rina_logs.models.train import ADAPT_SAMPLING, KINDS, TrainConfig
 
 _DEFAULTS = TrainConfig()
@@ -25,7 +24,9 @@ def register(sub: Any) -> None:
     p.add_argument("--steps", type=int, default=_DEFAULTS.steps, help=f"optimiser steps ({_DEFAULTS.steps})")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default: $RINA_LOGS_THREADS, else 1, which stays fast when other work "
+                   "shares the cores; 0: torch's default of one per core)")  # fmt: skip
     for name, help_text in (
         ("batch", "training batch B_T"),
         ("adapt_batch", "adaptation batch B_A (rina)"),
@@ -36,7 +37,7 @@ def register(sub: Any) -> None:
         ("lam", "discriminator weight lambda"),
         ("disc_prob", "probability delta of a zeta step"),
         ("ridge", "ridge rho of the M* solve"),
-        ("eval_every", "steps between loss-curve points"),
+        ("eval_every", "steps between loss-curve points, 0: about 50 points"),
     ):
         default = getattr(_DEFAULTS, name)
         p.add_argument(
@@ -57,14 +58,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train, save and print a summary; return the exit code."""
-    import torch
-
     from rina_logs._api import train_to_folder
+    from rina_logs.models.threads import apply_threads
 
-    if args.threads < 0:
-        raise ConfigError(f"--threads must be >= 0, got {args.threads}")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    apply_threads(args.threads)
     keys = (
         "steps",
         "seed",

@@ -13,7 +13,7 @@ import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from safetensors import SafetensorError
@@ -27,6 +27,9 @@ from rina_logs.errors import ModelError, OutputExists
 from rina_logs.models.train import TrainResult
 from rina_logs.run import FloatArray, Run, RunMeta, atomic_write_bytes
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 CHECKPOINT_FORMAT = 1
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
@@ -39,26 +42,44 @@ def _curves_csv(curves: list[dict[str, float]]) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-def _curves_png(curves: list[dict[str, float]], title: str) -> bytes:
+def _curves_png(curves: list[dict[str, float]], title: str, kind: str) -> bytes:
+    from matplotlib import pyplot as plt
+
+    fig = loss_figure(curves, title, kind)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def loss_figure(curves: list[dict[str, float]], title: str, kind: str) -> Figure:
+    """Return the loss-curve figure of a training run (train and validation loss per logged step, log scale)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
+    from matplotlib.ticker import FuncFormatter, LogLocator
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     steps = [r["step"] for r in curves]
-    ax.plot(steps, [r["mse"] for r in curves], label="train (B_T, M* from B_A for RINA)")
-    ax.plot(steps, [r["val_mse"] for r in curves], label="validation (adapted M for RINA)")
+    train_label, val_label = (("train (B_T, M* fitted on B_A)", "validation (M fitted on a B_A of it)")
+                              if kind == "rina" else ("train (batch B_T)", "validation"))  # fmt: skip
+    marker = "o" if len(curves) <= 30 else None  # few points: show where they are
+    ax.plot(steps, [r["mse"] for r in curves], marker=marker, ms=3, label=train_label)
+    ax.plot(steps, [r["val_mse"] for r in curves], marker=marker, ms=3, label=val_label)
     ax.set_yscale("log")
+    # plain numbers on the log axis ("2", "0.5"), not matplotlib's "2×10⁰"; minor ticks labelled only when
+    # the curve spans less than a decade, where there would be no major tick to read otherwise
+    plain = FuncFormatter(lambda v, _pos: f"{v:g}")
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+    ax.yaxis.set_minor_formatter(plain)
     ax.set_xlabel("step")
     ax.set_ylabel("mean Σ_j ((y_j − ŷ_j) / σ_j)²")
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    return fig
 
 
 def save_model(result: TrainResult, ds: Dataset, out: str | Path, *, overwrite: bool = False) -> Path:
@@ -87,7 +108,8 @@ def save_model(result: TrainResult, ds: Dataset, out: str | Path, *, overwrite: 
     atomic_write_bytes(target / "mixing.safetensors", st_save(extra))
     atomic_write_bytes(target / CONFIG, json.dumps(config, indent=1).encode())
     atomic_write_bytes(target / "loss.csv", _curves_csv(result.curves))
-    atomic_write_bytes(target / "loss.png", _curves_png(result.curves, f"{result.config.kind} on {ds.path.name}"))
+    atomic_write_bytes(target / "loss.png", _curves_png(result.curves, f"{result.config.kind} on {ds.path.name}",
+                                                                result.config.kind))
     return target
 
 

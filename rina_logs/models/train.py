@@ -74,7 +74,7 @@ class TrainConfig:
     disc_prob: float = 0.5
     ridge: float = 200.0
     adapt_sampling: str = "random"
-    eval_every: int = 100
+    eval_every: int = 0  # steps between loss-curve points; 0: about 50 points (every steps // 50, at most 100)
     device: str = "auto"
 
     def __post_init__(self) -> None:
@@ -86,11 +86,15 @@ class TrainConfig:
             ("disc_lr", self.disc_lr > 0), ("spectral_bound", self.spectral_bound > 0), ("gamma", self.gamma > 0),
             ("lam", self.lam >= 0), ("disc_prob", 0.0 <= self.disc_prob <= 1.0), ("ridge", self.ridge > 0),
             ("adapt_sampling", self.adapt_sampling in ADAPT_SAMPLING),
-            ("eval_every", self.eval_every >= 1), ("device", self.device in ("auto", "cpu", "cuda")),
+            ("eval_every", self.eval_every >= 0), ("device", self.device in ("auto", "cpu", "cuda")),
         ]  # fmt: skip
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f"training option {name} = {getattr(self, name)!r} is invalid")
+
+    def eval_interval(self) -> int:
+        """Return the steps between loss-curve points: ``eval_every``, or for 0 about 50 points over the run."""
+        return self.eval_every or max(1, min(100, self.steps // 50))
 
     def resolved_device(self) -> torch.device:
         """Return the torch device: CUDA when asked or (auto) present, else CPU."""
@@ -213,6 +217,7 @@ def _train_rina(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device
         raise ConfigError(f"adapt_sampling 'window': conditions {short} have no Run with {cfg.adapt_batch} "
                           "consecutive train samples; lower adapt_batch", path=ds.path)  # fmt: skip
     curves: list[dict[str, float]] = []
+    every = cfg.eval_interval()
     acc: dict[str, float] = {"loss": 0.0, "mse": 0.0, "ce": 0.0, "clipped": 0.0, "m_norm": 0.0, "n": 0.0}
     for step in range(1, cfg.steps + 1):
         c = int(torch.randint(n_cond, (1,), generator=gen))
@@ -242,7 +247,7 @@ def _train_rina(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device
                      ("clipped", float(norm > cfg.gamma)), ("m_norm", norm), ("n", 1.0)):  # fmt: skip
             acc[k] += v
         bar.update(1)
-        if step % cfg.eval_every == 0 or step == cfg.steps:
+        if step % every == 0 or step == cfg.steps:
             row = {
                 "step": float(step),
                 **{k: acc[k] / acc["n"] for k in ("loss", "mse", "ce", "clipped", "m_norm")},
@@ -274,6 +279,7 @@ def _train_mlp(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device,
     x, y, _ = data.split["train"]
     xv, yv, _ = data.split["val"]
     curves: list[dict[str, float]] = []
+    every = cfg.eval_interval()
     total, n = 0.0, 0
     for step in range(1, cfg.steps + 1):
         b = torch.randint(len(x), (min(cfg.batch, len(x)),), generator=gen).to(device)
@@ -284,7 +290,7 @@ def _train_mlp(ds: Dataset, cfg: TrainConfig, data: _Data, device: torch.device,
         bound_spectral_norm(net, cfg.spectral_bound)
         total, n = total + mse.item(), n + 1
         bar.update(1)
-        if step % cfg.eval_every == 0 or step == cfg.steps:
+        if step % every == 0 or step == cfg.steps:
             with torch.no_grad():
                 val = float(((yv - net(xv)) ** 2).sum(dim=1).mean()) if len(xv) else float("nan")
             curves.append(

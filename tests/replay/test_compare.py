@@ -77,6 +77,13 @@ def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) ->
     assert main(argv) == 0
     report = (out / "report.md").read_text()
     assert "Regenerate: `rina-logs compare" in report and "% Im. over zero" in report
+    header = next(line for line in report.splitlines() if line.startswith("| Run |"))
+    assert "zero removed" not in header and "rina:rina_tiny removed" in header  # zero removes 0 % by definition
+    regenerate = next(line for line in report.splitlines() if line.startswith("Regenerate:"))
+    for flag in ("--open-loop", "--ridge 0.01", "--law"):
+        assert flag in regenerate
+    for closed_loop_only in ("--seeds", "--table", "--realism", "--drop-duration", "--jobs", "--drop-profile"):
+        assert closed_loop_only not in regenerate
     res = json.loads((out / "results.json").read_text())
     runs = res["runs"]
     (only,) = runs.values()
@@ -103,3 +110,25 @@ def test_seeds_that_repeat_each_other_are_detected() -> None:
     assert seeds_repeat(same)
     assert not seeds_repeat(same[:1])  # one seed: nothing to compare
     assert not seeds_repeat([*same, _result("5lb", "RINA", 0.08, 0.3), _result("5lb", "RINA", 0.09, 0.3, seed=1)])
+
+
+def test_radar_layout_keeps_titles_ticks_and_legend_apart() -> None:
+    from matplotlib import pyplot as plt
+
+    from rina_logs.replay.plots import radar_figure
+
+    labels = ["WBIC", "RINA", "MLP"]
+    res = [_result("5lb", lab, 0.10 - 0.01 * i, 0.40 - 0.02 * i) for i, lab in enumerate(labels)]
+    fig = radar_figure(res, labels, [None], "Table I analogue: per-axis RMSE")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    titles = [ax.title.get_window_extent(renderer) for ax in fig.axes]
+    (legend,) = fig.legends
+    box = legend.get_window_extent(renderer)
+    assert not any(box.overlaps(t) for t in titles)  # the legend used to sit on the right-hand title
+    for ax in fig.axes:
+        ticks = [lab.get_window_extent(renderer) for lab in ax.get_yticklabels() if lab.get_text()]
+        assert len(ticks) >= 2
+        assert not any(a.overlaps(b) for i, a in enumerate(ticks) for b in ticks[i + 1 :])
+        assert all(fig.bbox.contains(t.x0, t.y0) and fig.bbox.contains(t.x1, t.y1) for t in titles)
+    plt.close(fig)
