@@ -28,26 +28,23 @@ def mean_axes(results: Sequence[TrialResult], label: str, attr: str, terrain: st
 def radar_png(results: Sequence[TrialResult], labels: Sequence[str], groups: Sequence[str | None],
               title: str) -> bytes:  # fmt: skip
     """Return a PNG: for each group (terrain or None = all) two radars, linear (x, y, z) and angular (r, p, y)."""
-    from matplotlib import pyplot as plt
-
     fig = radar_figure(results, labels, groups, title)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    plt.close(fig)
     return buf.getvalue()
 
 
 def radar_figure(results: Sequence[TrialResult], labels: Sequence[str], groups: Sequence[str | None],
                  title: str) -> Figure:  # fmt: skip
     """Return the radar figure of :func:`radar_png` (Agg backend), for callers that lay it out or test it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
+    # a bare Figure on an Agg canvas: pyplot's global backend stays what the caller chose
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
 
-    fig, axes = plt.subplots(len(groups), 2, subplot_kw={"projection": "polar"}, figsize=(8, 3.8 * len(groups) + 0.8),
-                             squeeze=False, dpi=100)  # fmt: skip
+    fig = Figure(figsize=(8, 3.8 * len(groups) + 0.8), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(groups), 2, subplot_kw={"projection": "polar"}, squeeze=False)
     angles = np.linspace(0, 2 * np.pi, 3, endpoint=False)
     closed = np.concatenate([angles, angles[:1]])
     for row, group in enumerate(groups):

@@ -43,24 +43,23 @@ def _curves_csv(curves: list[dict[str, float]]) -> bytes:
 
 
 def _curves_png(curves: list[dict[str, float]], title: str, kind: str) -> bytes:
-    from matplotlib import pyplot as plt
-
     fig = loss_figure(curves, title, kind)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    plt.close(fig)
     return buf.getvalue()
 
 
 def loss_figure(curves: list[dict[str, float]], title: str, kind: str) -> Figure:
     """Return the loss-curve figure of a training run (train and validation loss per logged step, log scale)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
+    # a bare Figure on an Agg canvas: pyplot's global backend stays what the caller chose (a notebook's inline
+    # backend stopped showing figures once training had called matplotlib.use("Agg"))
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter, LogLocator
 
-    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    fig = Figure(figsize=(6, 3.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     steps = [r["step"] for r in curves]
     train_label, val_label = (("train (B_T, M* fitted on B_A)", "validation (M fitted on a B_A of it)")
                               if kind == "rina" else ("train (batch B_T)", "validation"))  # fmt: skip
