@@ -41,10 +41,10 @@ def test_committed_notebook_is_current_and_executed(name: str) -> None:
     assert not [o for o in outputs if o.get("output_type") == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs), "no inline figure"
     assert _markdown_outputs(committed), "no computed sentence"
-    # numbers belong in computed outputs: a Markdown cell names no figure (only Algorithm / Eq. numbers)
+    # numbers belong in computed outputs: a Markdown cell states no figure (names like Go1 aside)
     for cell in committed.cells:
         if cell.cell_type == "markdown":
-            text = re.sub(r"(Algorithm|Eq\.) \(?\d\)?", "", cell.source)
+            text = re.sub(r"(Algorithm|Eq\.) \(?\d\)?|Go1|ROS [12]", "", cell.source)  # names, not figures
             assert not re.search(r"\d", text), f"a number in a Markdown cell: {cell.source[:80]!r}"
 
 
