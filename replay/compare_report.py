@@ -246,8 +246,8 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
         md,
         "",
     ]
-    runs, average = cast("JSONValue", per_run), cast("JSONValue", avg)
-    doc: dict[str, JSONValue] = {"command": cmd, "runs": runs, "average_rmse": average}
+    doc: dict[str, JSONValue] = {"command": cmd, "runs": cast("JSONValue", per_run),
+                                 "average_rmse": cast("JSONValue", avg)}  # fmt: skip
     write_json(out / "results.json", doc, overwrite=True)
     write_text(out / "report.md", "\n".join(lines), overwrite=True)
     print(md)

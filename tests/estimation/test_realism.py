@@ -134,7 +134,8 @@ def test_config_rejects_bad_count_thresholds() -> None:
 
 
 def _lowest_sole(plant_effect: str) -> tuple[float, float, mujoco.MjModel, np.ndarray]:
-    scenario = get_scenario("mount").with_overrides(twin="legacy", effects=(parse_effect(plant_effect),) if plant_effect else ())
+    effects = (parse_effect(plant_effect),) if plant_effect else ()
+    scenario = get_scenario("mount").with_overrides(twin="legacy", effects=effects)
     plant = build_plant(scenario)
     m, d, feet = plant.model, plant.data, plant.index.foot_geom
     sole = float(np.min(d.geom_xpos[feet, 2] - m.geom_size[feet, 0]))

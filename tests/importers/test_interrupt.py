@@ -19,7 +19,8 @@ from rina_logs.run import clean_stale_temps, read_run
 
 
 def _leftovers(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+    # hidden entries, less the batch layer's resume records (.tasks/, complete files by design)
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".") and p.name != ".tasks")
 
 
 def _kill_when(proc: subprocess.Popen[bytes], folder: Path, marker: str, timeout: float) -> bool:
