@@ -122,12 +122,19 @@ class Dataset:
 
 
 def split_mask(t: FloatArray, options: DatasetOptions, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Return boolean (train, val) masks over samples at times ``t`` (s) from whole time blocks."""
+    """Return boolean (train, val) masks over samples at times ``t`` (s) from whole time blocks.
+
+    A Run with too few blocks to come within half of ``val_fraction`` (a 3.8 s Run in 2 s blocks can only
+    split 50/50, not 20 %) gets one validation stretch of ``val_fraction`` of its length instead
+    (see :func:`_short_split`).
+    """
     block = np.floor((t - t[0]) / options.block_s).astype(np.int64)
     n_blocks = int(block[-1]) + 1
     is_val = np.zeros(n_blocks, dtype=bool)
     if options.val_fraction > 0 and n_blocks >= 2:
         n_val = min(n_blocks - 1, max(1, round(options.val_fraction * n_blocks)))
+        if abs(n_val / n_blocks - options.val_fraction) > options.val_fraction / 2:
+            return _short_split(t, options, seed)
         is_val[np.random.default_rng(seed).choice(n_blocks, n_val, replace=False)] = True
     val = is_val[block]
     keep = np.ones(len(t), dtype=bool)
@@ -136,6 +143,17 @@ def split_mask(t: FloatArray, options: DatasetOptions, seed: int) -> tuple[np.nd
         for b in change:
             edge = t[0] + b * options.block_s
             keep &= np.abs(t - edge) >= options.gap_s
+    return keep & ~val, keep & val
+
+
+def _short_split(t: FloatArray, options: DatasetOptions, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return (train, val) masks with one validation stretch of ``val_fraction`` of the Run at a seeded place."""
+    span = float(t[-1] - t[0])
+    length = options.val_fraction * span
+    start = float(t[0]) + float(np.random.default_rng(seed).uniform(0.0, span - length))
+    val = (t >= start) & (t < start + length)
+    gap = min(options.gap_s, length / 4)  # the guard around the stretch must not swallow it
+    keep = (np.abs(t - start) >= gap) & (np.abs(t - (start + length)) >= gap)
     return keep & ~val, keep & val
 
 

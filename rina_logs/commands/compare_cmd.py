@@ -6,15 +6,17 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
-from rina_logs.errors import ConfigError, OutputExists
+from rina_logs.errors import ConfigError
 
 
 def register(sub: Any) -> None:
     """Add the ``compare`` subcommand."""
     p = sub.add_parser(
         "compare",
-        help="compare compensators over payload conditions x methods (x terrains) x seeds, as Tables I/II",
+        help=command_help("compare"),
         description="Closed loop (default): run every payload condition with every method over several seeds in "
         "the MuJoCo twin and write the analogue of Table I (indoor) or II (outdoor, averaged over terrains): "
         "linear/angular velocity RMSE, % improvement over the uncompensated controller (WBIC), failures marked; "
@@ -89,8 +91,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the comparison and write table, plots and report; return 0, or 1 when some trials failed."""
     out: Path = args.out
     report = out / "report.md"
-    if report.exists() and not args.force:
-        raise OutputExists(path=report)
+    check_out_folder(out, force=args.force, inputs=[*args.model, *(args.open_loop or [])], targets=[report])
+    if not args.model and not args.methods and not args.oracle:
+        raise ConfigError("nothing to compare with the uncompensated controller: give --model MODEL (rina and/or "
+                          "mlp folders), --methods SPEC (e.g. physics:PARAMS.json) or --oracle")  # fmt: skip
     config = adaptation_from_args(args)
     for law in args.law:
         adaptation_from_args(args, law)

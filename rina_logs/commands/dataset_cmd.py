@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_new_folder, runs_in
 from rina_logs.datasets import DatasetOptions, build_dataset_from_paths, load_dataset
 from rina_logs.models.features import FEATURES
 
@@ -13,7 +16,7 @@ from rina_logs.models.features import FEATURES
 def register(sub: Any) -> None:
     """Add the ``dataset`` subcommand (``build``, ``info``)."""
     parser = sub.add_parser(
-        "dataset", help="build or describe a residual dataset (x, y, payload condition)",
+        "dataset", help=command_help("dataset"),
         description="Residual datasets for training: x_t from a named feature set, y_t = res_* of residual Runs, "
                     "one condition per declared payload label, train/validation split by whole time blocks.",
     )  # fmt: skip
@@ -23,7 +26,7 @@ def register(sub: Any) -> None:
         description="Build DATASET/{train,val}.parquet + dataset.json from residual Runs (output of "
                     "`rina-logs estimate`). Runs with an undeclared payload are refused.",
     )  # fmt: skip
-    build.add_argument("runs", nargs="+", metavar="RUN", help="residual Run Parquet files")
+    build.add_argument("runs", nargs="+", metavar="RUN", help="residual Run Parquet files, or folders of them")
     build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
     build.add_argument(
         "--features",
@@ -56,7 +59,9 @@ def run_build(args: argparse.Namespace) -> int:
     options = DatasetOptions(
         features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
     )
-    ds = build_dataset_from_paths(args.runs, args.out, options, overwrite=args.force)
+    runs = runs_in(args.runs)
+    check_new_folder(Path(args.out), force=args.force, inputs=runs)
+    ds = build_dataset_from_paths(runs, args.out, options, overwrite=args.force)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")
     print(f"wrote {ds.path} ({ds.meta.features}: d = {len(ds.meta.feature_names)}, hash {ds.meta.dataset_hash[:12]})")

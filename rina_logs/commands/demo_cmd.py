@@ -15,6 +15,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_out_folder
 from rina_logs.errors import ConfigError
 from rina_logs.run import Run, atomic_write_bytes, read_run
 
@@ -45,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``demo`` subcommand."""
     p = sub.add_parser(
         "demo",
-        help="run every stage on the sample logs and write a report + .rrd",
+        help=command_help("demo"),
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -88,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if not samples.is_dir():
         raise ConfigError(f"sample folder {samples} not found; pass --samples DIR")
     out: Path = args.out
+    check_out_folder(out, force=True, inputs=[samples])  # the demo always regenerates its own outputs
     out.mkdir(parents=True, exist_ok=True)
     steps: list[Step] = []
     total = time.perf_counter()

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from rina_logs._api import load_for_diagnosis
-from rina_logs.commands import error_line
+from rina_logs.commands import command_help, error_line
+from rina_logs.commands.outputs import check_out_folder
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
@@ -23,7 +24,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``diagnose`` subcommand."""
     p = sub.add_parser(
         "diagnose",
-        help="find the physical effect behind a Run's residual, fit it, write the augmented model and a report",
+        help=command_help("diagnose"),
         description="For each RUN (a Run .parquet, ideally after `rina-logs estimate`; a raw log is imported with "
         "the ros2-standard preset): forms the contact-free residual r of the nominal model, fits every candidate "
         "effect of the registry (--list-effects) on training time blocks, keeps what explains the residual "
@@ -77,12 +78,13 @@ def run(args: argparse.Namespace) -> int:
         return _list_effects()
     if not args.runs or args.out is None:
         raise ConfigError("give at least one RUN and --out DIR (or --list-effects)")
+    out: Path = args.out
+    check_out_folder(out, force=True, inputs=args.runs)  # a file, or an input, as --out; then an old report
+    check_output_folder(out, args.force)
     config = _config(args)
     if args.robot is not None:
         load_robot(args.robot)  # a bad --robot fails before any Run is read
     cache: dict[str, RobotModel] = {}
-    out: Path = args.out
-    check_output_folder(out, args.force)
     command = reproducing_command(args)
     reports: list[RunReport] = []
     failures: list[str] = []

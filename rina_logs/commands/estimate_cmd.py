@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from rina_logs._api import estimate_with_notes
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, command_help, error_line
+from rina_logs.commands.outputs import check_out_folder, runs_in
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.errors import OutputExists, RinaLogsError
 from rina_logs.estimation.config import EstimateConfig
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``estimate`` subcommand."""
     p = sub.add_parser(
         "estimate",
-        help="estimate base state, contacts and accelerations; compute a_act, y and r",
+        help=command_help("estimate"),
         description="Read canonical Runs and write DIR/<name>.parquet with the estimated base pose and velocity "
         "(Kalman filter + RTS smoother on IMU and leg kinematics; est_linvel_causal is the filter alone), contact "
         "flags, joint accelerations, and the inverse-dynamics columns a_act, fhat_<leg>, res (y = a_act - a_ex) "
@@ -29,7 +30,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "stages 'estimate' and 'dynamics'. A Run without tau_cmd gets the state estimate and a_act only (a note "
         "says so). Inputs are never modified. Exit code 0: all done; 1: some failed; 2: all failed or bad usage.",
     )
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="canonical Run files (.parquet)")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+                   help="canonical Run files (.parquet) or folders of them")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
@@ -88,6 +90,9 @@ def process(path: Path, args: argparse.Namespace, config: EstimateConfig, cache:
 def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code."""
     config = config_from_args(args)
+    args.runs = runs_in(args.runs)
+    check_out_folder(args.out, force=args.force, inputs=args.runs,
+                     targets=[args.out / run_filename(p.stem) for p in args.runs])  # fmt: skip
     cache: dict[str, RobotModel] = {}
     failed = 0
     for path in args.runs:

@@ -6,14 +6,15 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from rina_logs.errors import OutputExists
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_out_folder
 
 
 def register(sub: Any) -> None:
     """Add the ``evaluate`` subcommand."""
     p = sub.add_parser(
         "evaluate", usage="rina-logs evaluate MODEL [MODEL ...] DATASET --out DIR [--adapt-s S] [--force]",
-        help="residual prediction RMSE: zero, MLP, RINA adapted, RINA oracle; ID vs OOD",
+        help=command_help("evaluate"),
         description="Score models on a dataset. Per Run, the first --adapt-s seconds adapt RINA's M (ridge, "
                     "clip gamma); all methods are scored on later samples only. The oracle fits M on the scored "
                     "samples (hindsight floor). Writes OUT/evaluation.md, evaluation.csv (per joint) and "
@@ -36,12 +37,11 @@ def run(args: argparse.Namespace) -> int:
 
     if len(args.paths) < 2:
         raise ConfigError("give at least one MODEL folder and then the DATASET folder")
-    models = [load_model(p) for p in args.paths[:-1]]
-    ds = load_dataset(args.paths[-1])
     out = Path(args.out)
     names = ("evaluation.md", "evaluation.csv", "summary.csv")
-    if not args.force and any((out / n).exists() for n in names):
-        raise OutputExists("evaluation tables exist", path=out)
+    check_out_folder(out, force=args.force, inputs=args.paths, targets=[out / n for n in names])
+    models = [load_model(p) for p in args.paths[:-1]]
+    ds = load_dataset(args.paths[-1])
     result = evaluate(models, ds, adapt_s=args.adapt_s)
     table = summary_table(result)
     note = (

@@ -11,13 +11,13 @@ from pathlib import Path
 from tqdm import tqdm
 
 from rina_logs._api import collect_logs
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, command_help, error_line
+from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
 from rina_logs.importers.base import detect_importer
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
-from rina_logs.robots.model import load_robot
 from rina_logs.run import RobotInfo, run_filename
 
 
@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``import`` subcommand."""
     p = sub.add_parser(
         "import",
-        help="import field logs into canonical Runs (Parquet)",
+        help=command_help("import"),
         description="Import ROS 1 bags (.bag, plain/bz2/lz4), ROS 2 bags (folders with metadata.yaml, sqlite3 or "
         "MCAP storage, split), bare .mcap/.db3 files, CSV and LCM event logs (.lcm, lcmlog-*) into canonical Runs, "
         "one DIR/<stem>.parquet per log. "
@@ -105,6 +105,8 @@ def _map_for(log: Path, args: argparse.Namespace, default: TopicMap, lcm: TopicM
 
 def run(args: argparse.Namespace) -> int:
     """Import every log; return 0 when all imported, 1 when some failed, 2 when all failed."""
+    from rina_logs.robots.model import load_robot  # pinocchio: not for `import --help`
+
     if args.max_gap < 0:
         raise ConfigError(f"--max-gap must be >= 0, got {args.max_gap}")
     tmap = _topic_map(args)
@@ -115,10 +117,23 @@ def run(args: argparse.Namespace) -> int:
         type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()
     logs, errors = collect_logs(list(args.paths))
+    names = _out_names(logs)
+    check_out_folder(args.out, force=args.force, inputs=[*args.paths, *logs], targets=[args.out / n for n in names])
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
+    with removed_if_empty(args.out):  # a failed import leaves no empty --out folder behind
+        ok = _import_all(args, (tmap, lcm_map), robot, logs, names, errors)
+    if not errors:
+        return EXIT_OK
+    return EXIT_PARTIAL if ok else EXIT_BAD_INPUT
+
+
+def _import_all(args: argparse.Namespace, maps: tuple[TopicMap, TopicMap | None], robot: RobotInfo, logs: list[Path],
+                names: list[str], errors: list[str]) -> int:  # fmt: skip
+    """Import each log into ``--out``; append one line per failure to ``errors``; return how many imported."""
+    tmap, lcm_map = maps
     ok = 0
-    for log, name in tqdm(list(zip(logs, _out_names(logs), strict=True)), desc="import", unit="log", file=sys.stderr,
+    for log, name in tqdm(list(zip(logs, names, strict=True)), desc="import", unit="log", file=sys.stderr,
                           disable=None, leave=False):  # fmt: skip
         try:  # streamed: memory stays bounded however long the log (import_log gives the same Run in memory)
             with warnings.catch_warnings(record=True) as caught:
@@ -147,6 +162,4 @@ def run(args: argparse.Namespace) -> int:
             f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
             f"{len(m.gaps)} gap(s), payload {m.payload.label}"
         )
-    if not errors:
-        return EXIT_OK
-    return EXIT_PARTIAL if ok else EXIT_BAD_INPUT
+    return ok

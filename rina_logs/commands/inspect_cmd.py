@@ -6,19 +6,21 @@ import argparse
 import dataclasses
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from rina_logs.commands import command_help
 from rina_logs.errors import CorruptLog
-from rina_logs.importers.base import LogSummary
-from rina_logs.importers.pipeline import summarize_log
-from rina_logs.run import COLUMN_GROUPS, TIME_COLUMNS, Run, read_run
+
+if TYPE_CHECKING:
+    from rina_logs.importers.base import LogSummary, TopicSummary
+    from rina_logs.run import Run
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``inspect`` subcommand."""
     p = sub.add_parser(
         "inspect",
-        help="list a log's topics, or a Run's columns, stages, gaps and payload",
+        help=command_help("inspect"),
         description="On a raw log (.bag, ROS 2 bag folder, .mcap, .db3, .csv): topics, types, message counts, "
         "rates and duration; channels that cannot be decoded are named with the reason. On a Run (.parquet): "
         "columns by group, stages with their parameters, gaps, declared payload and sources. "
@@ -29,12 +31,24 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=run)
 
 
+# A rate needs a span: ten messages stamped 0..9 ns are not a 1 GHz topic. Below this span (or under two
+# messages) the rate is unknown (null in JSON, "n/a" in the listing); no robot topic runs above 100 kHz.
+MIN_RATE_SPAN_NS = 10_000
+
+
+def topic_rate_hz(t: TopicSummary) -> float | None:
+    """Return a topic's mean message rate, or None when its stamps span too little time to tell one."""
+    if t.count < 2 or t.first_ns is None or t.last_ns is None or t.last_ns - t.first_ns < MIN_RATE_SPAN_NS:
+        return None
+    return round(float(t.rate_hz), 3)
+
+
 def log_listing(summary: LogSummary) -> dict[str, Any]:
-    """Return a raw log's summary as plain JSON values."""
+    """Return a raw log's summary as plain JSON values (``rate_hz`` None where it cannot be told)."""
     return {
         "path": str(summary.path), "format": summary.format, "duration_s": round(summary.duration_s, 6),
         "start_ns": summary.start_ns, "end_ns": summary.end_ns, "notes": summary.notes,
-        "topics": [{"topic": t.topic, "type": t.msgtype, "count": t.count, "rate_hz": round(t.rate_hz, 3),
+        "topics": [{"topic": t.topic, "type": t.msgtype, "count": t.count, "rate_hz": topic_rate_hz(t),
                     "encoding": t.encoding, "skipped": t.skipped, "connections": t.connections}
                    for t in summary.topics],
     }  # fmt: skip
@@ -42,6 +56,8 @@ def log_listing(summary: LogSummary) -> dict[str, Any]:
 
 def run_listing(run_: Run) -> dict[str, Any]:
     """Return a Run's columns (grouped), stages, gaps, payload and sources as plain JSON values."""
+    from rina_logs.run import COLUMN_GROUPS, TIME_COLUMNS
+
     groups: dict[str, list[str]] = {}
     claimed: set[str] = set(TIME_COLUMNS)
     for g in sorted(COLUMN_GROUPS, key=lambda g: -len(g.prefix)):  # longest prefix first: tau_cmd before tau
@@ -67,12 +83,25 @@ def _print_log(d: dict[str, Any]) -> None:
     width = max([len(t["topic"]) for t in d["topics"]] + [5])
     for t in d["topics"]:
         extra = f"  SKIPPED: {t['skipped']}" if t["skipped"] else ""
+        rate = "n/a" if t["rate_hz"] is None else f"{t['rate_hz']:.2f}"
         print(
-            f"  {t['topic']:<{width}}  {t['type']:<36} {t['count']:>8} msgs  {t['rate_hz']:>9.2f} Hz"
+            f"  {t['topic']:<{width}}  {t['type']:<36} {t['count']:>8} msgs  {rate:>9} Hz"
             f"  {t['encoding']}{extra}"
         )
     for note in d["notes"]:
         print(f"  note: {note}")
+
+
+def _unique(items: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Return ``items`` without repeats, first one kept (a CSV gives each stream the same "csv" topic)."""
+    seen: set[str] = set()
+    out = []
+    for item in items:
+        key = json.dumps(item, sort_keys=True)
+        if key not in seen:
+            seen.add(key)
+            out.append(item)
+    return out
 
 
 def _print_run(d: dict[str, Any]) -> None:
@@ -89,7 +118,7 @@ def _print_run(d: dict[str, Any]) -> None:
     print(f"gaps: {len(d['gaps'])}")
     for g in d["gaps"]:
         print(f"  {g['topic']}: {g['missing_samples']} samples missing from t_ns {g['start_t_ns']} to {g['end_t_ns']}")
-    for t in d["topic_stats"]:
+    for t in _unique(d["topic_stats"]):
         print(
             f"  {t['topic']}: {t['count']} msgs, {t['rate_hz']:.2f} Hz, dropped {t['dropped']}, "
             f"duplicates {t['duplicates']}, out of order {t['out_of_order']}"
@@ -102,6 +131,9 @@ def _print_run(d: dict[str, Any]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the listing of one log or Run; return 0."""
+    from rina_logs.importers.pipeline import summarize_log  # imported here: `inspect --help` stays fast
+    from rina_logs.run import read_run
+
     path: Path = args.path
     if path.suffix.lower() == ".parquet":
         listing = run_listing(read_run(path))

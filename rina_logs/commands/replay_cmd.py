@@ -7,8 +7,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, cast
 
-from rina_logs.commands import error_line
-from rina_logs.errors import OutputExists, RinaLogsError
+from rina_logs.commands import command_help, error_line
+from rina_logs.commands.outputs import check_out_folder
+from rina_logs.errors import RinaLogsError
 from rina_logs.replay.adaptation import LAWS, AdaptationConfig
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
 
@@ -57,7 +58,7 @@ def register(sub: Any) -> None:
     """Add the ``replay`` subcommand."""
     p = sub.add_parser(
         "replay",
-        help="replay compensators open loop over residual Runs (RINA Algorithm 2, MLP, none)",
+        help=command_help("replay"),
         description="Replay RINA's on-the-go adaptation (Algorithm 2) causally over whole residual Runs, plus the "
         "MLP baseline and zero compensation. Writes, per Run and method, a new Run with yhat_* and a_rina_* "
         "(= tau_cmd - yhat) and metrics.json / metrics.md: residual prediction RMSE per joint and the share of the "
@@ -78,8 +79,9 @@ def register(sub: Any) -> None:
         "--law",
         nargs="+",
         choices=LAWS,
-        default=["ls"],
-        help="adaptation law(s) for RINA models: ls = Algorithm 2 as written, kalman = Neural-Fly KF form",
+        default=["ls", "kalman"],
+        help="adaptation law(s) for RINA models: ls = Algorithm 2 as written, kalman = Neural-Fly KF form "
+        "(default both, as `compare`)",
     )
     p.add_argument(
         "--init-m",
@@ -111,14 +113,11 @@ def run(args: argparse.Namespace) -> int:
     config = adaptation_from_args(args)
     for law in args.law:
         adaptation_from_args(args, law)  # validate every law's parameters before any work
-    models = [(Path(m).name, load_model(m)) for m in args.model]
-    methods = methods_for(models, config, args.law, init_from_training=args.init_m == "train")
     out: Path = args.out
     metrics_path, md_path = out / "metrics.json", out / "metrics.md"
-    if not args.force:
-        for pth in (metrics_path, md_path):
-            if pth.exists():
-                raise OutputExists(path=pth)
+    check_out_folder(out, force=args.force, inputs=[*args.runs, *args.model], targets=[metrics_path, md_path])
+    models = [(Path(m).name, load_model(m)) for m in args.model]
+    methods = methods_for(models, config, args.law, init_from_training=args.init_m == "train")
     per_run: dict[str, dict[str, JSONValue]] = {}
     params: dict[str, JSONValue] = {}
     failed = 0

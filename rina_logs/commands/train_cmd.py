@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_new_folder
 from rina_logs.datasets import load_dataset
 from rina_logs.errors import ConfigError
 from rina_logs.models.train import ADAPT_SAMPLING, KINDS, TrainConfig
@@ -15,7 +18,7 @@ _DEFAULTS = TrainConfig()
 def register(sub: Any) -> None:
     """Add the ``train`` subcommand."""
     p = sub.add_parser(
-        "train", help="train RINA (Psi, zeta; Algorithm 1) or the MLP baseline on a dataset",
+        "train", help=command_help("train"),
         description="Train on a dataset from `rina-logs dataset build`. Writes MODEL/model.safetensors, "
                     "mixing.safetensors, config.json, loss.csv and loss.png. Uses CUDA when present (--device).",
     )  # fmt: skip
@@ -63,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads < 0:
         raise ConfigError(f"--threads must be >= 0, got {args.threads}")
+    check_new_folder(Path(args.out), force=args.force, inputs=[args.dataset])  # before minutes of training
     if args.threads:
         torch.set_num_threads(args.threads)
     keys = (

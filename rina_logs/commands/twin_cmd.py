@@ -8,7 +8,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rina_logs.errors import ConfigError, OutputExists
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_out_file
+from rina_logs.errors import ConfigError
+
+# the endings the log writer tells formats by (rina_logs/importers/writers.py)
+OUT_SUFFIXES = (".mcap", ".db3", ".bag", ".csv")
 
 EPILOG = """examples:
   rina-logs twin list
@@ -21,7 +26,7 @@ effect syntax: KIND:key=value,key=value (joint globs joined by '+'); `rina-logs 
 
 def register(subparsers: Any) -> None:
     """Add ``twin list`` and ``twin run``."""
-    twin = subparsers.add_parser("twin", help="MuJoCo Go1 twin: list scenarios, run one into a log",
+    twin = subparsers.add_parser("twin", help=command_help("twin"),
                                  description="MuJoCo Go1 twin with the nominal WBIC controller; writes ros2-standard "
                                              "logs (.mcap, .db3, .bag, .csv) with ground truth.",
                                  epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -95,16 +100,13 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_sim(args: argparse.Namespace) -> int:
     """Simulate the scenario, write the log, print a one-line summary; return 0."""
-    from rina_logs.importers.writers import resolve_format
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.effects import parse_effect
     from rina_logs.replay.twin.scenarios import get_scenario, load_scenarios
     from rina_logs.replay.twin.sim import simulate
 
     out: Path = args.out
-    resolve_format(out, None)
-    if out.exists() and not args.force:
-        raise OutputExists(path=out)
+    check_out_file(out, force=args.force, suffixes=OUT_SUFFIXES, flag="--out")
     scenario = get_scenario(args.scenario, load_scenarios(args.scenarios) if args.scenarios else None)
     overridable = ("payload", "terrain", "profile", "realism", "twin")
     changes: dict[str, object] = {k: getattr(args, k) for k in overridable if getattr(args, k) is not None}

@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rina_logs._api import view
-from rina_logs.run import read_run
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_out_file, runs_in
+from rina_logs.errors import ConfigError
 
 DESCRIPTION = """\
 Build one rerun recording from one or more Runs (raw, estimated, residual or replayed) with a
@@ -32,10 +35,10 @@ examples:
 def register(subparsers: Any) -> None:
     """Add the ``view`` subcommand."""
     p = subparsers.add_parser(
-        "view", help="rerun timelines and 3D robot for Runs (.rrd file or live viewer)", description=DESCRIPTION,
+        "view", help=command_help("view"), description=DESCRIPTION,
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )  # fmt: skip
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="Run Parquet file(s) (any stage)")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="Run Parquet files (any stage) or folders of them")
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument("--save", type=Path, metavar="FILE.rrd", help="write the recording to this file (atomic)")
     target.add_argument("--spawn", action="store_true", help="start a local rerun viewer and stream into it")
@@ -47,14 +50,54 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+SPAWN_WAIT_S = 300.0  # streaming a long Run takes a while; a viewer that never answers must not hang us
+
+
+def display_problem() -> str | None:
+    """Return why no viewer window can open here (Linux without X11 or Wayland), or None."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display for the rerun viewer (DISPLAY and WAYLAND_DISPLAY are unset)"
+    return None
+
+
+def _bounded(work: Callable[[], object], seconds: float) -> None:
+    """Run ``work`` in a daemon thread; re-raise its error; raise ``ConfigError`` if it is not done in time."""
+    failure: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            work()
+        except BaseException as err:  # handed to the caller's thread, which reports it
+            failure.append(err)
+
+    thread = threading.Thread(target=target, name="rerun-spawn", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        raise ConfigError(f"the rerun viewer did not take the recording within {seconds:.0f} s; "
+                          "write it with --save FILE.rrd instead")  # fmt: skip
+    if failure:
+        raise failure[0]
+
+
 def run(args: argparse.Namespace) -> int:
     """Read the Runs, then save or stream the recording; return the exit code."""
+    from rina_logs._api import view  # rerun and mujoco load with it: not for `view --help`
+    from rina_logs.run import read_run
+
     os.environ.setdefault("RERUN_ANALYTICS", "0")
-    runs = [read_run(path) for path in args.runs]
-    out = view(runs, None if args.spawn else args.save, diagnosis=args.diagnosis, names=args.names, robot=args.model,
-               overwrite=args.force)  # fmt: skip
-    if out is None:
+    paths = runs_in(args.runs)
+    if args.spawn:
+        problem = display_problem()
+        if problem is not None:
+            raise ConfigError(f"{problem}; write a recording with --save FILE.rrd and open it where there is a screen")
+    else:
+        check_out_file(args.save, force=args.force, inputs=paths, suffixes=(".rrd",), flag="--save")
+    runs = [read_run(path) for path in paths]
+    if args.spawn:
+        _bounded(lambda: view(runs, None, diagnosis=args.diagnosis, names=args.names, robot=args.model), SPAWN_WAIT_S)
         print(f"streamed {len(runs)} Run(s) to the rerun viewer")
         return 0
+    out = view(runs, args.save, diagnosis=args.diagnosis, names=args.names, robot=args.model, overwrite=args.force)
     print(f"wrote {out} ({len(runs)} Run(s)); open it with: rerun {out}", file=sys.stdout)
     return 0

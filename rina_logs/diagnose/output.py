@@ -30,7 +30,9 @@ def diagnose_to_folder(run: Run, robot: RobotModel, config: DiagnoseConfig, out_
                                         command_shift_s=rd.terms.command_shift_s)
     rmse_after = np.sqrt(np.mean(after_terms.residual[rd.heldout] ** 2, axis=0))
     rep = RunReport(name=name, source=source, diagnosis=rd, rmse_before=rd.rmse(after=False), rmse_after=rmse_after,
-                    files={"augmented_model": f"{name}/{xml_path.name}", "params": f"{name}/{json_path.name}"},
+                    files={"augmented_model": f"{name}/{xml_path.name}", "params": f"{name}/{json_path.name}",
+                           # the commands the report suggests are run from the user's cwd, not from the report's
+                           "augmented_model_cli": str(xml_path), "params_cli": str(json_path)},
                     edits=edits, kinematic=_kinematic(run, robot), warnings=observability_warnings(run))
     write_plots(rep, out_dir, overwrite=overwrite)
     rep.files["rmse_plot"] = f"{name}/{rep.files['rmse_plot']}"

@@ -75,6 +75,19 @@ def _fmt_pm(value: float, err: float) -> str:
     return f"{value:.{min(digits, 6)}f} ± {err:.{min(digits, 6)}f}"
 
 
+def _cli_path(rep: RunReport, role: str) -> str:
+    """Return the path of output ``role`` as a command run from where ``diagnose`` ran must name it."""
+    return rep.files.get(f"{role}_cli", rep.files.get(role, ""))
+
+
+def param_text(name: str, value: float, err: float, unit: str) -> str:
+    """Return ``name = value ± err unit``; a unit of "1" is dimensionless (none shown), err 0 is a fixed parameter."""
+    shown = "" if unit in ("", "1") else f" {unit}"
+    if err == 0.0:  # held at its value by the fit (no spread over the bootstrap), not estimated
+        return f"{name} = {value:.6g}{shown} (fixed)"
+    return f"{name} = {_fmt_pm(value, err)}{shown}"
+
+
 def _lag_source(rd: RunDiagnosis) -> str:
     """Return where the command lag of a diagnosis came from, in words."""
     if not rd.config.zero_order_hold:
@@ -110,7 +123,7 @@ def run_section(rep: RunReport) -> str:
                   "|---|---|---|---|"]
         for f in d.found:
             units = dict(EFFECTS[f.candidate.effect].parameters)
-            params = ", ".join(f"{k} = {_fmt_pm(v, f.stderr.get(k, float('nan')))} {units.get(k, '')}".strip()
+            params = ", ".join(param_text(k, v, f.stderr.get(k, float("nan")), units.get(k, ""))
                                for k, v in f.params.items())
             lines.append(f"| {f.candidate.effect} | {f.candidate.target} | {params} | {f.heldout_share:.1%} |")
         lines += ["", f"Unexplained: {d.unexplained:.1%} of the held-out residual (weighted energy) remains after "
@@ -131,8 +144,8 @@ def run_section(rep: RunReport) -> str:
     if rep.edits:
         lines += ["### Augmented model", "", f"MJCF: `{rep.files.get('augmented_model', '')}`, parameters: "
                   f"`{rep.files.get('params', '')}` (also a feed-forward compensator: `--compensator "
-                  f"physics:{rep.files.get('params', '')}`). Estimation and dynamics with it: `rina-logs estimate "
-                  f"{rep.source} --robot {rep.files.get('augmented_model', '')} --out DIR` (inertial effects, friction "
+                  f"physics:{_cli_path(rep, 'params')}`). Estimation and dynamics with it: `rina-logs estimate "
+                  f"{rep.source} --robot {_cli_path(rep, 'augmented_model')} --out DIR` (inertial effects, friction "
                   "and springs are in the MJCF; bias and delay only in the JSON).", ""]
         lines += [f"- {e}" for e in rep.edits] + [""]
     if d.rejected:

@@ -93,6 +93,7 @@ def test_spawn_streams_the_same_recording(run_file: Path, tmp_path: Path, monkey
         recording.save(str(sink))
 
     monkeypatch.setattr(rr, "spawn", file_instead_of_viewer)
+    monkeypatch.setenv("DISPLAY", ":0")  # view refuses --spawn at once where no window can open
     assert main(["view", str(run_file), "--spawn"]) == 0
     assert "streamed 1 Run(s) to the rerun viewer" in capsys.readouterr().out
     assert _entity_rows(sink)["/trot/legs/FR/q"] == 400
@@ -104,6 +105,7 @@ def test_spawn_failure_is_one_line(run_file: Path, monkeypatch: pytest.MonkeyPat
         raise RuntimeError("Failed to find Rerun Viewer executable in PATH.\n\n    You can install ...\n")
 
     monkeypatch.setattr(rr, "spawn", no_viewer)
+    monkeypatch.setenv("DISPLAY", ":0")
     assert main(["view", str(run_file), "--spawn"]) == 2
     err = capsys.readouterr().err
     assert err == ("error: could not stream to a rerun viewer (Failed to find Rerun Viewer executable in PATH.); "

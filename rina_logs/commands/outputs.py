@@ -1,0 +1,142 @@
+"""Checks every command makes on its inputs and its ``--out`` before doing any work.
+
+One place for the rules, so that every command answers the same mistakes the same way, in one line
+and before minutes of estimation or training: an input that is not there; ``--out`` naming a file where
+a folder is needed (or a folder where a file is needed); ``--out`` (or one of the files it would get)
+being an input; an existing output without ``--force``. :func:`removed_if_empty` takes back a folder
+the command created when nothing was written into it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+
+from rina_logs.errors import ConfigError, OutputExists, RinaLogsError, UnsupportedFormat
+
+
+def _same(a: Path, b: Path) -> bool:
+    return a.resolve() == b.resolve()
+
+
+def require_inputs(paths: Iterable[Path | str]) -> None:
+    """Raise ``RinaLogsError`` naming the first input that does not exist; return None when all do."""
+    for p in map(Path, paths):
+        if not p.exists():
+            raise RinaLogsError("no such file or folder", path=p)
+
+
+def _not_an_input(out: Path, inputs: Sequence[Path], flag: str) -> None:
+    for inp in inputs:
+        if _same(out, inp):
+            raise OutputExists(f"{flag} is also an input; it would be overwritten; choose another {flag}", path=out,
+                               replaceable=False)
+
+
+def check_out_folder(
+    out: Path, *, force: bool, inputs: Sequence[Path | str] = (), targets: Iterable[Path] = (), flag: str = "--out"
+) -> None:
+    """Check a folder that will receive ``targets`` (files or subfolders); return None or raise ``OutputExists``.
+
+    ``out`` must not be an existing file nor an input; no target may be an input; an existing target
+    needs ``force``.
+    """
+    ins = [Path(p) for p in inputs]
+    if out.exists() and not out.is_dir():
+        raise OutputExists(f"{flag} names an existing file, but it must be a folder; give a folder name", path=out,
+                           replaceable=False)
+    _not_an_input(out, ins, flag)
+    for target in targets:
+        for inp in ins:
+            if _same(target, inp):
+                raise OutputExists(f"the output would replace the input {inp}; choose another {flag}", path=target,
+                                   replaceable=False)
+        if target.exists() and not force:
+            raise OutputExists("output exists", path=target)  # the CLI adds "; pass --force to replace it"
+
+
+def check_new_folder(out: Path, *, force: bool, inputs: Sequence[Path | str] = (), flag: str = "--out") -> None:
+    """Check a folder that is itself the output (a model, a dataset); return None or raise ``OutputExists``.
+
+    An existing empty folder is taken as it is; one with files in it needs ``force``.
+    """
+    if out.exists() and not out.is_dir():
+        raise OutputExists(f"{flag} names an existing file, but it must be a folder; give a folder name", path=out,
+                           replaceable=False)
+    _not_an_input(out, [Path(p) for p in inputs], flag)
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise OutputExists("output folder exists", path=out)
+
+
+def check_out_file(
+    out: Path,
+    *,
+    force: bool,
+    inputs: Sequence[Path | str] = (),
+    suffixes: Sequence[str] = (),
+    folders: bool = False,
+    flag: str = "--out",
+) -> None:
+    """Check an output file; return None or raise ``ConfigError``/``OutputExists``.
+
+    ``suffixes`` (lower case, with the dot) are the allowed endings, ``""`` for none; ``folders``: an
+    output without a suffix is a folder (a ROS 2 bag), so an existing folder is not a mistake.
+    """
+    if suffixes and out.suffix.lower() not in suffixes:
+        allowed = ", ".join(s or "no suffix (a folder)" for s in suffixes)
+        got = repr(out.suffix) if out.suffix else "no suffix"
+        raise ConfigError(f"{flag} must end in one of {allowed}; got {got}", path=out)
+    if out.is_dir() and not (folders and not out.suffix):
+        raise OutputExists(f"{flag} names an existing folder, but it must be a file; give a file name", path=out,
+                           replaceable=False)
+    if out.exists() and not out.is_dir() and folders and not out.suffix:
+        raise OutputExists(f"{flag} names an existing file, but this output is a folder", path=out,
+                           replaceable=False)
+    _not_an_input(out, [Path(p) for p in inputs], flag)
+    if out.exists() and not force:
+        raise OutputExists("output exists", path=out)
+
+
+def runs_in(paths: Iterable[Path | str]) -> list[Path]:
+    """Return the Run files named by ``paths``: files as given, folders expanded to their ``*.parquet`` (sorted).
+
+    A raw log (or a folder of raw logs and no Runs) raises ``UnsupportedFormat`` saying to import it first.
+    """
+    from rina_logs.importers.base import LOG_SUFFIXES  # the suffixes `import` reads
+
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            runs = sorted(c for c in p.iterdir() if c.is_file() and c.suffix.lower() == ".parquet")
+            if not runs:
+                raw = (p / "metadata.yaml").is_file() or any(c.suffix.lower() in LOG_SUFFIXES for c in p.iterdir())
+                what = "raw logs, not Runs" if raw else "no Runs (.parquet files)"
+                hint = f"; import them first: rina-logs import {p} --out DIR" if raw else ""
+                raise UnsupportedFormat(f"folder holds {what}{hint}", path=p)
+            found.extend(runs)
+        elif p.suffix.lower() in LOG_SUFFIXES:
+            raise UnsupportedFormat(
+                f"this is a raw {p.suffix.lstrip('.')} log, not a Run; import it first: rina-logs import {p} --out DIR",
+                path=p,
+            )
+        else:
+            found.append(p)
+    return found
+
+
+@contextlib.contextmanager
+def removed_if_empty(out: Path) -> Iterator[None]:
+    """Yield; afterwards remove ``out`` if it did not exist before and is an empty folder now (a failed run)."""
+    existed = out.exists()
+    try:
+        yield
+    finally:
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            with contextlib.suppress(OSError):
+                out.rmdir()
+
+
+__all__ = [
+    "check_new_folder", "check_out_file", "check_out_folder", "removed_if_empty", "require_inputs", "runs_in",
+]  # fmt: skip
