@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -139,6 +140,9 @@ def test_cli_writes_report_and_refuses_to_overwrite(
     report = (out / "report.md").read_text()
     assert "motor_scale" in report and "RL_thigh" in report
     assert f"rina-logs diagnose {src} --out {out} --bootstrap 20 --force" in report
+    # the suggested commands name files as seen from where diagnose ran; a dimensionless scale has no unit "1"
+    assert f"--robot {out / 'weak_motor' / 'augmented.xml'} --out DIR" in report
+    assert re.search(r"scale = \d\.\d+ ± \d\.\d+ \|", report), report
     results = json.loads((out / "results.json").read_text())
     eff = results["runs"][0]["effects"][0]
     assert eff["effect"] == "motor_scale" and abs(eff["params"]["scale"] - 0.8) < 0.12
