@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from rina_logs.catalog import add_where_args, select_runs
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_new_folder, runs_in
 from rina_logs.datasets import DatasetOptions, build_dataset_from_paths, load_dataset
 from rina_logs.errors import ConfigError
 from rina_logs.models.features import FEATURES
@@ -16,7 +18,7 @@ from rina_logs.models.features import FEATURES
 def register(sub: Any) -> None:
     """Add the ``dataset`` subcommand (``build``, ``info``)."""
     parser = sub.add_parser(
-        "dataset", help="build or describe a residual dataset (x, y, payload condition)",
+        "dataset", help=command_help("dataset"),
         description="Residual datasets for training: x_t from a named feature set, y_t = res_* of residual Runs, "
                     "one condition per declared payload label, train/validation split by whole time blocks.",
     )  # fmt: skip
@@ -26,7 +28,8 @@ def register(sub: Any) -> None:
         description="Build DATASET/{train,val}.parquet + dataset.json from residual Runs (output of "
                     "`rina-logs estimate`). Runs with an undeclared payload are refused.",
     )  # fmt: skip
-    build.add_argument("runs", nargs="*", metavar="RUN", help="residual Run Parquet files (none with --catalog)")
+    build.add_argument("runs", nargs="*", metavar="RUN",
+                       help="residual Run Parquet files, or folders of them (none with --catalog)")  # fmt: skip
     build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
     build.add_argument(
         "--features",
@@ -60,9 +63,10 @@ def run_build(args: argparse.Namespace) -> int:
     options = DatasetOptions(
         features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
     )
-    runs = select_runs([Path(r) for r in args.runs], args.where, args.catalog)
+    runs = select_runs(runs_in(args.runs), args.where, args.catalog)
     if not runs:
         raise ConfigError(f"--where {args.where!r}: no Run matches")
+    check_new_folder(Path(args.out), force=args.force, inputs=runs)
     ds = build_dataset_from_paths(runs, args.out, options, overwrite=args.force)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")

@@ -10,7 +10,8 @@ from pathlib import Path
 from rina_logs import __version__, execution
 from rina_logs._api import estimate_with_notes
 from rina_logs.catalog import add_where_args, select_runs
-from rina_logs.commands import EXIT_OK, error_line
+from rina_logs.commands import EXIT_OK, command_help, error_line
+from rina_logs.commands.outputs import check_out_folder, runs_in
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``estimate`` subcommand."""
     p = sub.add_parser(
         "estimate",
-        help="estimate base state, contacts and accelerations; compute a_act, y and r",
+        help=command_help("estimate"),
         description="Read canonical Runs and write DIR/<name>.parquet with the estimated base pose and velocity "
         "(Kalman filter + RTS smoother on IMU and leg kinematics; est_linvel_causal is the filter alone), contact "
         "flags, joint accelerations, and the inverse-dynamics columns a_act, fhat_<leg>, res (y = a_act - a_ex) "
@@ -31,7 +32,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "says so). Inputs are never modified. Exit code 0: all done; 1: some failed; 2: all failed or bad usage.",
     )
     p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
-                   help="canonical Run files (.parquet); none with --catalog: every catalogued Run --where selects")
+                   help="canonical Run files (.parquet) or folders of them; none with --catalog: every catalogued "
+                   "Run --where selects")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
@@ -91,7 +93,9 @@ def estimate_one(path: Path, target: Path, args: argparse.Namespace, config: Est
 def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
-    runs = select_runs(list(args.runs), args.where, args.catalog)
+    runs = select_runs(runs_in(args.runs), args.where, args.catalog)
+    # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
+    check_out_folder(args.out, force=True, inputs=runs, targets=[args.out / run_filename(p.stem) for p in runs])
     if not runs:
         print("estimate: no Run matches --where", file=sys.stderr)
         return EXIT_OK

@@ -10,13 +10,13 @@ from pathlib import Path
 
 from rina_logs import __version__, execution
 from rina_logs._api import collect_logs
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, error_line
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, command_help, error_line
+from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
 from rina_logs.importers.base import detect_importer
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
-from rina_logs.robots.model import load_robot
 from rina_logs.run import JSONValue, RobotInfo, run_filename
 
 
@@ -24,9 +24,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``import`` subcommand."""
     p = sub.add_parser(
         "import",
-        help="import field logs into canonical Runs (Parquet)",
+        help=command_help("import"),
         description="Import ROS 1 bags (.bag, plain/bz2/lz4), ROS 2 bags (folders with metadata.yaml, sqlite3 or "
-        "MCAP storage, split), bare .mcap/.db3 files and CSV into canonical Runs, one DIR/<stem>.parquet per log. "
+        "MCAP storage, split), bare .mcap/.db3 files, CSV and LCM event logs (.lcm, lcmlog-*) into canonical Runs, "
+        "one DIR/<stem>.parquet per log. "
         "A folder argument imports every log in it. Topics are resampled onto the joint-state clock; gaps longer "
         "than --max-gap samples are recorded and left as NaN. Exit code 0: all imported; 1: some failed; "
         "2: all failed or bad usage.",
@@ -104,6 +105,8 @@ def _map_for(log: Path, args: argparse.Namespace, default: TopicMap, lcm: TopicM
 
 def run(args: argparse.Namespace) -> int:
     """Import every log; return 0 when all imported, 1 when some failed, 2 when all failed."""
+    from rina_logs.robots.model import load_robot  # pinocchio: not for `import --help`
+
     if args.max_gap < 0:
         raise ConfigError(f"--max-gap must be >= 0, got {args.max_gap}")
     tmap = _topic_map(args)
@@ -114,17 +117,21 @@ def run(args: argparse.Namespace) -> int:
         type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()
     logs, errors = collect_logs(list(args.paths))
+    names = _out_names(logs)
+    # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
+    check_out_folder(args.out, force=True, inputs=[*args.paths, *logs], targets=[args.out / n for n in names])
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
     tasks = [
         execution.Task(str(log), import_one, (log, lmap, args.out / name, robot, args.max_gap), output=args.out / name,
                        inputs=(log,), params=import_params(lmap, robot, args.max_gap), force=args.force,
                        describe=error_line)
-        for log, name in zip(logs, _out_names(logs), strict=True)
+        for log, name in zip(logs, names, strict=True)
         for lmap in [_map_for(log, args, tmap, lcm_map)]
     ]  # fmt: skip
-    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",
-                                on_outcome=execution.echo)  # fmt: skip
+    with removed_if_empty(args.out):  # a failed import leaves no empty --out folder behind
+        batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",
+                                    on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="import")
     errors += [o.error or "" for o in batch.failed]
     ok = len(batch.outcomes) - len(batch.failed)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
+from rina_logs.commands import command_help
+from rina_logs.commands.outputs import check_new_folder
 from rina_logs.datasets import load_dataset
 from rina_logs.models.train import ADAPT_SAMPLING, KINDS, TrainConfig
 
@@ -14,7 +17,7 @@ _DEFAULTS = TrainConfig()
 def register(sub: Any) -> None:
     """Add the ``train`` subcommand."""
     p = sub.add_parser(
-        "train", help="train RINA (Psi, zeta; Algorithm 1) or the MLP baseline on a dataset",
+        "train", help=command_help("train"),
         description="Train on a dataset from `rina-logs dataset build`. Writes MODEL/model.safetensors, "
                     "mixing.safetensors, config.json, loss.csv and loss.png. Uses CUDA when present (--device).",
     )  # fmt: skip
@@ -61,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from rina_logs._api import train_to_folder
     from rina_logs.models.threads import apply_threads
 
+    check_new_folder(Path(args.out), force=args.force, inputs=[args.dataset])  # before minutes of training
     apply_threads(args.threads)
     keys = (
         "steps",
