@@ -32,15 +32,30 @@ def main() -> None:
         config = AdaptationConfig(law=args.law)
         inner = None if mode == "none" else RinaCompensator(model, "rina", config, residual=mode)
         rec = RecordingCompensator(inner=inner)
-        log = simulate(Scenario("reference", payload=args.payload, profile="indoor"), duration=args.duration,
-                       compensator=rec, seed=0)
+        log = simulate(
+            Scenario("reference", payload=args.payload, profile="indoor"),
+            duration=args.duration,
+            compensator=rec,
+            seed=0,
+        )
         rmse = log.tracking_rmse(skip_s=1.0)
         t = np.array([row[0] for row in rec.rows[1:]])
         y = np.array([row[1][-12:] for row in rec.rows[1:]])  # a_act − a_ex = p − ŷ (ŷ applied)
         keep = t > 2.0
-        print(json.dumps({"payload": args.payload, "reference": mode, "law": args.law, "fell": bool(log.fell),
-                          "linear_rmse": round(rmse.linear, 4), "angular_rmse": round(rmse.angular, 4),
-                          "rms_p_minus_yhat": round(float(np.sqrt(np.nanmean(y[keep] ** 2))), 3)}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "payload": args.payload,
+                    "reference": mode,
+                    "law": args.law,
+                    "fell": bool(log.fell),
+                    "linear_rmse": round(rmse.linear, 4),
+                    "angular_rmse": round(rmse.angular, 4),
+                    "rms_p_minus_yhat": round(float(np.sqrt(np.nanmean(y[keep] ** 2))), 3),
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

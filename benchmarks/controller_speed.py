@@ -59,9 +59,11 @@ PAYLOADS: dict[str, tuple[float, float, float]] = {  # label -> (extra kg, x, y)
 def _box(name: str, mass: float, x: float, y: float, z: float) -> str:
     sx, sy, sz = 0.08, 0.05, 0.02
     ixx, iyy, izz = (mass / 3 * (sy**2 + sz**2), mass / 3 * (sx**2 + sz**2), mass / 3 * (sx**2 + sy**2))
-    return (f'<body name="{name}" pos="{x} {y} {z}"><inertial pos="0 0 0" mass="{mass}" '
-            f'diaginertia="{ixx} {iyy} {izz}"/><geom type="box" size="{sx} {sy} {sz}" contype="0" '
-            f'conaffinity="0" rgba="0.8 0.5 0.2 1"/></body>')
+    return (
+        f'<body name="{name}" pos="{x} {y} {z}"><inertial pos="0 0 0" mass="{mass}" '
+        f'diaginertia="{ixx} {iyy} {izz}"/><geom type="box" size="{sx} {sy} {sz}" contype="0" '
+        f'conaffinity="0" rgba="0.8 0.5 0.2 1"/></body>'
+    )
 
 
 def plant_xml(extra_kg: float = 0.0, x: float = 0.0, y: float = 0.0) -> str:
@@ -82,8 +84,19 @@ def ramp(t: float, t0: float, t1: float, a: np.ndarray, b: np.ndarray) -> np.nda
 
 
 PROFILES = ("forward 0.5", "lateral 0.3", "yaw 0.6", "mixed")
-MIXED = [(0.5, 0, 0), (0.5, 0, 0.4), (0, 0, 0), (-0.3, 0, 0), (0, 0.3, 0), (0, -0.3, 0), (0, 0, 0.6),
-         (0.3, 0, -0.5), (0, 0, -0.6), (0.4, 0.15, 0), (0, 0, 0)]
+MIXED = [
+    (0.5, 0, 0),
+    (0.5, 0, 0.4),
+    (0, 0, 0),
+    (-0.3, 0, 0),
+    (0, 0.3, 0),
+    (0, -0.3, 0),
+    (0, 0, 0.6),
+    (0.3, 0, -0.5),
+    (0, 0, -0.6),
+    (0.4, 0.15, 0),
+    (0, 0, 0),
+]
 
 
 def command(profile: str, t: float) -> np.ndarray:
@@ -119,14 +132,24 @@ class LoopResult:
 
 def observe(d: mujoco.MjData, t: float) -> ctl.ControllerObs:
     """Return the true state of the MuJoCo plant as the controller sees it."""
-    return ctl.ControllerObs(t=t, base_pos=d.qpos[0:3].copy(), base_quat_wxyz=d.qpos[3:7].copy(),
-                             base_linvel_world=d.qvel[0:3].copy(), base_angvel_body=d.qvel[3:6].copy(),
-                             q=d.qpos[7:19].copy(), dq=d.qvel[6:18].copy())
+    return ctl.ControllerObs(
+        t=t,
+        base_pos=d.qpos[0:3].copy(),
+        base_quat_wxyz=d.qpos[3:7].copy(),
+        base_linvel_world=d.qvel[0:3].copy(),
+        base_angvel_body=d.qvel[3:6].copy(),
+        q=d.qpos[7:19].copy(),
+        dq=d.qvel[6:18].copy(),
+    )
 
 
-def run_loop(profile: str, duration: float, payload: str = "mount only",
-             controller: ctl.WBICController | None = None, clock: Callable[[], float] = time.perf_counter,
-             ) -> LoopResult:
+def run_loop(
+    profile: str,
+    duration: float,
+    payload: str = "mount only",
+    controller: ctl.WBICController | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+) -> LoopResult:
     """Return fall flag, tracking RMSEs and timings (by ``clock``) of ``duration`` s of ``profile``."""
     m = mujoco.MjModel.from_xml_string(plant_xml(*PAYLOADS[payload]))
     d = mujoco.MjData(m)
@@ -177,22 +200,48 @@ def whole_command(presets: list[str], duration: float) -> dict[str, object]:
         if hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
-    out: dict[str, object] = {"duration_s": duration, "command": "rina-logs twin run --scenario mount --twin P "
-                              f"--duration {duration:g} --no-progress --out FILE.mcap", "presets": {}}
+    out: dict[str, object] = {
+        "duration_s": duration,
+        "command": "rina-logs twin run --scenario mount --twin P "
+        f"--duration {duration:g} --no-progress --out FILE.mcap",
+        "presets": {},
+    }
     rows: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="rina-speed-") as tmp:
         for preset in presets:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount", "--twin", preset,
-                            "--duration", f"{duration:g}", "--no-progress", "--force", "--out",
-                            f"{tmp}/{preset}.mcap"], check=True, preexec_fn=pin, capture_output=True)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "rina_logs",
+                    "twin",
+                    "run",
+                    "--scenario",
+                    "mount",
+                    "--twin",
+                    preset,
+                    "--duration",
+                    f"{duration:g}",
+                    "--no-progress",
+                    "--force",
+                    "--out",
+                    f"{tmp}/{preset}.mcap",
+                ],
+                check=True,
+                preexec_fn=pin,
+                capture_output=True,
+            )
             wall = time.perf_counter() - start
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-            rows[preset] = {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
-                            "real_time_factor_cpu": round(duration / cpu, 2),
-                            "real_time_factor_wall": round(duration / wall, 2)}
+            rows[preset] = {
+                "wall_s": round(wall, 2),
+                "cpu_s": round(cpu, 2),
+                "real_time_factor_cpu": round(duration / cpu, 2),
+                "real_time_factor_wall": round(duration / wall, 2),
+            }
     base = rows[presets[0]]["cpu_s"]
     for row in rows.values():
         row[f"cpu_ratio_to_{presets[0]}"] = round(row["cpu_s"] / base, 2)
@@ -205,8 +254,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--table", action="store_true", help="run the 60 s tracking table")
     ap.add_argument("--duration", type=float, default=None, help="seconds per run (10 timing, 60 table)")
-    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
-                    help="cpu: this thread's CPU time (robust to other load on the machine); wall: perf_counter")
+    ap.add_argument(
+        "--clock",
+        choices=("cpu", "wall"),
+        default="cpu",
+        help="cpu: this thread's CPU time (robust to other load on the machine); wall: perf_counter",
+    )
     ap.add_argument("--payloads", default=",".join(PAYLOADS), help="comma-separated payload labels for --table")
     ap.add_argument("--profiles", default=",".join(PROFILES), help="comma-separated command profiles for --table")
     ap.add_argument("--preset", default="go1", help="twin preset whose controller configuration is timed")
@@ -223,16 +276,28 @@ def main() -> None:
         c = ctl.WBICController(config=controller_config(args.preset))
         r = run_loop("mixed", dur, controller=c, clock=time.thread_time if args.clock == "cpu" else time.perf_counter)
         n = len(r.step_s)
-        print(json.dumps({
-            "profile": "mixed", "preset": args.preset, "clock": args.clock, "duration_s": dur, "fell": r.fell,
-            "controller_us_per_step": {**{k: round(1e6 * v / c.steps, 1) for k, v in c.timing.items()},
-                                       "total_mean": round(1e6 * float(r.step_s.mean()), 1),
-                                       "total_median": round(1e6 * float(np.median(r.step_s)), 1),
-                                       "total_p95": round(1e6 * float(np.percentile(r.step_s, 95)), 1)},
-            "sim_us_per_control_step": round(1e6 * r.sim_s / n, 1),
-            "real_time_factor": round(dur / (float(r.step_s.sum()) + r.sim_s), 2),
-            "lin_rmse": round(r.lin_rmse, 4), "ang_rmse": round(r.ang_rmse, 4),
-        }, indent=1))
+        print(
+            json.dumps(
+                {
+                    "profile": "mixed",
+                    "preset": args.preset,
+                    "clock": args.clock,
+                    "duration_s": dur,
+                    "fell": r.fell,
+                    "controller_us_per_step": {
+                        **{k: round(1e6 * v / c.steps, 1) for k, v in c.timing.items()},
+                        "total_mean": round(1e6 * float(r.step_s.mean()), 1),
+                        "total_median": round(1e6 * float(np.median(r.step_s)), 1),
+                        "total_p95": round(1e6 * float(np.percentile(r.step_s, 95)), 1),
+                    },
+                    "sim_us_per_control_step": round(1e6 * r.sim_s / n, 1),
+                    "real_time_factor": round(dur / (float(r.step_s.sum()) + r.sim_s), 2),
+                    "lin_rmse": round(r.lin_rmse, 4),
+                    "ang_rmse": round(r.ang_rmse, 4),
+                },
+                indent=1,
+            )
+        )
         return
     dur = args.duration or 60.0
     rows = []
@@ -243,8 +308,16 @@ def main() -> None:
     for payload in payloads:
         for profile in profiles:
             r = run_loop(profile, dur, payload)
-            rows.append({"payload": payload, "profile": profile, "fell": r.fell, "t_end": round(r.t_end, 3),
-                         "lin_rmse": round(r.lin_rmse, 4), "ang_rmse": round(r.ang_rmse, 4)})
+            rows.append(
+                {
+                    "payload": payload,
+                    "profile": profile,
+                    "fell": r.fell,
+                    "t_end": round(r.t_end, 3),
+                    "lin_rmse": round(r.lin_rmse, 4),
+                    "ang_rmse": round(r.ang_rmse, 4),
+                }
+            )
             print(json.dumps(rows[-1]), flush=True)
 
 

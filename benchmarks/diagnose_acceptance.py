@@ -35,16 +35,23 @@ def closed_loop(folder: Path, payload: tuple[float, tuple[float, float, float]],
     for label, spec in (("none", None), ("physics", f"physics:{params}")):
         log = simulate(scenario, duration=12.0, plant=plant, compensator=make_compensator(spec))
         rmse = log.tracking_rmse()
-        rows[label] = {"linear_rmse": round(rmse.linear, 4), "angular_rmse": round(rmse.angular, 4),
-                       "trunk_height_mean": round(float(log.gt_pos[log.t > 1.0, 2].mean()), 4), "fell": log.fell}
+        rows[label] = {
+            "linear_rmse": round(rmse.linear, 4),
+            "angular_rmse": round(rmse.angular, 4),
+            "trunk_height_mean": round(float(log.gt_pos[log.t > 1.0, 2].mean()), 4),
+            "fell": log.fell,
+        }
     return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--all", action="store_true", help="also the combinations and other magnitudes")
-    parser.add_argument("--closed-loop", action="store_true",
-                        help="also run the payload case's plant in the twin without and with the physics compensator")
+    parser.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="also run the payload case's plant in the twin without and with the physics compensator",
+    )
     args = parser.parse_args()
     robot = load_robot()
     names = list(CASES) if args.all else list(ACCEPTANCE)
@@ -58,18 +65,40 @@ def main() -> None:
             rd = diagnose_run(run, robot)
             seconds = time.perf_counter() - t0
             effects = model_effects(rd.diagnosis.found)
-            xml, _, _ = write_augmented(folder / name, effects, base_model=robot.path,
-                                        command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload)
-            after, _ = augmented_residual(xml, rd.motion, effects, payload=run.meta.payload, zero_order_hold=True,
-                                          joint_names=run.joints, command_shift_s=rd.terms.command_shift_s)
+            xml, _, _ = write_augmented(
+                folder / name,
+                effects,
+                base_model=robot.path,
+                command_shift_s=rd.terms.command_shift_s,
+                payload=run.meta.payload,
+            )
+            after, _ = augmented_residual(
+                xml,
+                rd.motion,
+                effects,
+                payload=run.meta.payload,
+                zero_order_hold=True,
+                joint_names=run.joints,
+                command_shift_s=rd.terms.command_shift_s,
+            )
             v = rd.robot.v_index
             before_rmse = float(np.sqrt(np.mean(rd.terms.residual[rd.heldout][:, v] ** 2)))
             after_rmse = float(np.sqrt(np.mean(after.residual[rd.heldout][:, v] ** 2)))
-            found = {f.label: {"params": {k: round(x, 5) for k, x in f.params.items()},
-                               "stderr": {k: round(x, 5) for k, x in f.stderr.items()},
-                               "heldout_share": round(f.heldout_share, 4)} for f in rd.diagnosis.found}
-            errors = {label: {k: round(abs(found[label]["params"][k] - t) / abs(t), 4) if label in found else None
-                              for k, t in truth.items()} for label, truth in case.truth.items()}
+            found = {
+                f.label: {
+                    "params": {k: round(x, 5) for k, x in f.params.items()},
+                    "stderr": {k: round(x, 5) for k, x in f.stderr.items()},
+                    "heldout_share": round(f.heldout_share, 4),
+                }
+                for f in rd.diagnosis.found
+            }
+            errors = {
+                label: {
+                    k: round(abs(found[label]["params"][k] - t) / abs(t), 4) if label in found else None
+                    for k, t in truth.items()
+                }
+                for label, truth in case.truth.items()
+            }
             if args.closed_loop and case.payload:
                 out.append(closed_loop(folder, case.payload, folder / name / "params.json"))
             out.append({

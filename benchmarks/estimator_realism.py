@@ -110,8 +110,9 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp)
         for case in args.cases.split(","):
             effect = CASES[case]
-            scenario = get_scenario("mount").with_overrides(twin="legacy",
-                effects=(parse_effect(effect, declared=False),) if effect else ())
+            scenario = get_scenario("mount").with_overrides(
+                twin="legacy", effects=(parse_effect(effect, declared=False),) if effect else ()
+            )
             t0 = time.perf_counter()
             log = simulate(scenario, duration=args.duration, seed=0)
             sim_s = time.perf_counter() - t0

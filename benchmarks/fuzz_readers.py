@@ -184,7 +184,7 @@ _CSV_EDITS = (
     lambda ls, r: [ls[0], *(ln.replace(",", "\t") for ln in ls[1:])],
     lambda ls, r: [ls[0], ls[1].replace("q_FL_hip", "q_FR_hip"), *ls[2:]],
     lambda ls, r: ["\ufeff" + ls[0], *ls[1:]],  # BOM
-    lambda ls, r: [*ls[:20], "9000000000000000000" + ls[20][ls[20].index(","):], *ls[21:]],
+    lambda ls, r: [*ls[:20], "9000000000000000000" + ls[20][ls[20].index(",") :], *ls[21:]],
     lambda ls, r: [*ls[:20], ls[20].replace(",", ",abc,", 1).replace(",", "", 1), *ls[21:]],
     lambda ls, r: [*ls[:20], ls[20][: len(ls[20]) // 2] + "\n", *ls[21:]],  # a short row mid-file
     lambda ls, r: [ls[0], ls[1], *ls[2:][::-1]],  # time backwards
@@ -201,9 +201,20 @@ def _run_meta_edit(path: Path, rng: random.Random) -> str:
 
     table = pq.read_table(path)
     meta = json.loads(table.schema.metadata[b"rina_logs"])
-    key, value = rng.choice([("sample_rate_hz", "fast"), ("sample_rate_hz", -1), ("terrain", 5), ("notes", "x"),
-                             ("schema_version", 99), ("robot", {"joint_names": [1]}), ("gaps", [{"topic": 1}]),
-                             ("stages", "x"), ("nonfinite", {"q_FR_hip": "many"}), ("units", {"q_FR_hip": "deg"})])
+    key, value = rng.choice(
+        [
+            ("sample_rate_hz", "fast"),
+            ("sample_rate_hz", -1),
+            ("terrain", 5),
+            ("notes", "x"),
+            ("schema_version", 99),
+            ("robot", {"joint_names": [1]}),
+            ("gaps", [{"topic": 1}]),
+            ("stages", "x"),
+            ("nonfinite", {"q_FR_hip": "many"}),
+            ("units", {"q_FR_hip": "deg"}),
+        ]
+    )
     meta[key] = value
     pq.write_table(table.replace_schema_metadata({**table.schema.metadata, b"rina_logs": json.dumps(meta)}), path)
     return f"meta:{key}={value!r}"

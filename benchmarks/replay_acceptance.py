@@ -39,8 +39,12 @@ def record(args: tuple[str, float, int, str, str]) -> str:
 
     cond, duration, seed, folder, realism = args
     rec = RecordingCompensator()
-    log = simulate(Scenario(f"train-{cond}", payload=cond, seed=seed, realism=realism), duration=duration,
-                   compensator=rec, seed=seed)
+    log = simulate(
+        Scenario(f"train-{cond}", payload=cond, seed=seed, realism=realism),
+        duration=duration,
+        compensator=rec,
+        seed=seed,
+    )
     run = rec.to_run(run_meta_from_twin(log.metadata))
     keep = run.t >= 1.0  # drop the settle phase
     run.table = run.table[keep].reset_index(drop=True)
@@ -81,8 +85,12 @@ def main() -> int:
     p.add_argument("--work", type=Path, default=Path("outputs/replay_acceptance"))
     p.add_argument("--train-s", type=float, default=60.0, help="simulated seconds per training condition")
     p.add_argument("--steps", type=int, default=None, help="training steps per model (default: train's)")
-    p.add_argument("--duration", type=float, default=63.0,
-                   help="seconds per comparison run (default 63: the whole indoor profile, the paper's run length)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=63.0,
+        help="seconds per comparison run (default 63: the whole indoor profile, the paper's run length)",
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--drop-at", type=float, default=8.0)
@@ -91,8 +99,11 @@ def main() -> int:
     p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
     p.add_argument("--no-oracle", action="store_true", help="leave out the payload-aware controller (Oracle)")
     p.add_argument("--no-physics", action="store_true", help="leave out the diagnosed physics compensator")
-    p.add_argument("--eq5", action="store_true",
-                   help="also run RINA with the paper's literal residual (Eq. 5, compensator rina-eq5)")
+    p.add_argument(
+        "--eq5",
+        action="store_true",
+        help="also run RINA with the paper's literal residual (Eq. 5, compensator rina-eq5)",
+    )
     p.add_argument("--drop-duration", type=float, default=None, help="length of the payload-drop run (compare's)")
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")

@@ -102,7 +102,8 @@ def main() -> int:
     for kind in ("rina", "mlp"):
         base = figures[f"{kind}/torch_default"]["quiet_s"]  # type: ignore[index]
         figures[f"{kind}/auto"]["quiet_vs_torch_default_quiet"] = round(  # type: ignore[index]
-            figures[f"{kind}/auto"]["quiet_s"] / base, 2  # type: ignore[index]
+            figures[f"{kind}/auto"]["quiet_s"] / base,
+            2,  # type: ignore[index]
         )
     print(json.dumps(figures, indent=2))
     return 0

@@ -28,8 +28,14 @@ import numpy as np  # noqa: E402
 
 # Table I (paper, indoor concrete), WBIC column: linear m/s, angular rad/s (three-axis, as its radar plots show)
 TABLE_I_WBIC: dict[str, tuple[float, float]] = {
-    "0lb": (0.091, 0.398), "5lb": (0.108, 0.416), "10lb": (0.124, 0.464), "5lb-F": (0.125, 0.466),
-    "7.5lb-F": (0.131, 0.463), "5lb-L": (0.117, 0.427), "7.5lb-L": (0.117, 0.424), "5lb-FL": (0.118, 0.477),
+    "0lb": (0.091, 0.398),
+    "5lb": (0.108, 0.416),
+    "10lb": (0.124, 0.464),
+    "5lb-F": (0.125, 0.466),
+    "7.5lb-F": (0.131, 0.463),
+    "5lb-L": (0.117, 0.427),
+    "7.5lb-L": (0.117, 0.424),
+    "5lb-FL": (0.118, 0.477),
     "7.5lb-FL": (0.133, 0.480),
 }
 DEFAULT_CONDITIONS = ("0lb", "5lb", "10lb", "7.5lb-F", "7.5lb-L", "7.5lb-FL", "10lb-FL")
@@ -46,8 +52,9 @@ def variant_preset(base: str, controller: dict[str, object], estimate: dict[str,
         return base
     p = get_preset(base)
     name = f"{base}-variant"
-    TWIN_PRESETS[name] = dataclasses.replace(p, name=name, controller={**p.controller, **controller},
-                                             estimate=dataclasses.replace(p.estimate, **estimate))
+    TWIN_PRESETS[name] = dataclasses.replace(
+        p, name=name, controller={**p.controller, **controller}, estimate=dataclasses.replace(p.estimate, **estimate)
+    )
     return name
 
 
@@ -68,14 +75,25 @@ def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float
     condition, seed, duration, base, ctrl, est_over = args
     preset = variant_preset(base, ctrl, est_over)
     start = time.perf_counter()
-    log = simulate(Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration,
-                   seed=seed)
+    log = simulate(
+        Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration, seed=seed
+    )
     truth, est, cmd = log.paper_rmse(reference="truth"), log.paper_rmse(reference="estimate"), log.tracking_rmse()
-    return {"condition": condition, "seed": seed, "fell": bool(log.fell), "fell_at": log.fell_at,
-            "fall_reason": log.fall_reason, "sim_s": float(log.duration),
-            "linear": truth.linear, "angular": truth.angular, "linear_est": est.linear, "angular_est": est.angular,
-            "linear_cmd_axes": cmd.linear, "yaw_rate_cmd_axis": cmd.angular,
-            "wall_s": time.perf_counter() - start}
+    return {
+        "condition": condition,
+        "seed": seed,
+        "fell": bool(log.fell),
+        "fell_at": log.fell_at,
+        "fall_reason": log.fall_reason,
+        "sim_s": float(log.duration),
+        "linear": truth.linear,
+        "angular": truth.angular,
+        "linear_est": est.linear,
+        "angular_est": est.angular,
+        "linear_cmd_axes": cmd.linear,
+        "yaw_rate_cmd_axis": cmd.angular,
+        "wall_s": time.perf_counter() - start,
+    }
 
 
 def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict[str, object]]:
@@ -84,8 +102,12 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
     keys = ("linear", "angular", "linear_est", "angular_est", "linear_cmd_axes", "yaw_rate_cmd_axis")
     for c in conditions:
         mine = [r for r in rows if r["condition"] == c]
-        row: dict[str, object] = {"condition": c, "runs": len(mine), "falls": sum(bool(r["fell"]) for r in mine),
-                                  "fell_at": [r["fell_at"] for r in mine if r["fell"]]}
+        row: dict[str, object] = {
+            "condition": c,
+            "runs": len(mine),
+            "falls": sum(bool(r["fell"]) for r in mine),
+            "fell_at": [r["fell_at"] for r in mine if r["fell"]],
+        }
         for k in keys:
             row[k] = float(np.mean([float(r[k]) for r in mine]))  # type: ignore[arg-type]
         paper = TABLE_I_WBIC.get(c)
@@ -117,13 +139,16 @@ def verdicts(table: list[dict[str, object]]) -> list[str]:
         check("7.5 lb FL linear cost", float(by["7.5lb-FL"]["cost_linear"]), *TARGETS["cost_fl"], "")  # type: ignore[arg-type]
     if "10lb-FL" in by:
         r = by["10lb-FL"]
-        lines.append(f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s "  # type: ignore[arg-type]
-                     f"(real robot: all methods failed)")
+        lines.append(
+            f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s "  # type: ignore[arg-type]
+            f"(real robot: all methods failed)"
+        )
     return lines
 
 
 def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, object]) -> str:
     """Return the calibration table as Markdown."""
+
     def f(v: object, pct: bool = False) -> str:
         if v is None:
             return "–"
@@ -131,17 +156,23 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
 
     changed = {**meta.get("controller_overrides", {}), **meta.get("estimate_overrides", {})}  # type: ignore[dict-item]
     with_changes = f" with {changed}" if changed else ""
-    out = [f"Twin calibration (preset `{meta['preset']}`{with_changes}, indoor profile, first {meta['duration']} s, "
-           f"seeds "
-           f"{meta['seeds']}); three-axis errors (paper's definition) vs truth / vs the robot's estimate; "
-           "Table I = real Go1 under WBIC.", "",
-           "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost | Table I lin "
-           "| Table I ang | Table I cost |", "|" + "---|" * 11]
+    out = [
+        f"Twin calibration (preset `{meta['preset']}`{with_changes}, indoor profile, first {meta['duration']} s, "
+        f"seeds "
+        f"{meta['seeds']}); three-axis errors (paper's definition) vs truth / vs the robot's estimate; "
+        "Table I = real Go1 under WBIC.",
+        "",
+        "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost | Table I lin "
+        "| Table I ang | Table I cost |",
+        "|" + "---|" * 11,
+    ]
     for r in table:
-        out.append(f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
-                   f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
-                   f"{f(r.get('cost_linear'), True)} | {f(r['paper_linear'])} | {f(r['paper_angular'])} | "
-                   f"{f(r.get('paper_cost_linear'), True)} |")
+        out.append(
+            f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
+            f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
+            f"{f(r.get('cost_linear'), True)} | {f(r['paper_linear'])} | {f(r['paper_angular'])} | "
+            f"{f(r.get('paper_cost_linear'), True)} |"
+        )
     return "\n".join([*out, "", *(f"- {line}" for line in lines), ""])
 
 
@@ -154,10 +185,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of the indoor profile per run")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--md", type=Path, help="also write the Markdown table here")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="change a controller setting of the preset (JSON value), e.g. kd_pos=[5,5,25]")
-    ap.add_argument("--estimate", action="append", default=[], metavar="KEY=VALUE",
-                    help="change the estimate error model, e.g. sigma=0.03")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a controller setting of the preset (JSON value), e.g. kd_pos=[5,5,25]",
+    )
+    ap.add_argument(
+        "--estimate",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change the estimate error model, e.g. sigma=0.03",
+    )
     args = ap.parse_args(argv)
     ctrl = {k: _value(v) for k, _, v in (item.partition("=") for item in args.set)}
     est = {k: float(v) for k, _, v in (item.partition("=") for item in args.estimate)}
@@ -170,9 +211,14 @@ def main(argv: list[str] | None = None) -> int:
         rows = [run_one(w) for w in work]
     table = summarise(rows, args.conditions)
     lines = verdicts(table)
-    meta: dict[str, object] = {"preset": args.preset, "controller_overrides": ctrl, "estimate_overrides": est,
-                               "duration": args.duration, "seeds": args.seeds,
-                               "wall_s": round(time.perf_counter() - start, 1)}
+    meta: dict[str, object] = {
+        "preset": args.preset,
+        "controller_overrides": ctrl,
+        "estimate_overrides": est,
+        "duration": args.duration,
+        "seeds": args.seeds,
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
     print(json.dumps({**meta, "table": table, "verdicts": lines, "runs": rows}, indent=1))
     if args.md is not None:
         args.md.parent.mkdir(parents=True, exist_ok=True)

@@ -80,9 +80,11 @@ class Damage:
                        f"({self.size - self.stop_offset} bytes after it unreadable); {self.events_read} events "
                        "recovered before it")  # fmt: skip
         for ch, n in sorted(self.bad_events.items()):
-            out.append(f"damaged: channel {ch!r}: {n} event(s) do not decode as their type (or carry an impossible "
-                       "stamp) and were dropped"
-                       + (f" (first: {self.first_bad})" if self.first_bad and ch in self.first_bad else ""))
+            out.append(
+                f"damaged: channel {ch!r}: {n} event(s) do not decode as their type (or carry an impossible "
+                "stamp) and were dropped"
+                + (f" (first: {self.first_bad})" if self.first_bad and ch in self.first_bad else "")
+            )
         return out
 
     def to_json(self) -> dict[str, Any]:

@@ -52,8 +52,16 @@ SKIP_S = 1.0  # settle time left out of every metric (the profiles stand for 0.5
 DROP_WINDOW_S = 0.5
 # "oracle": no compensator; the controller is given the true payload (replay.twin.oracle): what knowing the payload
 # exactly does for this controller.
-LABELS = {"none": "WBIC", "mlp": "MLP", "rina": "RINA", "rina-kalman": "RINA-Kalman", "rina-eq5": "RINA-Eq5",
-          "rina-mpc": "RINA-MPC", "oracle": "Oracle", "physics": "Physics"}
+LABELS = {
+    "none": "WBIC",
+    "mlp": "MLP",
+    "rina": "RINA",
+    "rina-kalman": "RINA-Kalman",
+    "rina-eq5": "RINA-Eq5",
+    "rina-mpc": "RINA-MPC",
+    "oracle": "Oracle",
+    "physics": "Physics",
+}
 CONDITION_FIELD = "{condition}"  # in a method spec: replaced by each trial's payload condition
 
 
@@ -178,9 +186,13 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
     truth, est = log.paper_rmse(SKIP_S, "truth"), log.paper_rmse(SKIP_S, "estimate")
     # the paper's three-axis figures (world-frame linear, roll/pitch/yaw rates) vs the truth and vs the robot's
     # own estimate; the twin preset says which controller, plant and estimate ran
-    paper: dict[str, JSONValue] = {"paper_linear": truth.linear, "paper_angular": truth.angular,
-                                   "paper_linear_est": est.linear, "paper_angular_est": est.angular,
-                                   "twin": scenario.twin}
+    paper: dict[str, JSONValue] = {
+        "paper_linear": truth.linear,
+        "paper_angular": truth.angular,
+        "paper_linear_est": est.linear,
+        "paper_angular_est": est.angular,
+        "twin": scenario.twin,
+    }
     return TrialResult(
         trial.condition,
         trial.terrain,
@@ -211,8 +223,19 @@ def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
 def _failed(trial: Trial, error: str) -> TrialResult:
     nan = math.nan
     return TrialResult(
-        trial.condition, trial.terrain, trial.method.spec, trial.method.label, trial.seed, nan, nan, [nan] * 3,
-        [nan] * 3, False, None, 0.0, 0.0,
+        trial.condition,
+        trial.terrain,
+        trial.method.spec,
+        trial.method.label,
+        trial.seed,
+        nan,
+        nan,
+        [nan] * 3,
+        [nan] * 3,
+        False,
+        None,
+        0.0,
+        0.0,
         None,
         error,
     )
@@ -259,8 +282,12 @@ def run_trials(
     tasks = []
     for trial in trials:
         target = None if store is None else store / f"{trial_name(trial)}.json"
-        params: dict[str, JSONValue] = {"trial": repr(trial), "adaptation": repr(config), "stage": "compare",
-                                        "version": __version__}
+        params: dict[str, JSONValue] = {
+            "trial": repr(trial),
+            "adaptation": repr(config),
+            "stage": "compare",
+            "version": __version__,
+        }
         tasks.append(execution.Task(trial_name(trial), run_trial_to, (trial, config, target), output=target,
                                     inputs=_spec_inputs(trial), params=params, force=True))  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=jobs, scheduler=scheduler, desc=desc)

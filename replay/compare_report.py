@@ -183,8 +183,9 @@ def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, spec
     return 1 if errors else 0
 
 
-def replay_one(path: Path, model_paths: tuple[Path, ...], config: AdaptationConfig,
-               laws: tuple[str, ...]) -> tuple[str, dict[str, Any]]:
+def replay_one(
+    path: Path, model_paths: tuple[Path, ...], config: AdaptationConfig, laws: tuple[str, ...]
+) -> tuple[str, dict[str, Any]]:
     """Return (row label, {method: metrics}) of the open-loop replay of every method over one residual Run."""
     from rina_logs.models import load_model
     from rina_logs.replay.open_loop import methods_for, replay_run

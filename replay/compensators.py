@@ -51,8 +51,9 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     cfg = config or AdaptationConfig()
     if cfg.law != law:
         cfg = AdaptationConfig(**{**cfg.__dict__, "law": law})
-    comp = RinaCompensator(model, name, cfg, init_from_training=init_from_training,
-                           residual="nominal" if kind == "rina-eq5" else "command")
+    comp = RinaCompensator(
+        model, name, cfg, init_from_training=init_from_training, residual="nominal" if kind == "rina-eq5" else "command"
+    )
     if kind == "rina-mpc":
         comp.feed = "mpc"
     return comp

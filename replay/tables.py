@@ -56,8 +56,10 @@ def cells(results: Sequence[TrialResult]) -> dict[tuple[str, str], Cell]:
         # per-axis RMSEs over the same samples: the RMSE of the 3-vector is the root of their squares' sum
         lin3 = float(np.mean([math.hypot(*r.linear_axes) for r in ok])) if ok else math.nan
         ang3 = float(np.mean([math.hypot(*r.angular_axes) for r in ok])) if ok else math.nan
-        paper = [float(np.mean([float(cast(float, r.extra.get(k, math.nan))) for r in ok])) if ok else math.nan
-                 for k in PAPER_KEYS]
+        paper = [
+            float(np.mean([float(cast(float, r.extra.get(k, math.nan))) for r in ok])) if ok else math.nan
+            for k in PAPER_KEYS
+        ]
         out[key] = Cell(lin, ang, len(ok), sum(r.fell for r in rs), len(rs) - len(ok), lin3, ang3, *paper)
     return out
 
@@ -146,8 +148,11 @@ def table_markdown(results: Sequence[TrialResult], conditions: Sequence[str], la
     if have_paper:
         paper = _average_rows(averages, ("paper_linear", "paper_angular"), labels, baseline)
         est = _average_rows(averages, ("paper_linear_est", "paper_angular_est"), labels, baseline)
-        parts += ["The paper's definition (linear x, y, z in the world frame, angular roll, pitch, yaw rates), "
-                  "against the truth:", str(markdown_table(three_header, paper)),
-                  "The same against the robot's own estimate (what a real robot measures itself by):",
-                  str(markdown_table(three_header, est))]
+        parts += [
+            "The paper's definition (linear x, y, z in the world frame, angular roll, pitch, yaw rates), "
+            "against the truth:",
+            str(markdown_table(three_header, paper)),
+            "The same against the robot's own estimate (what a real robot measures itself by):",
+            str(markdown_table(three_header, est)),
+        ]
     return "\n\n".join(parts)

@@ -46,7 +46,11 @@ def stance_jacobian(robot: RobotModel, data: pin.Data, contact: npt.ArrayLike) -
 
 
 def _inverse_dynamics_with_jacobian(
-    robot: RobotModel, data: pin.Data, q_pin: FloatArray, v_pin: FloatArray, vdot_pin: FloatArray,
+    robot: RobotModel,
+    data: pin.Data,
+    q_pin: FloatArray,
+    v_pin: FloatArray,
+    vdot_pin: FloatArray,
     contact: npt.ArrayLike,
 ) -> tuple[FloatArray, FloatArray]:
     tau_id = np.array(pin.rnea(robot.model, data, q_pin, v_pin, vdot_pin), dtype=np.float64)

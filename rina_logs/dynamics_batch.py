@@ -191,8 +191,9 @@ def _cholesky_solve(a: FloatArray, b: FloatArray, size: int) -> bool:  # pragma:
 
 
 @kernel
-def _subtract_wrench(w: FloatArray, px: float, py: float, pz: float, fx: float, fy: float,
-                     fz: float) -> None:  # pragma: no cover - compiled
+def _subtract_wrench(
+    w: FloatArray, px: float, py: float, pz: float, fx: float, fy: float, fz: float
+) -> None:  # pragma: no cover - compiled
     """Subtract the base wrench [f; p × f] of a force f at p from w[0:6] (in place)."""
     w[0] -= fx
     w[1] -= fy
@@ -204,9 +205,19 @@ def _subtract_wrench(w: FloatArray, px: float, py: float, pz: float, fx: float, 
 
 @kernel
 def _stance_solve(
-    tau_id: FloatArray, foot_pos: FloatArray, leg_jac: FloatArray, leg_cols: IntArray, contact: npt.NDArray[np.bool_],
-    rot: FloatArray, v_index: IntArray, tau_cmd: FloatArray, prior: FloatArray, damping: float,
-    a_act: FloatArray, fhat_world: FloatArray, rfree: FloatArray,
+    tau_id: FloatArray,
+    foot_pos: FloatArray,
+    leg_jac: FloatArray,
+    leg_cols: IntArray,
+    contact: npt.NDArray[np.bool_],
+    rot: FloatArray,
+    v_index: IntArray,
+    tau_cmd: FloatArray,
+    prior: FloatArray,
+    damping: float,
+    a_act: FloatArray,
+    fhat_world: FloatArray,
+    rfree: FloatArray,
 ) -> int:  # pragma: no cover - compiled
     """Return 0 after writing a_act (N, 12), f̂ (N, 4, 3, world) and, when ``tau_cmd`` has rows, r (N, nv);
     else 1 + the failing sample.
@@ -283,8 +294,9 @@ def _stance_solve(
             a_act[t, j] = full[v_index[j]]
         for leg in range(4):
             for i in range(3):
-                fhat_world[t, leg, i] = rot[t, i, 0] * force[leg, 0] + rot[t, i, 1] * force[leg, 1] \
-                    + rot[t, i, 2] * force[leg, 2]
+                fhat_world[t, leg, i] = (
+                    rot[t, i, 0] * force[leg, 0] + rot[t, i, 1] * force[leg, 1] + rot[t, i, 2] * force[leg, 2]
+                )
         if not with_cmd:
             continue
         for j in range(nv):
@@ -333,8 +345,9 @@ def _stance_solve(
             rfree[t, 4] -= az * wx - ax * wz
             rfree[t, 5] -= ax * wy - ay * wx
             for k in range(3):
-                rfree[t, leg_cols[la, k]] -= leg_jac[t, la, 0, k] * wx + leg_jac[t, la, 1, k] * wy \
-                    + leg_jac[t, la, 2, k] * wz
+                rfree[t, leg_cols[la, k]] -= (
+                    leg_jac[t, la, 0, k] * wx + leg_jac[t, la, 1, k] * wy + leg_jac[t, la, 2, k] * wz
+                )
     return 0
 
 
@@ -372,8 +385,8 @@ def base_blocks(foot_pos: FloatArray) -> FloatArray:
     n = foot_pos.shape[0]
     out = np.zeros((n, 12, 6))
     for li in range(4):
-        out[:, 3 * li:3 * li + 3, :3] = np.eye(3)
-        out[:, 3 * li:3 * li + 3, 3:] = -_skew(foot_pos[:, li])
+        out[:, 3 * li : 3 * li + 3, :3] = np.eye(3)
+        out[:, 3 * li : 3 * li + 3, 3:] = -_skew(foot_pos[:, li])
     return out
 
 
@@ -385,8 +398,6 @@ def actual_torques(
     """Return a_act, f̂, r and y for N samples of base motion (world linear, body angular) and joints."""
     dyn = BatchDynamics(robot)
     v_body, vdot_lin = pinocchio_accelerations(rot, linvel_world, angvel_body, linacc_world)
-    tau_id = dyn.inverse_dynamics(
-        rot, q, np.hstack([v_body, angvel_body]), dq, np.hstack([vdot_lin, angacc_body]), ddq
-    )
+    tau_id = dyn.inverse_dynamics(rot, q, np.hstack([v_body, angvel_body]), dq, np.hstack([vdot_lin, angacc_body]), ddq)
     kin = kin if kin is not None else leg_kinematics(robot, q)
     return dyn.solve(tau_id, kin, contact, rot, tau_cmd)

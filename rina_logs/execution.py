@@ -228,8 +228,13 @@ def _client(jobs: int, scheduler: str | None) -> Iterator[Any]:
                 client.close()  # type: ignore[no-untyped-call]
             return
         with (
-            LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,  # type: ignore[no-untyped-call]
-                         silence_logs=logging.ERROR) as cluster,
+            LocalCluster(
+                n_workers=jobs,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,  # type: ignore[no-untyped-call]
+                silence_logs=logging.ERROR,
+            ) as cluster,
             Client(cluster) as client,  # type: ignore[no-untyped-call]
         ):
             yield client
@@ -364,8 +369,10 @@ def echo(outcome: Outcome) -> None:
 def report(batch: Batch, *, verb: str) -> None:
     """Print how many tasks were skipped because their outputs are current (stderr)."""
     if batch.skipped:
-        print(f"{verb}: skipped {batch.skipped} of {len(batch.outcomes)} input(s) whose outputs are current",
-              file=sys.stderr)
+        print(
+            f"{verb}: skipped {batch.skipped} of {len(batch.outcomes)} input(s) whose outputs are current",
+            file=sys.stderr,
+        )
 
 
 def probe_task(seconds: float, target: Path | None = None, size: int = 1 << 20) -> float:

@@ -92,8 +92,12 @@ COLUMN_GROUPS: tuple[ColumnGroup, ...] = (
     ColumnGroup("dq_des", "rad/s", JOINT, "commanded joint velocity (PD part)"),
     ColumnGroup("kp", "N*m/rad", JOINT, "commanded position gain"),
     ColumnGroup("kd", "N*m*s/rad", JOINT, "commanded velocity gain"),
-    ColumnGroup("f_cart", "N", tuple(f"{leg}_{a}" for leg in LEGS for a in XYZ),
-                "commanded foot force f_ff + Kp_cart (p_des - p) + Kd_cart (v_des - v), leg frame (Cheetah LCM)"),
+    ColumnGroup(
+        "f_cart",
+        "N",
+        tuple(f"{leg}_{a}" for leg in LEGS for a in XYZ),
+        "commanded foot force f_ff + Kp_cart (p_des - p) + Kd_cart (v_des - v), leg frame (Cheetah LCM)",
+    ),
     ColumnGroup("tau_cart", "N*m", JOINT, "joint torque of the commanded foot force, J^T f_cart (part of a_ex)"),
     # IMU (body frame; acc is specific force, +9.81 on z at rest)
     ColumnGroup("imu_quat", "1", WXYZ, "IMU orientation, world from base, (w, x, y, z)"),
@@ -517,8 +521,9 @@ def make_run(
 # --- validation ----------------------------------------------------------------------
 
 
-def _check_increasing(t_ns: npt.NDArray[np.int64], where: str | Path | None, *, first_row: int = 0,
-                     previous: int | None = None) -> None:
+def _check_increasing(
+    t_ns: npt.NDArray[np.int64], where: str | Path | None, *, first_row: int = 0, previous: int | None = None
+) -> None:
     """Raise SchemaError at the first stamp not after the one before (``previous``: the stamp before the block)."""
     full = t_ns if previous is None else np.concatenate([[previous], t_ns])
     steps = np.diff(full)
@@ -659,8 +664,10 @@ def clean_stale_temps(target: Path) -> list[Path]:
     for entry in folder.glob(f".{glob.escape(target.name)}.*"):
         m = with_pid.fullmatch(entry.name)
         try:
-            stale = (not _pid_alive(int(m.group(1)))) if m else bool(
-                legacy.fullmatch(entry.name) and now - entry.lstat().st_mtime > _LEGACY_TEMP_AGE_S
+            stale = (
+                (not _pid_alive(int(m.group(1))))
+                if m
+                else bool(legacy.fullmatch(entry.name) and now - entry.lstat().st_mtime > _LEGACY_TEMP_AGE_S)
             )
             if not stale:
                 continue
@@ -812,7 +819,6 @@ class RunWriter:
             raise SchemaError(f"block does not fit the first block's column types: {err}", path=self.target) from err
         self.rows += len(t)
         self._last = int(t[-1])
-
 
     def _open(self, data: dict[str, npt.NDArray[Any]]) -> None:
         joints = self.meta.robot.joint_names

@@ -99,7 +99,7 @@ WALKTHROUGH = [
         "rows_before, rows_after = d.rmse(after=False)[6:], d.rmse(after=True)[6:]  # joint rows (the first 6: base)\n"
         "before, after = float(np.sqrt(np.mean(rows_before**2))), float(np.sqrt(np.mean(rows_after**2)))\n"
         "found = d.diagnosis.found\n"
-        "lines = [f\"**{f.label}**: \" + \", \".join(f\"{k} = {v:.4f} ± {f.stderr.get(k, 0.0):.4f}\" for k, v in f.params.items())\n"
+        'lines = [f"**{f.label}**: " + ", ".join(f"{k} = {v:.4f} ± {f.stderr.get(k, 0.0):.4f}" for k, v in f.params.items())\n'
         "         for f in found]\n"
         "truth = [f\"{e.name} {e.params}\" for e in run.meta.effects if not e.params.get('declared', True)]\n"
         "display(Markdown(\n"
@@ -132,8 +132,8 @@ COMPARISON = [
         "best = table['RMSE (N·m)'].idxmin()\n"
         "display(table.round(3))\n"
         'display(Markdown(f"Lowest residual error on the off-centre log: **{best}**, "\n'
-        '                 f"{table.loc[best, \'RMSE (N·m)\']:.3f} N·m against {table.loc[\'zero\', \'RMSE (N·m)\']:.3f} "\n'
-        '                 f"with no compensation ({100 * table.loc[best, \'removed\']:.0f} % removed)."))'
+        "                 f\"{table.loc[best, 'RMSE (N·m)']:.3f} N·m against {table.loc['zero', 'RMSE (N·m)']:.3f} \"\n"
+        "                 f\"with no compensation ({100 * table.loc[best, 'removed']:.0f} % removed).\"))"
     ),
     new_markdown_cell(
         "**Reading the plot.** The measured residual y (grey) on the front-right calf, against each compensator's "
@@ -156,8 +156,10 @@ NOTEBOOKS = {"field_log_walkthrough": WALKTHROUGH, "compensator_comparison": COM
 
 def build(name: str) -> nbformat.NotebookNode:
     """Return the unexecuted notebook ``name`` from the sources above."""
-    return new_notebook(cells=NOTEBOOKS[name], metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
-                                                                        "language": "python"}})
+    return new_notebook(
+        cells=NOTEBOOKS[name],
+        metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}},
+    )
 
 
 def execute(nb: nbformat.NotebookNode, out_dir: Path | None = None, timeout: int = 1200) -> nbformat.NotebookNode:
@@ -171,8 +173,9 @@ def execute(nb: nbformat.NotebookNode, out_dir: Path | None = None, timeout: int
     os.environ.update(env)
     os.environ.pop("MPLBACKEND", None)  # the inline backend embeds figures; Agg would only save them
     try:
-        NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                       resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
+        NotebookClient(
+            nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}
+        ).execute()
     finally:
         for k, v in old.items():
             if v is None:

@@ -57,17 +57,29 @@ class Sample:
 
     def spec(self) -> dict[str, object]:
         """Return the generator inputs of this sample (recorded in the manifest)."""
-        return {"scenario": self.scenario, "profile": self.profile, "effects": list(self.effects),
-                "undeclared": self.undeclared, "duration_s": self.duration_s, "rate_hz": self.rate_hz,
-                "format": self.fmt or Path(self.file).suffix[1:]}
+        return {
+            "scenario": self.scenario,
+            "profile": self.profile,
+            "effects": list(self.effects),
+            "undeclared": self.undeclared,
+            "duration_s": self.duration_s,
+            "rate_hz": self.rate_hz,
+            "format": self.fmt or Path(self.file).suffix[1:],
+        }
 
 
 SAMPLES: tuple[Sample, ...] = (
     Sample("mount_forward.mcap", "mount", "forward"),
     Sample("10lb_centred_yaw.mcap", "10lb", "yaw"),
     Sample("7.5lb-F_lateral.bag", "7.5lb-F", "lateral", fmt="bag-lz4"),
-    Sample("mount_undeclared_friction.csv", "mount", "forward",
-           ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",), undeclared=True, rate_hz=HALF_RATE_HZ),
+    Sample(
+        "mount_undeclared_friction.csv",
+        "mount",
+        "forward",
+        ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",),
+        undeclared=True,
+        rate_hz=HALF_RATE_HZ,
+    ),
     # a bare .db3 at 500 Hz is ~1.2 MB/s, so 3 s at 250 Hz; note: `rina-logs diagnose` reports a spurious
     # joint_friction[all joints] on 250 Hz twin logs (none at 500 Hz), so this extra centred log carries it
     Sample("5lb_centred_lateral.db3", "5lb", "lateral", duration_s=3.0, rate_hz=HALF_RATE_HZ),
@@ -82,8 +94,14 @@ def make(sample: Sample, folder: Path) -> dict[str, object]:
     if size > MAX_BYTES:
         raise SystemExit(f"{path}: {size} bytes is over the {MAX_BYTES} byte budget for a sample log")
     rmse = log.tracking_rmse()
-    return {"file": sample.file, **sample.spec(), "sha256": sha256_file(path), "bytes": size, "fell": log.fell,
-            "tracking_rmse": {"linear": round(rmse.linear, 4), "angular": round(rmse.angular, 4)}}
+    return {
+        "file": sample.file,
+        **sample.spec(),
+        "sha256": sha256_file(path),
+        "bytes": size,
+        "fell": log.fell,
+        "tracking_rmse": {"linear": round(rmse.linear, 4), "angular": round(rmse.angular, 4)},
+    }
 
 
 def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[str, float]:
@@ -92,8 +110,13 @@ def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[s
     fresh = simulate(sample.build(), duration=seconds).streams(sample.rate_hz)
     n = len(fresh.joint_t_ns)
     diffs = {}
-    for prefix, values in (("q", fresh.q), ("dq", fresh.dq), ("tau_cmd", fresh.tau_cmd),
-                           ("tau_meas", fresh.tau_meas), ("gt_pos", fresh.odom_pos)):
+    for prefix, values in (
+        ("q", fresh.q),
+        ("dq", fresh.dq),
+        ("tau_cmd", fresh.tau_cmd),
+        ("tau_meas", fresh.tau_meas),
+        ("gt_pos", fresh.odom_pos),
+    ):
         diffs[prefix] = float(np.max(np.abs(committed.array(prefix)[:n] - values)))
     return diffs
 

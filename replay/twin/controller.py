@@ -112,8 +112,19 @@ class WBICController:
         self._hips = np.array([[x, s * cfg.hip_offset_y] for x, s in cfg.hip_xy])
         self.gait = TrotScheduler(cfg.gait_period, cfg.duty)
         self._inertia_body = self._stand_inertia()
-        self.mpc = (ConvexMPC(self._mass, self._inertia_body, horizon=cfg.mpc_horizon, dt=cfg.mpc_dt, mu=cfg.mu,
-                              fz_max=cfg.fz_max, gravity=GRAVITY) if cfg.force_planner == "mpc" else None)
+        self.mpc = (
+            ConvexMPC(
+                self._mass,
+                self._inertia_body,
+                horizon=cfg.mpc_horizon,
+                dt=cfg.mpc_dt,
+                mu=cfg.mu,
+                fz_max=cfg.fz_max,
+                gravity=GRAVITY,
+            )
+            if cfg.force_planner == "mpc"
+            else None
+        )
         self._mpc_block: int | None = None
         self._mpc_forces = np.zeros((4, 3))
         self._z_target = cfg.body_height
@@ -216,11 +227,25 @@ class WBICController:
         vdot_cmd = prioritised_accelerations(m_inv, jc, jc_drift, tasks)
         t_tasks = clock()
         cfg = self.config
-        res = relax_and_solve(self.data.M, self.data.nle, jc, vdot_cmd, f_plan.reshape(-1), cfg.mu, cfg.fz_min,
-                              cfg.fz_max, self._tau_max_model, self._w_base, cfg.wbic_w_force)
+        res = relax_and_solve(
+            self.data.M,
+            self.data.nle,
+            jc,
+            vdot_cmd,
+            f_plan.reshape(-1),
+            cfg.mu,
+            cfg.fz_min,
+            cfg.fz_max,
+            self._tau_max_model,
+            self._w_base,
+            cfg.wbic_w_force,
+        )
         t_end = clock()
-        for part, dt in zip(TIMING_PARTS, (t_model - t_start, t_plan - t_model, t_force - t_plan,
-                                           t_tasks - t_force, t_end - t_tasks), strict=True):
+        for part, dt in zip(
+            TIMING_PARTS,
+            (t_model - t_start, t_plan - t_model, t_force - t_plan, t_tasks - t_force, t_end - t_tasks),
+            strict=True,
+        ):
             timing[part] += dt
         self.steps += 1
         forces = np.zeros((4, 3))
@@ -228,12 +253,17 @@ class WBICController:
         ddq = res.vdot[6:][self._joint_cols]  # the whole-body step's joint accelerations: next tick's targets
         dq = np.asarray(obs.dq, dtype=float)
         dt = self.dt
-        return ControlOutput(tau=res.tau[self._joint_cols], contact_plan=gait.stance.copy(), foot_forces=forces,
-                             q_des=np.asarray(obs.q, dtype=float) + dq * dt + 0.5 * ddq * dt * dt,
-                             dq_des=dq + ddq * dt)
+        return ControlOutput(
+            tau=res.tau[self._joint_cols],
+            contact_plan=gait.stance.copy(),
+            foot_forces=forces,
+            q_des=np.asarray(obs.q, dtype=float) + dq * dt + 0.5 * ddq * dt * dt,
+            dq_des=dq + ddq * dt,
+        )
 
-    def _base_accelerations(self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float],
-                            t_gait: float) -> tuple[Vec, Vec, Vec]:
+    def _base_accelerations(
+        self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float], t_gait: float
+    ) -> tuple[Vec, Vec, Vec]:
         """Return the base's commanded world linear and body angular accelerations and the world velocity command.
 
         Advances the integrated yaw and horizontal position targets, which are dragged along when the robot lags
@@ -265,17 +295,28 @@ class WBICController:
             z_target = self.z_start + (z_target - self.z_start) * blend
         self._z_target = z_target
         v_world = np.asarray(obs.base_linvel_world, dtype=float)
-        acc_lin = (self._kp_pos * np.array([lag_x, lag_y, z_target - pz])
-                   + self._kd_pos * (np.array([v_cmd_world[0], v_cmd_world[1], 0.0]) - v_world))
+        acc_lin = self._kp_pos * np.array([lag_x, lag_y, z_target - pz]) + self._kd_pos * (
+            np.array([v_cmd_world[0], v_cmd_world[1], 0.0]) - v_world
+        )
         c, s = math.cos(self.yaw_des), math.sin(self.yaw_des)
         rot_des = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         w_des_body = rot[2] * wz_cmd  # R^T (0, 0, wz): the third row of R
-        acc_ang_body = (self._kp_ori * pin.log3(rot.T @ rot_des)
-                        + self._kd_ori * (w_des_body - np.asarray(obs.base_angvel_body, dtype=float)))
+        acc_ang_body = self._kp_ori * pin.log3(rot.T @ rot_des) + self._kd_ori * (
+            w_des_body - np.asarray(obs.base_angvel_body, dtype=float)
+        )
         return acc_lin, acc_ang_body, v_cmd_world
 
-    def _tasks(self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float], v_cmd_world: Vec,
-               gait: GaitState, feet: Vec, acc_lin: Vec, acc_ang_body: Vec) -> tuple[list[Task], Vec, Vec]:
+    def _tasks(
+        self,
+        obs: ControllerObs,
+        rot: Vec,
+        cmd: tuple[float, float, float],
+        v_cmd_world: Vec,
+        gait: GaitState,
+        feet: Vec,
+        acc_lin: Vec,
+        acc_ang_body: Vec,
+    ) -> tuple[list[Task], Vec, Vec]:
         """Return the task list (orientation, position, swing feet), stance Jacobian and its drift J̇v."""
         cfg, model, data, v = self.config, self.model, self.data, self._v
         j_pos = np.zeros((3, model.nv))
@@ -299,10 +340,28 @@ class WBICController:
             if self.prev_stance[i]:
                 self.liftoff[i] = feet[i]
             target = raibert_footstep(
-                obs.base_pos, yaw, self._hips[i], v_world_xy, v_cmd_world, w_world_z, cmd[2],
-                float(gait.remaining[i]), self.gait.stance_time, cfg.foot_k_v, cfg.body_height, cfg.max_reach, ground)
-            p_ref, v_ref, a_ref = swing_reference(self.liftoff[i], target, cfg.step_height, float(gait.progress[i]),
-                                                  self.gait.swing_time, cfg.swing_xy_end)
+                obs.base_pos,
+                yaw,
+                self._hips[i],
+                v_world_xy,
+                v_cmd_world,
+                w_world_z,
+                cmd[2],
+                float(gait.remaining[i]),
+                self.gait.stance_time,
+                cfg.foot_k_v,
+                cfg.body_height,
+                cfg.max_reach,
+                ground,
+            )
+            p_ref, v_ref, a_ref = swing_reference(
+                self.liftoff[i],
+                target,
+                cfg.step_height,
+                float(gait.progress[i]),
+                self.gait.swing_time,
+                cfg.swing_xy_end,
+            )
             sw_jac.append(jac)
             sw_drift.append(drift)
             sw_acc.append(a_ref + cfg.kp_swing * (p_ref - feet[i]) + cfg.kd_swing * (v_ref - jac @ v))
@@ -322,13 +381,32 @@ class WBICController:
             # following the stance feet while walking lets soft ground or a late touchdown drag it down)
             self.ground_z = float(stance_feet[:, 2].mean()) - cfg.foot_radius
         inertia_world = rot @ self._inertia_body @ rot.T  # single rigid body: constant body-frame inertia
-        forces: Vec = srb_forces(stance_feet, self.data.com[0], self._mass, inertia_world, acc_lin,
-                                 rot @ acc_ang_body, GRAVITY, cfg.mu, cfg.fz_min, cfg.fz_max, self._srb_w,
-                                 cfg.srb_regularisation)
+        forces: Vec = srb_forces(
+            stance_feet,
+            self.data.com[0],
+            self._mass,
+            inertia_world,
+            acc_lin,
+            rot @ acc_ang_body,
+            GRAVITY,
+            cfg.mu,
+            cfg.fz_min,
+            cfg.fz_max,
+            self._srb_w,
+            cfg.srb_regularisation,
+        )
         return forces
 
-    def _mpc_plan(self, obs: ControllerObs, rot: Vec, cmd: tuple[float, float, float], v_cmd_world: Vec,
-                  feet: Vec, gait: GaitState, t_gait: float) -> Vec:
+    def _mpc_plan(
+        self,
+        obs: ControllerObs,
+        rot: Vec,
+        cmd: tuple[float, float, float],
+        v_cmd_world: Vec,
+        feet: Vec,
+        gait: GaitState,
+        t_gait: float,
+    ) -> Vec:
         """Return the MPC's forces (n_stance, 3) for this tick, re-solving at each new MPC step of the schedule."""
         assert self.mpc is not None
         cfg, mpc = self.config, self.mpc
@@ -340,10 +418,24 @@ class WBICController:
             yaw = math.atan2(rot[1, 0], rot[0, 0])
             gait_now = float(obs.t) - self.t0 - cfg.settle_time
             problem = mpc_problem(
-                rot, np.asarray(self.data.com[0], dtype=float), obs, (cmd[0], cmd[1], cmd[2]), v_cmd_world,
-                yaw + math.remainder(self.yaw_des - yaw, math.tau), self._z_target, feet, gait.stance, self.gait,
-                block * mpc.dt, gait_now, self._hips, self.ground_z + cfg.foot_radius, mpc.horizon, mpc.dt,
-                self.disturbance)
+                rot,
+                np.asarray(self.data.com[0], dtype=float),
+                obs,
+                (cmd[0], cmd[1], cmd[2]),
+                v_cmd_world,
+                yaw + math.remainder(self.yaw_des - yaw, math.tau),
+                self._z_target,
+                feet,
+                gait.stance,
+                self.gait,
+                block * mpc.dt,
+                gait_now,
+                self._hips,
+                self.ground_z + cfg.foot_radius,
+                mpc.horizon,
+                mpc.dt,
+                self.disturbance,
+            )
             self._mpc_forces = mpc.solve(problem)[0]
         out: Vec = self._mpc_forces[gait.stance]
         missing = gait.stance & (self._mpc_forces[:, 2] <= 0.0)
@@ -365,10 +457,10 @@ class WBICController:
         for leg, fid in enumerate(self._foot_ids):
             if not stance[leg]:
                 continue
-            cols = 6 + self._joint_cols[3 * leg:3 * leg + 3]
+            cols = 6 + self._joint_cols[3 * leg : 3 * leg + 3]
             jac = pin.getFrameJacobian(model, data, fid, LWA)[:3, cols]
             try:
-                df = np.linalg.solve(jac.T, np.asarray(yhat[3 * leg:3 * leg + 3], dtype=float))
+                df = np.linalg.solve(jac.T, np.asarray(yhat[3 * leg : 3 * leg + 3], dtype=float))
             except np.linalg.LinAlgError:  # a stretched-out leg: it cannot hold a force offset
                 continue
             out[:3] -= df

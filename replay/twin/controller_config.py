@@ -52,7 +52,8 @@ class ControllerConfig:
     wbic_w_force: float = 1.0  # weight of the deviation from the planned forces
     tau_max: tuple[float, float, float] = (23.7, 23.7, 35.55)  # N·m, hip, thigh, calf
     hip_xy: tuple[tuple[float, float], ...] = field(
-        default=((0.1881, -1.0), (0.1881, 1.0), (-0.1881, -1.0), (-0.1881, 1.0)))  # x, sign of y, FR FL RR RL
+        default=((0.1881, -1.0), (0.1881, 1.0), (-0.1881, -1.0), (-0.1881, 1.0))
+    )  # x, sign of y, FR FL RR RL
     force_planner: str = "srb"  # "srb": instantaneous rigid-body fit of the PD accelerations; "mpc": convex MPC
     hold_xy_position: bool = True  # track an integrated xy position target (integral action on velocity)
     mpc_horizon: int = 10  # MPC steps
@@ -60,13 +61,13 @@ class ControllerConfig:
     armature: tuple[float, float, float] = (0.0, 0.0, 0.0)  # kg·m² hip, thigh, calf the controller's model knows
 
     def __post_init__(self) -> None:
-        vectors = {"kp_pos": 3, "kd_pos": 3, "kp_ori": 3, "kd_ori": 3, "srb_weights": 6, "wbic_w_base": 6,
-                   "tau_max": 3}
+        vectors = {"kp_pos": 3, "kd_pos": 3, "kp_ori": 3, "kd_ori": 3, "srb_weights": 6, "wbic_w_base": 6, "tau_max": 3}
         if self.force_planner not in ("srb", "mpc"):
             raise ConfigError(f"controller config force_planner must be 'srb' or 'mpc', got {self.force_planner!r}")
         if not isinstance(self.hold_xy_position, bool):
-            raise ConfigError(f"controller config hold_xy_position must be true or false, got "
-                              f"{self.hold_xy_position!r}")
+            raise ConfigError(
+                f"controller config hold_xy_position must be true or false, got {self.hold_xy_position!r}"
+            )
         horizon = self.mpc_horizon
         if isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 40:
             raise ConfigError(f"controller config mpc_horizon must be an integer in 1..40, got {horizon!r}")
@@ -77,15 +78,34 @@ class ControllerConfig:
         if arm.shape != (3,) or not np.all(np.isfinite(arm)) or np.any(arm < 0) or np.any(arm > 1):
             raise ConfigError(f"controller config armature must be 3 numbers in [0, 1] kg·m², got {self.armature!r}")
         for f in fields(self):
-            if f.name in vectors or f.name in ("hip_xy", "force_planner", "hold_xy_position", "mpc_horizon",
-                                                "armature"):
+            if f.name in vectors or f.name in (
+                "hip_xy",
+                "force_planner",
+                "hold_xy_position",
+                "mpc_horizon",
+                "armature",
+            ):
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
                 raise ConfigError(f"controller config {f.name} must be a finite number, got {value!r}")
-        positive = ("gait_period", "step_height", "foot_radius", "mu", "fz_max", "kp_swing", "kd_swing",
-                    "max_pos_error", "max_yaw_error", "cmd_slew_lin", "cmd_slew_ang", "wbic_w_force", "max_reach",
-                    "srb_regularisation", "mpc_dt")
+        positive = (
+            "gait_period",
+            "step_height",
+            "foot_radius",
+            "mu",
+            "fz_max",
+            "kp_swing",
+            "kd_swing",
+            "max_pos_error",
+            "max_yaw_error",
+            "cmd_slew_lin",
+            "cmd_slew_ang",
+            "wbic_w_force",
+            "max_reach",
+            "srb_regularisation",
+            "mpc_dt",
+        )
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ConfigError(f"controller config {name} must be a positive number, got {getattr(self, name)!r}")

@@ -33,62 +33,103 @@ class ParamSpec:
 
 # kind -> (description, parameters). Adding an effect kind = one entry here plus its application below.
 EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
-    "friction": ("joint Coulomb + viscous friction (MuJoCo frictionloss, damping)", {
-        "joints": ParamSpec("*", "joint glob(s) joined by '+', e.g. FR_* or *_calf"),
-        "coulomb": ParamSpec(0.0, "Coulomb friction torque, N*m", 0.0, 20.0),
-        "viscous": ParamSpec(0.0, "viscous friction, N*m*s/rad", 0.0, 20.0),
-    }),
-    "motor_scale": ("motor torque scale: applied = scale * command", {
-        "joints": ParamSpec("*", "joint glob(s)"),
-        "scale": ParamSpec(1.0, "torque scale", 0.0, 3.0),
-    }),
-    "torque_bias": ("constant torque added by the motor", {
-        "joints": ParamSpec("*", "joint glob(s)"),
-        "bias": ParamSpec(0.0, "bias torque, N*m", -20.0, 20.0),
-    }),
-    "spring": ("joint spring about a rest angle (MuJoCo stiffness, springref)", {
-        "joints": ParamSpec("*", "joint glob(s)"),
-        "stiffness": ParamSpec(0.0, "stiffness, N*m/rad", 0.0, 500.0),
-        "rest": ParamSpec(0.0, "rest angle, rad", -5.0, 5.0),
-    }),
-    "delay": ("command delay: the motors apply the command of `steps` control steps ago (2 ms each)", {
-        "steps": ParamSpec(0.0, "delay in control steps (integer)", 0.0, 50.0),
-    }),
-    "foot_friction": ("foot-ground friction coefficient, overriding the terrain's", {
-        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
-        "mu": ParamSpec(0.8, "sliding friction coefficient", 0.01, 5.0),
-    }),
-    "link_mass": ("extra point mass on one leg link, at the link's centre of mass", {
-        "link": ParamSpec("FR_calf", "link name, e.g. FR_calf or RL_thigh"),
-        "mass": ParamSpec(0.0, "added mass, kg", 0.0, 10.0),
-    }),
-    "payload": ("extra payload on the trunk (a box), beyond the scenario's payload", {
-        "mass": ParamSpec(0.0, "mass, kg", 0.0, 30.0),
-        "x": ParamSpec(0.0, "COM offset forward from the trunk origin, m", -0.4, 0.4),
-        "y": ParamSpec(0.0, "COM offset left, m", -0.3, 0.3),
-        "z": ParamSpec(0.09, "COM offset up, m", -0.2, 0.4),
-        "size": ParamSpec(0.10, "edge of the cube used for its inertia, m", 0.0, 0.5),
-    }),
+    "friction": (
+        "joint Coulomb + viscous friction (MuJoCo frictionloss, damping)",
+        {
+            "joints": ParamSpec("*", "joint glob(s) joined by '+', e.g. FR_* or *_calf"),
+            "coulomb": ParamSpec(0.0, "Coulomb friction torque, N*m", 0.0, 20.0),
+            "viscous": ParamSpec(0.0, "viscous friction, N*m*s/rad", 0.0, 20.0),
+        },
+    ),
+    "motor_scale": (
+        "motor torque scale: applied = scale * command",
+        {
+            "joints": ParamSpec("*", "joint glob(s)"),
+            "scale": ParamSpec(1.0, "torque scale", 0.0, 3.0),
+        },
+    ),
+    "torque_bias": (
+        "constant torque added by the motor",
+        {
+            "joints": ParamSpec("*", "joint glob(s)"),
+            "bias": ParamSpec(0.0, "bias torque, N*m", -20.0, 20.0),
+        },
+    ),
+    "spring": (
+        "joint spring about a rest angle (MuJoCo stiffness, springref)",
+        {
+            "joints": ParamSpec("*", "joint glob(s)"),
+            "stiffness": ParamSpec(0.0, "stiffness, N*m/rad", 0.0, 500.0),
+            "rest": ParamSpec(0.0, "rest angle, rad", -5.0, 5.0),
+        },
+    ),
+    "delay": (
+        "command delay: the motors apply the command of `steps` control steps ago (2 ms each)",
+        {
+            "steps": ParamSpec(0.0, "delay in control steps (integer)", 0.0, 50.0),
+        },
+    ),
+    "foot_friction": (
+        "foot-ground friction coefficient, overriding the terrain's",
+        {
+            "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+            "mu": ParamSpec(0.8, "sliding friction coefficient", 0.01, 5.0),
+        },
+    ),
+    "link_mass": (
+        "extra point mass on one leg link, at the link's centre of mass",
+        {
+            "link": ParamSpec("FR_calf", "link name, e.g. FR_calf or RL_thigh"),
+            "mass": ParamSpec(0.0, "added mass, kg", 0.0, 10.0),
+        },
+    ),
+    "payload": (
+        "extra payload on the trunk (a box), beyond the scenario's payload",
+        {
+            "mass": ParamSpec(0.0, "mass, kg", 0.0, 30.0),
+            "x": ParamSpec(0.0, "COM offset forward from the trunk origin, m", -0.4, 0.4),
+            "y": ParamSpec(0.0, "COM offset left, m", -0.3, 0.3),
+            "z": ParamSpec(0.09, "COM offset up, m", -0.2, 0.4),
+            "size": ParamSpec(0.10, "edge of the cube used for its inertia, m", 0.0, 0.5),
+        },
+    ),
     # kinematic and contact effects (issue 15): what makes leg odometry on a real robot under- or over-read
-    "calf_scale": ("calves longer (or shorter) than the nominal model: knee-to-foot distance times `scale`", {
-        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
-        "scale": ParamSpec(1.0, "calf length scale", 0.7, 1.3),
-    }),
-    "foot_radius": ("foot spheres of another radius (the foot centre stays; the sole moves)", {
-        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
-        "radius": ParamSpec(0.02, "foot sphere radius, m", 0.005, 0.06),
-    }),
-    "foot_contact": ("softer (or stiffer) foot-ground contact: MuJoCo solref / solimp of the feet", {
-        "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
-        "timeconst": ParamSpec(0.02, "solref time constant, s (larger = softer)", 0.002, 0.2),
-        "dampratio": ParamSpec(1.0, "solref damping ratio", 0.1, 5.0),
-        "dmin": ParamSpec(0.9, "solimp impedance at zero penetration", 0.0, 0.9999),
-        "dmax": ParamSpec(0.95, "solimp impedance at `width` penetration", 0.0, 0.9999),
-        "width": ParamSpec(0.001, "solimp width, m", 0.0, 0.1),
-    }),
+    "calf_scale": (
+        "calves longer (or shorter) than the nominal model: knee-to-foot distance times `scale`",
+        {
+            "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+            "scale": ParamSpec(1.0, "calf length scale", 0.7, 1.3),
+        },
+    ),
+    "foot_radius": (
+        "foot spheres of another radius (the foot centre stays; the sole moves)",
+        {
+            "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+            "radius": ParamSpec(0.02, "foot sphere radius, m", 0.005, 0.06),
+        },
+    ),
+    "foot_contact": (
+        "softer (or stiffer) foot-ground contact: MuJoCo solref / solimp of the feet",
+        {
+            "legs": ParamSpec("*", "leg glob(s) among FR FL RR RL"),
+            "timeconst": ParamSpec(0.02, "solref time constant, s (larger = softer)", 0.002, 0.2),
+            "dampratio": ParamSpec(1.0, "solref damping ratio", 0.1, 5.0),
+            "dmin": ParamSpec(0.9, "solimp impedance at zero penetration", 0.0, 0.9999),
+            "dmax": ParamSpec(0.95, "solimp impedance at `width` penetration", 0.0, 0.9999),
+            "width": ParamSpec(0.001, "solimp width, m", 0.0, 0.1),
+        },
+    ),
 }
-MODEL_KINDS = ("friction", "spring", "foot_friction", "link_mass", "payload", "calf_scale", "foot_radius",
-               "foot_contact")
+MODEL_KINDS = (
+    "friction",
+    "spring",
+    "foot_friction",
+    "link_mass",
+    "payload",
+    "calf_scale",
+    "foot_radius",
+    "foot_contact",
+)
 MOTOR_KINDS = ("motor_scale", "torque_bias", "delay")
 
 
@@ -120,8 +161,10 @@ class EffectSpec:
                 number = float(value)
             except (TypeError, ValueError) as err:
                 raise ConfigError(f"effect {self.kind!r}: {key}={value!r} is not a number") from err
-            if not np.isfinite(number) or (spec.low is not None and number < spec.low) or (
-                spec.high is not None and number > spec.high
+            if (
+                not np.isfinite(number)
+                or (spec.low is not None and number < spec.low)
+                or (spec.high is not None and number > spec.high)
             ):
                 raise ConfigError(f"effect {self.kind!r}: {key}={value!r} outside [{spec.low}, {spec.high}]")
             full[key] = number

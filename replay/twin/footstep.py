@@ -18,8 +18,19 @@ def rot_z(yaw: float) -> npt.NDArray[np.float64]:
 
 
 def raibert_footstep(
-    base_pos: Vec, yaw: float, hip_xy_body: Vec, v_world: Vec, v_cmd_world: Vec, wz: float, wz_cmd: float,
-    t_remaining: float, stance_time: float, k_v: float, height: float, max_reach: float, ground_z: float,
+    base_pos: Vec,
+    yaw: float,
+    hip_xy_body: Vec,
+    v_world: Vec,
+    v_cmd_world: Vec,
+    wz: float,
+    wz_cmd: float,
+    t_remaining: float,
+    stance_time: float,
+    k_v: float,
+    height: float,
+    max_reach: float,
+    ground_z: float,
 ) -> Vec:
     """Return the world touchdown point (3,) of one swing foot.
 

@@ -28,7 +28,7 @@ def friction_constraints(n: int, mu: float, fz_min: float, fz_max: float) -> tup
     c = np.zeros((6 * n, 3 * n))
     d = np.zeros(6 * n)
     for i in range(n):
-        c[6 * i:6 * i + 6, 3 * i:3 * i + 3] = block
+        c[6 * i : 6 * i + 6, 3 * i : 3 * i + 3] = block
         d[6 * i + 4] = fz_min
         d[6 * i + 5] = -fz_max
     return c, d
@@ -53,8 +53,18 @@ def _wrench_map_template(n: int) -> Mat:
 
 
 def srb_forces(
-    feet: Mat, com: Mat, mass: float, inertia_world: Mat, acc_lin: Mat, acc_ang: Mat, gravity: float,
-    mu: float, fz_min: float, fz_max: float, weights: Mat, regularisation: float,
+    feet: Mat,
+    com: Mat,
+    mass: float,
+    inertia_world: Mat,
+    acc_lin: Mat,
+    acc_ang: Mat,
+    gravity: float,
+    mu: float,
+    fz_min: float,
+    fz_max: float,
+    weights: Mat,
+    regularisation: float,
 ) -> Mat:
     """Return the stance reaction forces (n, 3), world frame, that best produce the desired base wrench.
 

@@ -14,7 +14,7 @@ TROT_OFFSETS: tuple[float, float, float, float] = (0.0, 0.5, 0.5, 0.0)
 class GaitState(NamedTuple):
     """Per-leg schedule at one instant (arrays of shape (4,), leg order FR, FL, RR, RL)."""
 
-    stance: npt.NDArray[np.bool_]      # leg scheduled in stance
+    stance: npt.NDArray[np.bool_]  # leg scheduled in stance
     progress: npt.NDArray[np.float64]  # 0..1 through the current stance or swing segment
     remaining: npt.NDArray[np.float64]  # seconds left in the current segment
 
@@ -28,8 +28,9 @@ class TrotScheduler:
         self.offsets = tuple(float(o) for o in offsets)
         self.stance_time = self.duty * self.period
         self.swing_time = (1.0 - self.duty) * self.period
-        self._standing = GaitState(np.ones(len(offsets), dtype=bool), np.zeros(len(offsets)),
-                                   np.full(len(offsets), self.stance_time))
+        self._standing = GaitState(
+            np.ones(len(offsets), dtype=bool), np.zeros(len(offsets)), np.full(len(offsets), self.stance_time)
+        )
 
     def state(self, t_gait: float) -> GaitState:
         """Return the schedule at ``t_gait`` seconds after the gait started (before 0: all legs in stance)."""

@@ -55,9 +55,19 @@ def skew(v: Mat) -> Mat:
 class ConvexMPC:
     """Plans the stance reaction forces over a horizon of the gait schedule by one condensed QP."""
 
-    def __init__(self, mass: float, inertia_body: Mat, *, horizon: int = 10, dt: float = 0.03,
-                 weights: tuple[float, ...] = DEFAULT_WEIGHTS, alpha: float = DEFAULT_ALPHA, mu: float = 0.4,
-                 fz_max: float = 200.0, gravity: float = 9.81) -> None:
+    def __init__(
+        self,
+        mass: float,
+        inertia_body: Mat,
+        *,
+        horizon: int = 10,
+        dt: float = 0.03,
+        weights: tuple[float, ...] = DEFAULT_WEIGHTS,
+        alpha: float = DEFAULT_ALPHA,
+        mu: float = 0.4,
+        fz_max: float = 200.0,
+        gravity: float = 9.81,
+    ) -> None:
         if horizon < 1 or not dt > 0 or mass <= 0 or len(weights) != NX:
             raise ValueError("ConvexMPC needs horizon >= 1, dt > 0, mass > 0 and 12 weights")
         self.mass, self.inertia_body = float(mass), np.asarray(inertia_body, dtype=float)
@@ -104,8 +114,8 @@ class ConvexMPC:
             legs = np.flatnonzero(prob.stance[j])
             b = np.zeros((NX, 3 * len(legs)))
             for col, leg in enumerate(legs):
-                b[6:9, 3 * col:3 * col + 3] = i_world_inv @ skew(prob.r_feet[j, leg]) * self.dt
-                b[9:12, 3 * col:3 * col + 3] = np.eye(3) * (self.dt / self.mass)
+                b[6:9, 3 * col : 3 * col + 3] = i_world_inv @ skew(prob.r_feet[j, leg]) * self.dt
+                b[9:12, 3 * col : 3 * col + 3] = np.eye(3) * (self.dt / self.mass)
             b_steps.append(b)
         gamma = np.zeros((NX * n_steps, n_var))
         free = np.empty((n_steps, NX))
@@ -115,7 +125,7 @@ class ConvexMPC:
             free[k] = x
             for j in range(k + 1):
                 if counts[j]:
-                    gamma[NX * k:NX * k + NX, offsets[j]:offsets[j + 1]] = powers[k - j] @ b_steps[j]
+                    gamma[NX * k : NX * k + NX, offsets[j] : offsets[j + 1]] = powers[k - j] @ b_steps[j]
         gq = gamma.T * self.q_diag
         hess = gq @ gamma
         hess.flat[:: n_var + 1] += self.alpha
@@ -128,14 +138,29 @@ class ConvexMPC:
             u[2::3] = self.mass * self.gravity / max(1, int(counts[0]))
         for j in range(n_steps):
             legs = np.flatnonzero(prob.stance[j])
-            forces[j, legs] = u[offsets[j]:offsets[j + 1]].reshape(-1, 3)
+            forces[j, legs] = u[offsets[j] : offsets[j + 1]].reshape(-1, 3)
         return forces
 
 
-def mpc_problem(rot: Mat, com: Mat, obs: ControllerObs, cmd: tuple[float, float, float], v_cmd_world: Mat,
-                yaw_target: float, z_target: float, feet: Mat, stance_now: npt.NDArray[np.bool_],
-                gait: TrotScheduler, t_block: float, t_gait: float, hips: Mat, ground: float, horizon: int,
-                dt: float, wrench: Mat | None = None) -> MPCProblem:
+def mpc_problem(
+    rot: Mat,
+    com: Mat,
+    obs: ControllerObs,
+    cmd: tuple[float, float, float],
+    v_cmd_world: Mat,
+    yaw_target: float,
+    z_target: float,
+    feet: Mat,
+    stance_now: npt.NDArray[np.bool_],
+    gait: TrotScheduler,
+    t_block: float,
+    t_gait: float,
+    hips: Mat,
+    ground: float,
+    horizon: int,
+    dt: float,
+    wrench: Mat | None = None,
+) -> MPCProblem:
     """Return the MPC problem from the current state, the commanded velocity and the trot schedule ahead.
 
     The xy reference starts at the measured CoM each solve (no integral action on velocity); yaw follows the

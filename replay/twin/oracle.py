@@ -55,5 +55,6 @@ def oracle_controller(scenario: Scenario, base_model: str | Path | None = None) 
     """Return a fresh WBIC controller whose model holds ``scenario``'s payload (see the module docstring)."""
     from rina_logs.replay.twin.presets import controller_config
 
-    return WBICController(robot=payload_aware_robot(scenario.payload_spec, base_model),
-                          config=controller_config(scenario.twin))
+    return WBICController(
+        robot=payload_aware_robot(scenario.payload_spec, base_model), config=controller_config(scenario.twin)
+    )

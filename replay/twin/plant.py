@@ -100,20 +100,38 @@ def trunk_body(world: ET.Element, path: Path) -> ET.Element:
     raise ModelError("the plant MJCF has no body with a free joint (the trunk)", path=path)
 
 
-def _add_body(trunk: ET.Element, name: str, mass: float, com: np.ndarray, inertia: np.ndarray,
-              size: tuple[float, float, float] | None) -> None:
+def _add_body(
+    trunk: ET.Element,
+    name: str,
+    mass: float,
+    com: np.ndarray,
+    inertia: np.ndarray,
+    size: tuple[float, float, float] | None,
+) -> None:
     body = ET.SubElement(trunk, "body", {"name": name, "pos": "0 0 0"})
-    full = " ".join(f"{v:.10g}" for v in (inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
-                                          inertia[1, 2]))
+    full = " ".join(
+        f"{v:.10g}" for v in (inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2])
+    )
     if mass > 0:
-        ET.SubElement(body, "inertial", {"pos": " ".join(f"{v:.10g}" for v in com), "mass": f"{mass:.10g}",
-                                         "fullinertia": full})
+        ET.SubElement(
+            body, "inertial", {"pos": " ".join(f"{v:.10g}" for v in com), "mass": f"{mass:.10g}", "fullinertia": full}
+        )
     else:
         ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": "0", "diaginertia": "0 0 0"})
     if size is not None:  # drawn only: the payload does not collide
-        ET.SubElement(body, "geom", {"type": "box", "size": " ".join(f"{s / 2:.6g}" for s in size),
-                                     "pos": " ".join(f"{v:.6g}" for v in com), "contype": "0", "conaffinity": "0",
-                                     "mass": "0", "rgba": "0.8 0.5 0.2 1"})
+        ET.SubElement(
+            body,
+            "geom",
+            {
+                "type": "box",
+                "size": " ".join(f"{s / 2:.6g}" for s in size),
+                "pos": " ".join(f"{v:.6g}" for v in com),
+                "contype": "0",
+                "conaffinity": "0",
+                "mass": "0",
+                "rgba": "0.8 0.5 0.2 1",
+            },
+        )
 
 
 def absolute_asset_dirs(root: ET.Element, folder: Path) -> None:
@@ -135,17 +153,23 @@ def _index(m: mujoco.MjModel, path: Path) -> PlantIndex:
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, model_joint_name(j))
         if jid < 0:
             raise ModelError(f"plant has no joint {model_joint_name(j)!r}", path=path)
-        drivers = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-                   and m.actuator_trnid[a, 0] == jid]
+        drivers = [
+            a
+            for a in range(m.nu)
+            if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == jid
+        ]
         if len(drivers) != 1:
-            raise ModelError(f"plant joint {model_joint_name(j)!r} needs exactly one motor, has {len(drivers)}",
-                             path=path)
+            raise ModelError(
+                f"plant joint {model_joint_name(j)!r} needs exactly one motor, has {len(drivers)}", path=path
+            )
         a = drivers[0]
         if m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_NONE or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE:
             # a position/velocity servo would read our torque command as a set point
-            raise ModelError(f"plant actuator {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)!r} on "
-                             f"{model_joint_name(j)!r} is not a torque motor (<motor>); the twin commands torques",
-                             path=path)
+            raise ModelError(
+                f"plant actuator {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)!r} on "
+                f"{model_joint_name(j)!r} is not a torque motor (<motor>); the twin commands torques",
+                path=path,
+            )
         jnt.append(jid)
         qadr.append(m.jnt_qposadr[jid])
         dofadr.append(m.jnt_dofadr[jid])
@@ -163,9 +187,15 @@ def _index(m: mujoco.MjModel, path: Path) -> PlantIndex:
             if bid < 0:
                 raise ModelError(f"plant has no body '{leg}_{part}'", path=path)
             links[f"{leg}_{part}"] = bid
-    return PlantIndex(qadr=np.array(qadr), dofadr=np.array(dofadr), jnt_id=np.array(jnt), actuator=np.array(act),
-                      foot_geom=np.array(feet), link_body=links,
-                      floor_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor"))
+    return PlantIndex(
+        qadr=np.array(qadr),
+        dofadr=np.array(dofadr),
+        jnt_id=np.array(jnt),
+        actuator=np.array(act),
+        foot_geom=np.array(feet),
+        link_body=links,
+        floor_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
+    )
 
 
 def build_plant(scenario: Scenario, plant_path: str | Path | None = None, *, seed: int | None = None) -> Plant:
@@ -208,9 +238,14 @@ def build_plant(scenario: Scenario, plant_path: str | Path | None = None, *, see
     fill_heightfield(model, terrain, scenario.seed if seed is None else seed)
     model_effects = [e for e in scenario.all_effects() if e.kind in MODEL_KINDS]
     apply_model_effects(model, index, model_effects, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, EXTRA_BODY))
-    plant = Plant(model=model, data=mujoco.MjData(model), index=index, path=path,
-                  plates_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PLATES_BODY),
-                  plates_inertial=plates_state)
+    plant = Plant(
+        model=model,
+        data=mujoco.MjData(model),
+        index=index,
+        path=path,
+        plates_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PLATES_BODY),
+        plates_inertial=plates_state,
+    )
     initially_attached = not any(e.action == "attach" for e in scenario.payload_events[:1])
     plant.set_plates(initially_attached)
     plant.reset()

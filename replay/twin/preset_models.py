@@ -37,8 +37,9 @@ class JointDrive:
         self.knee = float(preset.full_torque_speed)
         self.active = self.kp > 0 or self.kd > 0 or self.w_max is not None
 
-    def torque(self, tau_ff: np.ndarray, q: np.ndarray, dq: np.ndarray, q_des: np.ndarray | None,
-               dq_des: np.ndarray | None) -> np.ndarray:
+    def torque(
+        self, tau_ff: np.ndarray, q: np.ndarray, dq: np.ndarray, q_des: np.ndarray | None, dq_des: np.ndarray | None
+    ) -> np.ndarray:
         """Return the joint torques (12,) for this physics step."""
         tau = tau_ff.copy()
         if q_des is not None and dq_des is not None and (self.kp or self.kd):

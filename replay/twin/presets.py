@@ -55,23 +55,43 @@ class TwinPreset:
     def as_dict(self) -> dict[str, object]:
         """Return the preset as plain values (for run metadata)."""
         est = self.estimate
-        return {"name": self.name, "controller": dict(self.controller), "armature": list(self.armature),
-                "coulomb": self.coulomb, "viscous": self.viscous,
-                "no_load_speed": None if self.no_load_speed is None else list(self.no_load_speed),
-                "full_torque_speed": self.full_torque_speed, "joint_kp": self.joint_kp, "joint_kd": self.joint_kd,
-                "estimate": {"lag_s": est.lag_s, "sigma": est.sigma, "sigma_z": est.sigma_z, "tau_s": est.tau_s,
-                             "yaw_drift": est.yaw_drift}}
+        return {
+            "name": self.name,
+            "controller": dict(self.controller),
+            "armature": list(self.armature),
+            "coulomb": self.coulomb,
+            "viscous": self.viscous,
+            "no_load_speed": None if self.no_load_speed is None else list(self.no_load_speed),
+            "full_torque_speed": self.full_torque_speed,
+            "joint_kp": self.joint_kp,
+            "joint_kd": self.joint_kd,
+            "estimate": {
+                "lag_s": est.lag_s,
+                "sigma": est.sigma,
+                "sigma_z": est.sigma_z,
+                "tau_s": est.tau_s,
+                "yaw_drift": est.yaw_drift,
+            },
+        }
 
 
 TWIN_PRESETS: dict[str, TwinPreset] = {
-    "legacy": TwinPreset("legacy", "the twin before the go1 preset: SRB force fit, xy position integral, ideal "
-                         "motors, true base velocity", controller={"force_planner": "srb", "hold_xy_position": True}),
+    "legacy": TwinPreset(
+        "legacy",
+        "the twin before the go1 preset: SRB force fit, xy position integral, ideal motors, true base velocity",
+        controller={"force_planner": "srb", "hold_xy_position": True},
+    ),
     "go1": TwinPreset(
         "go1",
         "MPC forces + WBIC, no xy integral, armature 0.01/0.01/0.02 kg·m², friction, torque-speed limit, "
         "joint PD, velocity estimate with 20 ms lag, 0.04 m/s correlated noise, yaw drift",
-        controller={"force_planner": "mpc", "hold_xy_position": False, "kd_pos": (7.0, 7.0, 25.0),
-                    "kp_ori": (100.0, 100.0, 120.0), "kd_ori": (10.0, 10.0, 20.0)},
+        controller={
+            "force_planner": "mpc",
+            "hold_xy_position": False,
+            "kd_pos": (7.0, 7.0, 25.0),
+            "kp_ori": (100.0, 100.0, 120.0),
+            "kd_ori": (10.0, 10.0, 20.0),
+        },
         armature=(0.01, 0.01, 0.02),
         coulomb=0.1,
         viscous=0.02,

@@ -143,10 +143,24 @@ SETTLE = (0.5, 0.0, 0.0, 0.0)  # every profile starts by standing 0.5 s
 PROFILES: dict[str, CommandProfile] = {
     p.name: p
     for p in (
-        CommandProfile("indoor", "operator mix: forward, backward, lateral, rotation and blends, 63 s", (
-            SETTLE, (8.0, 0.5, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (6.0, -0.3, 0.0, 0.0), (6.0, 0.0, 0.3, 0.0),
-            (6.0, 0.0, -0.3, 0.0), (6.0, 0.0, 0.0, 0.6), (6.0, 0.0, 0.0, -0.6), (8.0, 0.4, 0.0, 0.4),
-            (6.0, 0.3, 0.2, 0.0), (6.0, -0.2, 0.0, -0.3), (2.5, 0.0, 0.0, 0.0))),
+        CommandProfile(
+            "indoor",
+            "operator mix: forward, backward, lateral, rotation and blends, 63 s",
+            (
+                SETTLE,
+                (8.0, 0.5, 0.0, 0.0),
+                (2.0, 0.0, 0.0, 0.0),
+                (6.0, -0.3, 0.0, 0.0),
+                (6.0, 0.0, 0.3, 0.0),
+                (6.0, 0.0, -0.3, 0.0),
+                (6.0, 0.0, 0.0, 0.6),
+                (6.0, 0.0, 0.0, -0.6),
+                (8.0, 0.4, 0.0, 0.4),
+                (6.0, 0.3, 0.2, 0.0),
+                (6.0, -0.2, 0.0, -0.3),
+                (2.5, 0.0, 0.0, 0.0),
+            ),
+        ),
         CommandProfile("outdoor", "straight line at 0.5 m/s, 17.5 s", (SETTLE, (17.0, 0.5, 0.0, 0.0)), ramp_s=1.0),
         CommandProfile("forward", "0.5 m/s forward, 10 s", (SETTLE, (9.5, 0.5, 0.0, 0.0))),
         CommandProfile("lateral", "0.3 m/s to the left, 10 s", (SETTLE, (9.5, 0.0, 0.3, 0.0))),
@@ -191,11 +205,14 @@ class Realism:
 REALISM: dict[str, Realism] = {
     "ideal": Realism("ideal", "no noise, no effects besides the declared payload"),
     "realistic": Realism(
-        "realistic", "encoder/IMU/torque noise, small joint friction, 1-step (2 ms) command delay",
+        "realistic",
+        "encoder/IMU/torque noise, small joint friction, 1-step (2 ms) command delay",
         NoiseSpec(q=2e-4, dq=0.02, tau=0.05, gyro=0.005, acc=0.05, quat=0.002),
         # what a real robot has and nobody writes down: undeclared in the log's metadata
-        (EffectSpec("friction", {"joints": "*", "coulomb": 0.05, "viscous": 0.01}, declared=False),
-         EffectSpec("delay", {"steps": 1}, declared=False)),
+        (
+            EffectSpec("friction", {"joints": "*", "coulomb": 0.05, "viscous": 0.01}, declared=False),
+            EffectSpec("delay", {"steps": 1}, declared=False),
+        ),
     ),
 }
 
@@ -273,10 +290,18 @@ def _builtin() -> dict[str, Scenario]:
     out["realistic"] = Scenario("realistic", realism="realistic", description="mount only with noise, friction, delay")
     out["outdoor"] = Scenario("outdoor", profile="outdoor", description="mount only, straight line on concrete")
     for terrain in TERRAINS:
-        out[f"outdoor-{terrain}"] = Scenario(f"outdoor-{terrain}", terrain=terrain, profile="outdoor",
-                                             description=f"mount only, straight line on {terrain}")
-    out["10lb-drop"] = Scenario("10lb-drop", payload="10lb", payload_events=(PayloadEvent(30.0, "drop"),),
-                                description="10 lb centred, dropped at t = 30 s")
+        out[f"outdoor-{terrain}"] = Scenario(
+            f"outdoor-{terrain}",
+            terrain=terrain,
+            profile="outdoor",
+            description=f"mount only, straight line on {terrain}",
+        )
+    out["10lb-drop"] = Scenario(
+        "10lb-drop",
+        payload="10lb",
+        payload_events=(PayloadEvent(30.0, "drop"),),
+        description="10 lb centred, dropped at t = 30 s",
+    )
     return out
 
 
@@ -314,8 +339,9 @@ def load_scenarios(path: str | Path) -> dict[str, Scenario]:
         try:
             events = tuple(PayloadEvent(float(e["t"]), str(e["action"])) for e in t.get("payload_events", []))
             kwargs = {k: v for k, v in t.items() if k not in ("effects", "payload_events")}
-            out[name] = Scenario(name, effects=effects_from_toml(t.get("effects", []), where),
-                                 payload_events=events, **kwargs)
+            out[name] = Scenario(
+                name, effects=effects_from_toml(t.get("effects", []), where), payload_events=events, **kwargs
+            )
         except ConfigError as err:
             raise ConfigError(f"{where}: {err.detail}", path=p) from err
         except (KeyError, TypeError, ValueError) as err:

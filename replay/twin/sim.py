@@ -105,8 +105,9 @@ def _noisy_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     return out
 
 
-def _foot_normal_forces(m: mujoco.MjModel, d: mujoco.MjData, foot_of_geom: list[int], elliptic: bool,
-                        out: np.ndarray) -> None:
+def _foot_normal_forces(
+    m: mujoco.MjModel, d: mujoco.MjData, foot_of_geom: list[int], elliptic: bool, out: np.ndarray
+) -> None:
     """Write the summed normal contact force on each foot (FR FL RR RL) into ``out``."""
     out[:] = 0.0
     if d.ncon == 0:
@@ -196,11 +197,16 @@ def simulate(
     b_ex = scenario.command_profile.sample(t)
     noise = scenario.noise
     # one generator per signal (the terrain uses `seed` alone), so a shorter run's noise is a prefix of a longer one's
-    nz = {k: np.random.default_rng([seed, i]).normal(0.0, float(getattr(noise, k)), (n, w)) for i, (k, w) in
-          enumerate((("q", 12), ("dq", 12), ("tau", 12), ("gyro", 3), ("acc", 3), ("quat", 3)))}
+    nz = {
+        k: np.random.default_rng([seed, i]).normal(0.0, float(getattr(noise, k)), (n, w))
+        for i, (k, w) in enumerate((("q", 12), ("dq", 12), ("tau", 12), ("gyro", 3), ("acc", 3), ("quat", 3)))
+    }
     motor = MotorModel(scenario.all_effects())
-    tau_lim = np.abs(m.actuator_ctrlrange[idx.actuator]).max(axis=1) if m.actuator_ctrllimited[idx.actuator].all() \
+    tau_lim = (
+        np.abs(m.actuator_ctrlrange[idx.actuator]).max(axis=1)
+        if m.actuator_ctrllimited[idx.actuator].all()
         else np.full(12, np.inf)
+    )
     drive = JointDrive(preset, tau_lim)
     estimator = EstimatedState(preset.estimate, dt, n, np.random.default_rng([seed, 100]))
     events = sorted(scenario.payload_events, key=lambda e: e.t)
@@ -215,8 +221,12 @@ def simulate(
         probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt)
 
     # a compensator with feed "mpc" hands its stance-leg prediction to the MPC as a disturbance instead of torque
-    feed_mpc = (compensator is not None and getattr(compensator, "feed", "torque") == "mpc"
-                and getattr(controller, "mpc", None) is not None and hasattr(controller, "stance_wrench"))
+    feed_mpc = (
+        compensator is not None
+        and getattr(compensator, "feed", "torque") == "mpc"
+        and getattr(controller, "mpc", None) is not None
+        and hasattr(controller, "stance_wrench")
+    )
     log = TwinLog.allocate(scenario, n)
     timing = {"physics": 0.0, "controller": 0.0, "compensator": 0.0, "logging": 0.0}
     bar = None
@@ -237,7 +247,7 @@ def simulate(
             sim_plant.set_plates(events.pop(0).action == "attach")
         pos, quat, linvel, angvel = qpos[:3].copy(), qpos[3:7].copy(), qvel[:3].copy(), qvel[3:6].copy()
         q_meas, dq_meas, gyro = qpos[qsel].copy(), qvel[vsel].copy(), angvel.copy()
-        acc = d.sensordata[acc_adr: acc_adr + 3].copy()
+        acc = d.sensordata[acc_adr : acc_adr + 3].copy()
         if noisy:
             q_meas += nz["q"][k]
             dq_meas += nz["dq"][k]
@@ -248,8 +258,16 @@ def simulate(
         if preset.estimate.active:
             quat_meas, linvel_est = estimator.estimate(k, float(t[k]), quat_meas, linvel)
         _foot_normal_forces(m, d, foot_of_geom, elliptic, log.foot_force[k])
-        obs = ControllerObs(t=float(t[k]), base_pos=pos, base_quat_wxyz=quat_meas, base_linvel_world=linvel_est,
-                            base_angvel_body=gyro, q=q_meas, dq=dq_meas, foot_force=log.foot_force[k])
+        obs = ControllerObs(
+            t=float(t[k]),
+            base_pos=pos,
+            base_quat_wxyz=quat_meas,
+            base_linvel_world=linvel_est,
+            base_angvel_body=gyro,
+            q=q_meas,
+            dq=dq_meas,
+            foot_force=log.foot_force[k],
+        )
         log.record_state(k, obs, quat, angvel, acc, linvel=linvel)
         t1 = time.perf_counter()
         if k == 0:
@@ -280,8 +298,12 @@ def simulate(
         t4 = time.perf_counter()
         log.record_command(k, a_ex, yhat, command, d.qfrc_actuator[vsel] + nz["tau"][k], out.contact_plan)
         roll, pitch = _roll_pitch(quat)
-        fall_reason = falls.check(pos[2] - sim_plant.ground_height(pos[0], pos[1]), roll, pitch,
-                                  _body_on_ground(d, fall_geom, idx.floor_geom) if d.ncon else None)
+        fall_reason = falls.check(
+            pos[2] - sim_plant.ground_height(pos[0], pos[1]),
+            roll,
+            pitch,
+            _body_on_ground(d, fall_geom, idx.floor_geom) if d.ncon else None,
+        )
         if fall_reason is not None:
             fell_at, k_end = float(t[k]), k + 1
         if bar is not None and k % 250 == 249:
@@ -301,8 +323,15 @@ def simulate(
     log.fell, log.fell_at, log.fall_reason = fell_at is not None, fell_at, fall_reason
     log.timing = timing
     warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}
-    log.metadata = twin_metadata(scenario, sim_plant, seed=seed, duration=float(k_end * dt),
-                                 compensator=None if compensator is None else compensator.name,
-                                 fell_at=fell_at, fall_reason=fall_reason, contact_threshold=CONTACT_THRESHOLD_N,
-                                 warnings=warnings)
+    log.metadata = twin_metadata(
+        scenario,
+        sim_plant,
+        seed=seed,
+        duration=float(k_end * dt),
+        compensator=None if compensator is None else compensator.name,
+        fell_at=fell_at,
+        fall_reason=fall_reason,
+        contact_threshold=CONTACT_THRESHOLD_N,
+        warnings=warnings,
+    )
     return log

@@ -13,8 +13,9 @@ def _smoothstep(s: float) -> tuple[float, float, float]:
     return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s), 6.0 - 12.0 * s
 
 
-def swing_reference(p0: Vec, pf: Vec, height: float, s: float, duration: float,
-                    xy_end: float = 1.0) -> tuple[Vec, Vec, Vec]:
+def swing_reference(
+    p0: Vec, pf: Vec, height: float, s: float, duration: float, xy_end: float = 1.0
+) -> tuple[Vec, Vec, Vec]:
     """Return (position, velocity, acceleration) of the swing foot at progress ``s`` in [0, 1].
 
     Horizontal motion blends lift-off ``p0`` to touchdown ``pf`` with a cubic Bezier (zero velocity at both

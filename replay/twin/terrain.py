@@ -61,12 +61,23 @@ TERRAINS: dict[str, TerrainSpec] = {
     for t in (
         TerrainSpec("concrete", "flat, stiff, friction 0.8"),
         TerrainSpec("dirt", "flat, lower friction 0.5, slightly soft", friction=0.5, solref=(0.03, 1.0)),
-        TerrainSpec("grass", "compliant contact (feet sink ~7 mm more than on concrete), random tufts up to 1.5 cm",
-                    friction=0.6,
-                    solref=(0.03, 1.0), solimp=(0.6, 0.9, 0.01), roughness_m=0.002, tuft_height_m=0.015,
-                    tuft_density=0.05),
-        TerrainSpec("gravel", "random heightfield (std 3 mm, stones up to ~2 cm), friction 0.7", friction=0.7,
-                    solref=(0.025, 1.0), roughness_m=0.003),
+        TerrainSpec(
+            "grass",
+            "compliant contact (feet sink ~7 mm more than on concrete), random tufts up to 1.5 cm",
+            friction=0.6,
+            solref=(0.03, 1.0),
+            solimp=(0.6, 0.9, 0.01),
+            roughness_m=0.002,
+            tuft_height_m=0.015,
+            tuft_density=0.05,
+        ),
+        TerrainSpec(
+            "gravel",
+            "random heightfield (std 3 mm, stones up to ~2 cm), friction 0.7",
+            friction=0.7,
+            solref=(0.025, 1.0),
+            roughness_m=0.003,
+        ),
     )
 }
 
@@ -100,8 +111,16 @@ def apply_terrain_xml(root: ET.Element, terrain: TerrainSpec) -> None:
     asset = root.find("asset")
     if asset is None:
         asset = ET.SubElement(root, "asset")
-    ET.SubElement(asset, "hfield", {"name": HFIELD_NAME, "nrow": str(n), "ncol": str(n),
-                                    "size": f"{terrain.half_extent_m} {terrain.half_extent_m} {top} 0.05"})
+    ET.SubElement(
+        asset,
+        "hfield",
+        {
+            "name": HFIELD_NAME,
+            "nrow": str(n),
+            "ncol": str(n),
+            "size": f"{terrain.half_extent_m} {terrain.half_extent_m} {top} 0.05",
+        },
+    )
     floor.set("type", "hfield")
     floor.set("hfield", HFIELD_NAME)
     floor.attrib.pop("size", None)
@@ -124,6 +143,6 @@ def fill_heightfield(m: mujoco.MjModel, terrain: TerrainSpec, seed: int) -> None
         tufts = rng.random((nrow, ncol)) < terrain.tuft_density
         height += tufts * rng.uniform(0.3, 1.0, (nrow, ncol)) * terrain.tuft_height_m
     height = np.clip(height, 0.0, top)
-    m.hfield_data[m.hfield_adr[hid]: m.hfield_adr[hid] + nrow * ncol] = (height / top).ravel()
+    m.hfield_data[m.hfield_adr[hid] : m.hfield_adr[hid] + nrow * ncol] = (height / top).ravel()
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     m.geom_pos[floor, 2] = -float(height.mean())

@@ -85,12 +85,38 @@ class TwinLog:
     def allocate(cls, scenario: Scenario, n: int) -> TwinLog:
         """Return a log with room for ``n`` samples."""
         z = np.zeros
-        return cls(scenario, z(n), z((n, 6)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)), z((n, 12)),
-                   z((n, 12)), z((n, 4)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, 4)), z((n, 3)), z((n, 3)),
-                   z((n, 4)), z((n, 4), dtype=bool), z((n, 4), dtype=bool), est_linvel=z((n, 3)))
+        return cls(
+            scenario,
+            z(n),
+            z((n, 6)),
+            z((n, 12)),
+            z((n, 12)),
+            z((n, 12)),
+            z((n, 12)),
+            z((n, 12)),
+            z((n, 12)),
+            z((n, 4)),
+            z((n, 3)),
+            z((n, 3)),
+            z((n, 3)),
+            z((n, 4)),
+            z((n, 3)),
+            z((n, 3)),
+            z((n, 4)),
+            z((n, 4), dtype=bool),
+            z((n, 4), dtype=bool),
+            est_linvel=z((n, 3)),
+        )
 
-    def record_state(self, k: int, obs: ControllerObs, quat: np.ndarray, angvel: np.ndarray, acc: np.ndarray,
-                     linvel: np.ndarray | None = None) -> None:
+    def record_state(
+        self,
+        k: int,
+        obs: ControllerObs,
+        quat: np.ndarray,
+        angvel: np.ndarray,
+        acc: np.ndarray,
+        linvel: np.ndarray | None = None,
+    ) -> None:
         """Store sample k's measurements (``obs``), true orientation / angular velocity and true linear velocity.
 
         ``linvel``: the true world linear velocity when ``obs`` holds an estimate (None: ``obs``'s is the truth).
@@ -102,16 +128,25 @@ class TwinLog:
         if len(self.est_linvel) > k:
             self.est_linvel[k] = obs.base_linvel_world
 
-    def record_command(self, k: int, a_ex: np.ndarray, yhat: np.ndarray, command: np.ndarray, applied: np.ndarray,
-                       plan: np.ndarray) -> None:
+    def record_command(
+        self, k: int, a_ex: np.ndarray, yhat: np.ndarray, command: np.ndarray, applied: np.ndarray, plan: np.ndarray
+    ) -> None:
         """Store sample k's commands and the torque the motors applied."""
         self.a_ex[k], self.yhat[k], self.tau_cmd[k], self.tau_meas[k], self.contact_plan[k] = (
-            a_ex, yhat, command, applied, plan)
+            a_ex,
+            yhat,
+            command,
+            applied,
+            plan,
+        )
 
     def truncated(self, n: int) -> TwinLog:
         """Return the first ``n`` samples."""
-        arrays = {f.name: getattr(self, f.name)[:n] for f in dataclasses.fields(self)
-                  if isinstance(getattr(self, f.name), np.ndarray)}
+        arrays = {
+            f.name: getattr(self, f.name)[:n]
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)
+        }
         return dataclasses.replace(self, **arrays)
 
     def __len__(self) -> int:
@@ -165,8 +200,10 @@ class TwinLog:
         fell = f"FELL at {self.fell_at:.2f} s ({self.fall_reason})" if self.fell else "no fall"
         if not np.isfinite(rmse.linear):
             return f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE n/a (under 1 s)"
-        return (f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE linear "
-                f"{rmse.linear:.3f} m/s, angular {rmse.angular:.3f} rad/s")
+        return (
+            f"{self.scenario.name}: {self.duration:.2f} s simulated, {fell}, tracking RMSE linear "
+            f"{rmse.linear:.3f} m/s, angular {rmse.angular:.3f} rad/s"
+        )
 
     def streams(self, rate_hz: float | None = None) -> LogStreams:
         """Return the ros2-standard log streams (joint topics at ``rate_hz``, default the control rate)."""
@@ -191,8 +228,9 @@ class TwinLog:
             metadata=dict(self.metadata),
         )  # fmt: skip
 
-    def write(self, path: str | Path, *, fmt: str | None = None, overwrite: bool = False,
-              rate_hz: float | None = None) -> Path:
+    def write(
+        self, path: str | Path, *, fmt: str | None = None, overwrite: bool = False, rate_hz: float | None = None
+    ) -> Path:
         """Write the log as .mcap / .db3 / .bag / .csv (by extension or ``fmt``) atomically; return the path."""
         written: Path = write_log(Path(path), self.streams(rate_hz), fmt=fmt, overwrite=overwrite)
         return written
@@ -200,8 +238,11 @@ class TwinLog:
 
 def _payload_truth(scenario: Scenario) -> tuple[dict[str, JSONValue], dict[str, JSONValue]]:
     mass, com, inertia = scenario.payload_spec.combined()
-    declared: dict[str, JSONValue] = {"label": scenario.payload, "mass_kg": round(float(mass), 6),
-                                      "offset_m": [round(float(c), 6) for c in com]}
+    declared: dict[str, JSONValue] = {
+        "label": scenario.payload,
+        "mass_kg": round(float(mass), 6),
+        "offset_m": [round(float(c), 6) for c in com],
+    }
     params: dict[str, JSONValue] = {
         "label": scenario.payload, "mass": float(mass), "x": float(com[0]), "y": float(com[1]), "z": float(com[2]),
         "inertia": [float(inertia[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))],
@@ -210,9 +251,18 @@ def _payload_truth(scenario: Scenario) -> tuple[dict[str, JSONValue], dict[str, 
     return declared, {"name": "payload", "params": params}
 
 
-def twin_metadata(scenario: Scenario, plant: Plant, *, seed: int, duration: float, compensator: str | None,
-                  fell_at: float | None, contact_threshold: float, fall_reason: str | None = None,
-                  warnings: dict[str, int] | None = None) -> dict[str, JSONValue]:
+def twin_metadata(
+    scenario: Scenario,
+    plant: Plant,
+    *,
+    seed: int,
+    duration: float,
+    compensator: str | None,
+    fell_at: float | None,
+    contact_threshold: float,
+    fall_reason: str | None = None,
+    warnings: dict[str, int] | None = None,
+) -> dict[str, JSONValue]:
     """Return the /rina_logs/metadata record: declared payload (if declared), terrain, effects (ground truth)..."""
     declared, payload_effect = _payload_truth(scenario)
     effects: list[JSONValue] = [payload_effect, *(e.to_json() for e in scenario.all_effects())]

@@ -62,7 +62,11 @@ def dyn_pinv(jac: Mat, m_inv: Mat, damping: float) -> Mat:
 
 
 def prioritised_accelerations(
-    m_inv: Mat, jc: Mat, jc_drift: Mat, tasks: list[Task], damping: float = 1e-8,
+    m_inv: Mat,
+    jc: Mat,
+    jc_drift: Mat,
+    tasks: list[Task],
+    damping: float = 1e-8,
 ) -> Mat:
     """Return the commanded v̇ (nv,) from the contact constraint then ``tasks`` in priority order."""
     nv = m_inv.shape[0]
@@ -85,8 +89,17 @@ def prioritised_accelerations(
 
 
 def relax_and_solve(
-    mass_matrix: Mat, bias: Mat, jc: Mat, vdot_cmd: Mat, f_ref: Mat, mu: float, fz_min: float, fz_max: float,
-    tau_max: Mat, w_base: Mat, w_force: float,
+    mass_matrix: Mat,
+    bias: Mat,
+    jc: Mat,
+    vdot_cmd: Mat,
+    f_ref: Mat,
+    mu: float,
+    fz_min: float,
+    fz_max: float,
+    tau_max: Mat,
+    w_base: Mat,
+    w_force: float,
 ) -> WBICResult:
     """Return torques from the relaxation QP over (δ, f) with friction and torque-limit constraints.
 

@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="catalog Runs (source, robot, duration, payload, terrain, stages, gaps, diagnosis) into one Parquet file",
         description="Find every Run (*.parquet) under the folders and write one row per Run, read from its Parquet "
         f"footer only (not the data), with the columns: {', '.join(SCHEMA.names)}. Batch verbs select Runs from "
-        "it with --catalog FILE --where \"SQL\" (DuckDB), e.g. --where \"payload_label = '5lb-F' AND terrain = "
+        'it with --catalog FILE --where "SQL" (DuckDB), e.g. --where "payload_label = \'5lb-F\' AND terrain = '
         "'grass'\". Exit code 0: all catalogued; 1: some files were not Runs; 2: none was.",
     )
     p.add_argument("dirs", nargs="+", type=Path, metavar="DIR", help="folders of Runs (searched recursively) or Runs")

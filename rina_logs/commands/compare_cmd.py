@@ -110,4 +110,5 @@ def run(args: argparse.Namespace) -> int:
     if args.where is not None or args.catalog is not None:
         raise ConfigError("--where/--catalog select residual Runs: they need --open-loop")
     from rina_logs.replay.compare_report import closed_loop_compare
+
     return int(closed_loop_compare(args, config, _method_specs(args)))

@@ -99,34 +99,103 @@ def run(args: argparse.Namespace) -> int:
     raw = sorted((out / "runs").glob("*.parquet"))
     for path in raw:
         _call(Step(f"inspect {path.name}", ["inspect", str(path)]), steps, main)
-    _call(Step("estimate state, a_act and residuals", ["estimate", *map(str, raw), "--out", str(out / "estimated"),
-                                                       "--force"]), steps, main)
+    _call(
+        Step(
+            "estimate state, a_act and residuals",
+            ["estimate", *map(str, raw), "--out", str(out / "estimated"), "--force"],
+        ),
+        steps,
+        main,
+    )
     est = sorted((out / "estimated").glob("*.parquet"))
     train, ood, _undeclared = _classify(est)
     if len(train) < 2:
         raise ConfigError(f"the demo needs at least two centred, declared payload logs to train on; found {len(train)}")
     ds_train, ds_eval = out / "dataset", out / "dataset_eval"
-    _call(Step("build the training dataset (centred payloads)", ["dataset", "build", *map(str, train), "--out",
-                                                                  str(ds_train), "--force"]), steps, main)
-    _call(Step("build the evaluation dataset (training + off-centre payloads)",
-               ["dataset", "build", *map(str, train + ood), "--out", str(ds_eval), "--force"]), steps, main)
+    _call(
+        Step(
+            "build the training dataset (centred payloads)",
+            ["dataset", "build", *map(str, train), "--out", str(ds_train), "--force"],
+        ),
+        steps,
+        main,
+    )
+    _call(
+        Step(
+            "build the evaluation dataset (training + off-centre payloads)",
+            ["dataset", "build", *map(str, train + ood), "--out", str(ds_eval), "--force"],
+        ),
+        steps,
+        main,
+    )
     models = {kind: out / "models" / kind for kind in ("rina", "mlp")}
     for kind, folder in models.items():
-        _call(Step(f"train {kind} (short)", ["train", kind, str(ds_train), "--out", str(folder), "--steps",
-                                              str(args.steps), "--force"]), steps, main)
-    _call(Step("evaluate residual prediction", ["evaluate", *map(str, models.values()), str(ds_eval), "--out",
-                                                str(out / "evaluate"), "--force"]), steps, main)
+        _call(
+            Step(
+                f"train {kind} (short)",
+                ["train", kind, str(ds_train), "--out", str(folder), "--steps", str(args.steps), "--force"],
+            ),
+            steps,
+            main,
+        )
+    _call(
+        Step(
+            "evaluate residual prediction",
+            ["evaluate", *map(str, models.values()), str(ds_eval), "--out", str(out / "evaluate"), "--force"],
+        ),
+        steps,
+        main,
+    )
     replay_inputs = ood or train
-    _call(Step("replay Algorithm 2 open loop", ["replay", *map(str, replay_inputs), "--model",
-                                                *map(str, models.values()), "--law", "ls", "kalman",
-                                                "--out", str(out / "replay"), "--force"]), steps, main)
-    _call(Step("compare compensators open loop", ["compare", "--open-loop", *map(str, train + ood), "--model",
-                                                  *map(str, models.values()), "--law", "ls", "kalman",
-                                                  "--out", str(out / "compare"), "--force"]), steps, main)
+    _call(
+        Step(
+            "replay Algorithm 2 open loop",
+            [
+                "replay",
+                *map(str, replay_inputs),
+                "--model",
+                *map(str, models.values()),
+                "--law",
+                "ls",
+                "kalman",
+                "--out",
+                str(out / "replay"),
+                "--force",
+            ],
+        ),
+        steps,
+        main,
+    )
+    _call(
+        Step(
+            "compare compensators open loop",
+            [
+                "compare",
+                "--open-loop",
+                *map(str, train + ood),
+                "--model",
+                *map(str, models.values()),
+                "--law",
+                "ls",
+                "kalman",
+                "--out",
+                str(out / "compare"),
+                "--force",
+            ],
+        ),
+        steps,
+        main,
+    )
     # Field logs rarely say what is wrong with them: diagnose every log, declared or not.
     diag_inputs = est
-    _call(Step("diagnose the residual of every log",
-               ["diagnose", *map(str, diag_inputs), "--out", str(out / "diagnose"), "--force"]), steps, main)
+    _call(
+        Step(
+            "diagnose the residual of every log",
+            ["diagnose", *map(str, diag_inputs), "--out", str(out / "diagnose"), "--force"],
+        ),
+        steps,
+        main,
+    )
     replayed = sorted((out / "replay").rglob("*.parquet"))
     view_runs = [*replay_inputs[:1], *replayed[:3]]  # a log, and what each compensator would have done on it
     diagnosis = out / "diagnose" / "results.json"

@@ -96,8 +96,10 @@ def findings(out: Path) -> list[str]:
                          + (f"; {per}" if per else "") + ".")  # fmt: skip
         if truth:
             lines.append(f"  Ground truth (the twin wrote it into the log's metadata, undeclared): {'; '.join(truth)}.")
-        lines.append(f"  Files: {_link(out, f'diagnose/{run.stem}/params.json')}, the augmented model "
-                     f"{_link(out, f'diagnose/{run.stem}/augmented.xml')}.")
+        lines.append(
+            f"  Files: {_link(out, f'diagnose/{run.stem}/params.json')}, the augmented model "
+            f"{_link(out, f'diagnose/{run.stem}/augmented.xml')}."
+        )
     if not lines:
         lines.append("- No log shows a significant effect beyond what it declares.")
     if quiet:
@@ -125,8 +127,12 @@ def compensation_lines(out: Path) -> list[str]:
         return ["_(the open-loop comparison wrote no `compare/results.json`)_"]
     zero = float(avg["zero"])
     rows = [f"- {name}: {_change(zero, float(v))}" for name, v in avg.items() if name != "zero"]
-    return [f"Residual torque RMSE (N·m) averaged over the logs: uncompensated → after subtracting each "
-            f"compensator's causal prediction (open loop; {_link(out, 'compare/report.md')}):", "", *rows]
+    return [
+        f"Residual torque RMSE (N·m) averaged over the logs: uncompensated → after subtracting each "
+        f"compensator's causal prediction (open loop; {_link(out, 'compare/report.md')}):",
+        "",
+        *rows,
+    ]
 
 
 def _diagnosis_table(out: Path) -> list[str]:

@@ -38,20 +38,40 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--effects", metavar="A,B", help="comma-separated effects to test (default: all)")
     p.add_argument("--list-effects", action="store_true", help="list the effect registry and exit")
     p.add_argument("--blocks", type=int, default=SplitConfig.n_blocks, help="time blocks (default %(default)s)")
-    p.add_argument("--test-every", type=int, default=SplitConfig.test_every,
-                   help="hold out every N-th block (default %(default)s)")
-    p.add_argument("--min-gain", type=float, default=SelectionConfig.min_gain,
-                   help="share of the residual an effect must explain (default %(default)s)")
-    p.add_argument("--min-torque", type=float, default=SelectionConfig.min_torque_rms,
-                   help="smallest joint-torque RMS (N*m) an effect may have (default %(default)s)")
-    p.add_argument("--bootstrap", type=int, default=SelectionConfig.n_bootstrap,
-                   help="bootstrap resamples for uncertainties (default %(default)s)")
+    p.add_argument(
+        "--test-every", type=int, default=SplitConfig.test_every, help="hold out every N-th block (default %(default)s)"
+    )
+    p.add_argument(
+        "--min-gain",
+        type=float,
+        default=SelectionConfig.min_gain,
+        help="share of the residual an effect must explain (default %(default)s)",
+    )
+    p.add_argument(
+        "--min-torque",
+        type=float,
+        default=SelectionConfig.min_torque_rms,
+        help="smallest joint-torque RMS (N*m) an effect may have (default %(default)s)",
+    )
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=SelectionConfig.n_bootstrap,
+        help="bootstrap resamples for uncertainties (default %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default %(default)s)")
-    p.add_argument("--no-zoh", action="store_true",
-                   help="the command acts at its own time stamp (default: zero-order hold over the next period)")
-    p.add_argument("--command-period", type=float, metavar="S",
-                   help="seconds the controller holds each torque command (e.g. 0.002 for 500 Hz); default: fitted "
-                   "on the training blocks between 0 and the log's sample period")
+    p.add_argument(
+        "--no-zoh",
+        action="store_true",
+        help="the command acts at its own time stamp (default: zero-order hold over the next period)",
+    )
+    p.add_argument(
+        "--command-period",
+        type=float,
+        metavar="S",
+        help="seconds the controller holds each torque command (e.g. 0.002 for 500 Hz); default: fitted "
+        "on the training blocks between 0 and the log's sample period",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing report in DIR")
     add_where_args(p)
     p.set_defaults(func=run)
@@ -66,12 +86,18 @@ def _list_effects() -> int:
 
 def _config(args: argparse.Namespace) -> DiagnoseConfig:
     effects = tuple(EFFECTS) if not args.effects else tuple(e.strip() for e in args.effects.split(",") if e.strip())
-    selection = SelectionConfig(min_gain=args.min_gain, min_torque_rms=args.min_torque, n_bootstrap=args.bootstrap,
-                                seed=args.seed)
+    selection = SelectionConfig(
+        min_gain=args.min_gain, min_torque_rms=args.min_torque, n_bootstrap=args.bootstrap, seed=args.seed
+    )
     if args.min_torque < 0:
         raise ConfigError(f"--min-torque {args.min_torque} must be >= 0")
-    return DiagnoseConfig(effects=effects, split=SplitConfig(args.blocks, args.test_every), selection=selection,
-                          zero_order_hold=not args.no_zoh, command_period_s=args.command_period)
+    return DiagnoseConfig(
+        effects=effects,
+        split=SplitConfig(args.blocks, args.test_every),
+        selection=selection,
+        zero_order_hold=not args.no_zoh,
+        command_period_s=args.command_period,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,8 +123,15 @@ def run(args: argparse.Namespace) -> int:
     for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True):
         try:
             run_ = load_for_diagnosis(path)
-            rep = diagnose_to_folder(run_, robot_for(run_, args.robot, cache), config, out / name, name=name,
-                                     source=str(path), overwrite=args.force)
+            rep = diagnose_to_folder(
+                run_,
+                robot_for(run_, args.robot, cache),
+                config,
+                out / name,
+                name=name,
+                source=str(path),
+                overwrite=args.force,
+            )
         except RinaLogsError as err:
             if len(args.runs) == 1:
                 raise
@@ -120,9 +153,14 @@ def reproducing_command(args: argparse.Namespace) -> str:
         parts += ["--robot", str(args.robot)]
     if args.effects:
         parts += ["--effects", args.effects]
-    defaults = {"blocks": SplitConfig.n_blocks, "test_every": SplitConfig.test_every,
-                "min_gain": SelectionConfig.min_gain, "min_torque": SelectionConfig.min_torque_rms,
-                "bootstrap": SelectionConfig.n_bootstrap, "seed": 0}
+    defaults = {
+        "blocks": SplitConfig.n_blocks,
+        "test_every": SplitConfig.test_every,
+        "min_gain": SelectionConfig.min_gain,
+        "min_torque": SelectionConfig.min_torque_rms,
+        "bootstrap": SelectionConfig.n_bootstrap,
+        "seed": 0,
+    }
     for key, default in defaults.items():
         if getattr(args, key) != default:
             parts += [f"--{key.replace('_', '-')}", str(getattr(args, key))]

@@ -43,22 +43,52 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--kalman", choices=sorted(KALMAN_IMPLEMENTATIONS), default="banded",
                    help="implementation of the same filter and smoother: 'banded' (default, fastest), 'scan' "
                         "(parallel prefix scan) or 'filterpy' (the reference, per-step Python)")  # fmt: skip
-    p.add_argument("--config", type=Path, metavar="FILE",
-                   help="TOML with any EstimateConfig key at top level and KalmanConfig keys under [kalman] "
-                        "(see rina_logs/estimation/config.py and kalman.py); the options below override it")
-    p.add_argument("--sg-window", type=float, default=None, metavar="S",
-                   help=f"Savitzky-Golay window for joint derivatives, s (default {EstimateConfig.sg_window_s})")
-    p.add_argument("--sg-order", type=int, default=None, metavar="N",
-                   help=f"Savitzky-Golay polynomial order (default {EstimateConfig.sg_order})")
-    p.add_argument("--foot-radius", type=float, default=None, metavar="M",
-                   help=f"radius of the round feet, m (default {EstimateConfig.foot_radius_m}; 0 for point feet)")
-    p.add_argument("--no-foot-height", action="store_true",
-                   help="do not assume flat ground at z = 0 for planted feet (rough terrain)")
-    p.add_argument("--alignment", choices=ALIGNMENTS, default="zoh",
-                   help="pair the command at t_k with the motion over [t_k, t_k+1) ('zoh', default) or at t_k")
-    p.add_argument("--stance-prior", choices=STANCE_PRIORS, default="auto",
-                   help="start the stance-force estimate f̂ from the foot-force sensors (N) ('foot_force'; 'auto', "
-                        "default: when the Run has them) or use the minimum-norm split ('none')")
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="TOML with any EstimateConfig key at top level and KalmanConfig keys under [kalman] "
+        "(see rina_logs/estimation/config.py and kalman.py); the options below override it",
+    )
+    p.add_argument(
+        "--sg-window",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"Savitzky-Golay window for joint derivatives, s (default {EstimateConfig.sg_window_s})",
+    )
+    p.add_argument(
+        "--sg-order",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"Savitzky-Golay polynomial order (default {EstimateConfig.sg_order})",
+    )
+    p.add_argument(
+        "--foot-radius",
+        type=float,
+        default=None,
+        metavar="M",
+        help=f"radius of the round feet, m (default {EstimateConfig.foot_radius_m}; 0 for point feet)",
+    )
+    p.add_argument(
+        "--no-foot-height",
+        action="store_true",
+        help="do not assume flat ground at z = 0 for planted feet (rough terrain)",
+    )
+    p.add_argument(
+        "--alignment",
+        choices=ALIGNMENTS,
+        default="zoh",
+        help="pair the command at t_k with the motion over [t_k, t_k+1) ('zoh', default) or at t_k",
+    )
+    p.add_argument(
+        "--stance-prior",
+        choices=STANCE_PRIORS,
+        default="auto",
+        help="start the stance-force estimate f̂ from the foot-force sensors (N) ('foot_force'; 'auto', "
+        "default: when the Run has them) or use the minimum-norm split ('none')",
+    )
     p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
     execution.add_execution_args(p)
     add_where_args(p)
@@ -84,8 +114,15 @@ _ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): 
 
 def estimate_one(path: Path, target: Path, args: argparse.Namespace, config: EstimateConfig) -> list[str]:
     """Return the lines to print for one Run estimated into ``target`` (warnings first)."""
-    result, notes = estimate_with_notes(read_run(path), robot=args.robot, config=config, kalman=args.kalman,
-                                        alignment=args.alignment, stance_prior=args.stance_prior, cache=_ROBOTS)
+    result, notes = estimate_with_notes(
+        read_run(path),
+        robot=args.robot,
+        config=config,
+        kalman=args.kalman,
+        alignment=args.alignment,
+        stance_prior=args.stance_prior,
+        cache=_ROBOTS,
+    )
     out = write_run(result, target, inputs=[path], overwrite=True)
     return [f"warning: {path}: {note}" for note in notes] + [f"{path} -> {out}"]
 

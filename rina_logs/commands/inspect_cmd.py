@@ -84,10 +84,7 @@ def _print_log(d: dict[str, Any]) -> None:
     for t in d["topics"]:
         extra = f"  SKIPPED: {t['skipped']}" if t["skipped"] else ""
         rate = "n/a" if t["rate_hz"] is None else f"{t['rate_hz']:.2f}"
-        print(
-            f"  {t['topic']:<{width}}  {t['type']:<36} {t['count']:>8} msgs  {rate:>9} Hz"
-            f"  {t['encoding']}{extra}"
-        )
+        print(f"  {t['topic']:<{width}}  {t['type']:<36} {t['count']:>8} msgs  {rate:>9} Hz  {t['encoding']}{extra}")
     for note in d["notes"]:
         print(f"  note: {note}")
 

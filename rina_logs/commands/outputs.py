@@ -30,8 +30,9 @@ def require_inputs(paths: Iterable[Path | str]) -> None:
 def _not_an_input(out: Path, inputs: Sequence[Path], flag: str) -> None:
     for inp in inputs:
         if _same(out, inp):
-            raise OutputExists(f"{flag} is also an input; it would be overwritten; choose another {flag}", path=out,
-                               replaceable=False)
+            raise OutputExists(
+                f"{flag} is also an input; it would be overwritten; choose another {flag}", path=out, replaceable=False
+            )
 
 
 def check_out_folder(
@@ -44,14 +45,16 @@ def check_out_folder(
     """
     ins = [Path(p) for p in inputs]
     if out.exists() and not out.is_dir():
-        raise OutputExists(f"{flag} names an existing file, but it must be a folder; give a folder name", path=out,
-                           replaceable=False)
+        raise OutputExists(
+            f"{flag} names an existing file, but it must be a folder; give a folder name", path=out, replaceable=False
+        )
     _not_an_input(out, ins, flag)
     for target in targets:
         for inp in ins:
             if _same(target, inp):
-                raise OutputExists(f"the output would replace the input {inp}; choose another {flag}", path=target,
-                                   replaceable=False)
+                raise OutputExists(
+                    f"the output would replace the input {inp}; choose another {flag}", path=target, replaceable=False
+                )
         if target.exists() and not force:
             raise OutputExists("output exists", path=target)  # the CLI adds "; pass --force to replace it"
 
@@ -62,8 +65,9 @@ def check_new_folder(out: Path, *, force: bool, inputs: Sequence[Path | str] = (
     An existing empty folder is taken as it is; one with files in it needs ``force``.
     """
     if out.exists() and not out.is_dir():
-        raise OutputExists(f"{flag} names an existing file, but it must be a folder; give a folder name", path=out,
-                           replaceable=False)
+        raise OutputExists(
+            f"{flag} names an existing file, but it must be a folder; give a folder name", path=out, replaceable=False
+        )
     _not_an_input(out, [Path(p) for p in inputs], flag)
     if out.is_dir() and any(out.iterdir()) and not force:
         raise OutputExists("output folder exists", path=out)
@@ -88,11 +92,11 @@ def check_out_file(
         got = repr(out.suffix) if out.suffix else "no suffix"
         raise ConfigError(f"{flag} must end in one of {allowed}; got {got}", path=out)
     if out.is_dir() and not (folders and not out.suffix):
-        raise OutputExists(f"{flag} names an existing folder, but it must be a file; give a file name", path=out,
-                           replaceable=False)
+        raise OutputExists(
+            f"{flag} names an existing folder, but it must be a file; give a file name", path=out, replaceable=False
+        )
     if out.exists() and not out.is_dir() and folders and not out.suffix:
-        raise OutputExists(f"{flag} names an existing file, but this output is a folder", path=out,
-                           replaceable=False)
+        raise OutputExists(f"{flag} names an existing file, but this output is a folder", path=out, replaceable=False)
     _not_an_input(out, [Path(p) for p in inputs], flag)
     if out.exists() and not force:
         raise OutputExists("output exists", path=out)

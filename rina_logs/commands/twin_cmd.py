@@ -26,16 +26,24 @@ effect syntax: KIND:key=value,key=value (joint globs joined by '+'); `rina-logs 
 
 def register(subparsers: Any) -> None:
     """Add ``twin list`` and ``twin run``."""
-    twin = subparsers.add_parser("twin", help=command_help("twin"),
-                                 description="MuJoCo Go1 twin with the nominal WBIC controller; writes ros2-standard "
-                                             "logs (.mcap, .db3, .bag, .csv) with ground truth.",
-                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    twin = subparsers.add_parser(
+        "twin",
+        help=command_help("twin"),
+        description="MuJoCo Go1 twin with the nominal WBIC controller; writes ros2-standard "
+        "logs (.mcap, .db3, .bag, .csv) with ground truth.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = twin.add_subparsers(dest="twin_command", metavar="ACTION", required=True)
     lst = sub.add_parser("list", help="show scenarios, payloads, terrains, profiles, realism presets, effects")
     lst.add_argument("--scenarios", type=Path, help="also list the scenarios of this TOML file")
     lst.set_defaults(func=run_list)
-    r = sub.add_parser("run", help="simulate one scenario and write the log", epilog=EPILOG,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    r = sub.add_parser(
+        "run",
+        help="simulate one scenario and write the log",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     r.add_argument("--scenario", required=True, help="scenario name (see `twin list`)")
     r.add_argument("--scenarios", type=Path, help="TOML file with more [scenario.NAME] tables")
     r.add_argument("--payload", help="replace the scenario's payload condition (e.g. 10lb, 7.5lb-FL)")
@@ -45,16 +53,25 @@ def register(subparsers: Any) -> None:
     r.add_argument("--twin", help="replace the twin preset: go1 (default: MPC, armature, estimate error) or legacy")
     r.add_argument("--plant", type=Path, help="MJCF of the simulated robot (the controller keeps the nominal Go1)")
     r.add_argument("--compensator", default="none", help="compensator in the loop, NAME or NAME:ARG (default none)")
-    r.add_argument("--effect", action="append", default=[], metavar="KIND:K=V,...",
-                   help="inject an effect (repeatable), e.g. motor_scale:joints=FR_calf,scale=0.8")
+    r.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        metavar="KIND:K=V,...",
+        help="inject an effect (repeatable), e.g. motor_scale:joints=FR_calf,scale=0.8",
+    )
     r.add_argument("--undeclared", action="store_true", help="the log's metadata marks the --effect effects undeclared")
     r.add_argument("--undeclared-payload", action="store_true", help="leave the payload out of the log's metadata")
     r.add_argument("--duration", type=float, help="seconds to simulate (default: the profile's length)")
     r.add_argument("--seed", type=int, help="seed for terrain and sensor noise (default: the scenario's)")
     r.add_argument("--rate", type=float, help="rate of the joint/IMU topics in the log, Hz (default 500)")
-    r.add_argument("--sensors", choices=("full", "real"), default="full",
-                   help="full: every channel, ideal units (default); real: a real robot's set (joint positions, "
-                        "biased IMU at 250 Hz held on the log clock, foot counts; CSV only; gt_* kept)")
+    r.add_argument(
+        "--sensors",
+        choices=("full", "real"),
+        default="full",
+        help="full: every channel, ideal units (default); real: a real robot's set (joint positions, "
+        "biased IMU at 250 Hz held on the log clock, foot counts; CSV only; gt_* kept)",
+    )
     r.add_argument("--force", action="store_true", help="replace the output if it exists")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--out", type=Path, required=True, help="output log: FILE.{mcap,db3,bag,csv,lcm}")
@@ -71,8 +88,10 @@ def run_list(args: argparse.Namespace) -> int:
     scenarios = {**SCENARIOS, **(load_scenarios(args.scenarios) if args.scenarios else {})}
     print("scenarios:")
     for s in scenarios.values():
-        print(f"  {s.name:<16} payload={s.payload} terrain={s.terrain} profile={s.profile} realism={s.realism}"
-              f"{'  ' + s.description if s.description else ''}")
+        print(
+            f"  {s.name:<16} payload={s.payload} terrain={s.terrain} profile={s.profile} realism={s.realism}"
+            f"{'  ' + s.description if s.description else ''}"
+        )
     print("payloads (the 1.50 kg mount is always on):")
     for p in PAYLOADS.values():
         print(f"  {p.label:<10} {p.mass_kg:6.3f} kg at x={p.x:+.4f} m, y={p.y:+.4f} m")
@@ -111,8 +130,9 @@ def run_sim(args: argparse.Namespace) -> int:
     overridable = ("payload", "terrain", "profile", "realism", "twin")
     changes: dict[str, object] = {k: getattr(args, k) for k in overridable if getattr(args, k) is not None}
     if args.effect:
-        changes["effects"] = scenario.effects + tuple(parse_effect(e, declared=not args.undeclared)
-                                                      for e in args.effect)
+        changes["effects"] = scenario.effects + tuple(
+            parse_effect(e, declared=not args.undeclared) for e in args.effect
+        )
     if args.undeclared_payload:
         changes["declare_payload"] = False
     if args.seed is not None:
@@ -130,11 +150,17 @@ def run_sim(args: argparse.Namespace) -> int:
     if args.rate is not None and not 0 < args.rate <= 500:
         raise ConfigError(f"--rate {args.rate!r} must be in (0, 500] Hz")
     if args.sensors == "real" and (out.suffix.lower() != ".csv" or args.rate is not None):
-        raise ConfigError("--sensors real writes a CSV on the control clock: use --out FILE.csv and no --rate",
-                          path=out)
+        raise ConfigError(
+            "--sensors real writes a CSV on the control clock: use --out FILE.csv and no --rate", path=out
+        )
     start = time.perf_counter()
-    log = simulate(scenario, duration=args.duration, plant=args.plant, compensator=compensator,
-                   progress=not args.no_progress and sys.stderr.isatty())
+    log = simulate(
+        scenario,
+        duration=args.duration,
+        plant=args.plant,
+        compensator=compensator,
+        progress=not args.no_progress and sys.stderr.isatty(),
+    )
     wall = time.perf_counter() - start
     if args.sensors == "real":
         from rina_logs.replay.twin.sensors import write_real_sensors

@@ -43,8 +43,13 @@ def register(subparsers: Any) -> None:
     target.add_argument("--save", type=Path, metavar="FILE.rrd", help="write the recording to this file (atomic)")
     target.add_argument("--spawn", action="store_true", help="start a local rerun viewer and stream into it")
     p.add_argument("--diagnosis", type=Path, metavar="FILE", help="results.json of `rina-logs diagnose` to annotate")
-    p.add_argument("--name", action="append", dest="names", metavar="NAME",
-                   help="source name per Run, in order (repeat once per Run; default: file stems)")
+    p.add_argument(
+        "--name",
+        action="append",
+        dest="names",
+        metavar="NAME",
+        help="source name per Run, in order (repeat once per Run; default: file stems)",
+    )
     p.add_argument("--model", type=Path, metavar="PATH", help="robot model (MJCF .xml or .urdf; default: bundled Go1)")
     p.add_argument("--force", action="store_true", help="replace an existing --save file")
     p.set_defaults(func=run)

@@ -43,9 +43,16 @@ class ModelEffect:
     def to_json(self) -> dict[str, Any]:
         """Return the JSON record of this effect."""
         c = self.candidate
-        return {"effect": c.effect, "target": c.target, "joints": [JOINT_NAMES[j] for j in c.joints],
-                "option": c.option, "at": list(c.at), "params": self.params, "stderr": self.stderr,
-                "coefficients": self.coefficients}
+        return {
+            "effect": c.effect,
+            "target": c.target,
+            "joints": [JOINT_NAMES[j] for j in c.joints],
+            "option": c.option,
+            "at": list(c.at),
+            "params": self.params,
+            "stderr": self.stderr,
+            "coefficients": self.coefficients,
+        }
 
     @classmethod
     def from_json(cls, raw: Any, where: str) -> ModelEffect:
@@ -55,14 +62,23 @@ class ModelEffect:
             if name not in EFFECTS:
                 raise ConfigError(f"{where}: unknown effect {name!r}; known: {', '.join(EFFECTS)}")
             joints = tuple(JOINT_NAMES.index(j) for j in raw["joints"])
-            cand = Candidate(name, str(raw["target"]), joints, float(raw.get("option", 0.0)),
-                             tuple(float(x) for x in raw.get("at", ())))
+            cand = Candidate(
+                name,
+                str(raw["target"]),
+                joints,
+                float(raw.get("option", 0.0)),
+                tuple(float(x) for x in raw.get("at", ())),
+            )
             params = {str(k): float(v) for k, v in raw["params"].items()}
             missing = [p for p, _ in EFFECTS[name].parameters if p not in params]
             if missing:
                 raise ConfigError(f"{where}: effect {name!r} lacks parameter(s) {missing}")
-            return cls(cand, params, {str(k): float(v) for k, v in raw.get("stderr", {}).items()},
-                       [float(x) for x in raw.get("coefficients", [])])
+            return cls(
+                cand,
+                params,
+                {str(k): float(v) for k, v in raw.get("stderr", {}).items()},
+                [float(x) for x in raw.get("coefficients", [])],
+            )
         except (KeyError, TypeError, ValueError) as err:
             raise ConfigError(f"{where}: malformed effect record ({err!r})") from err
 
@@ -79,8 +95,9 @@ def augmented_tree(base_model: Path, effects: list[ModelEffect]) -> tuple[ET.Ele
     return root, notes
 
 
-def params_document(effects: list[ModelEffect], *, base_model: Path, augmented_model: str, command_shift_s: float,
-                    payload: PayloadInfo) -> dict[str, Any]:
+def params_document(
+    effects: list[ModelEffect], *, base_model: Path, augmented_model: str, command_shift_s: float, payload: PayloadInfo
+) -> dict[str, Any]:
     """Return the params JSON document (read back by :func:`load_params`)."""
     return {
         "schema": PARAMS_SCHEMA, "base_model": str(base_model), "base_model_sha256": sha256_file(base_model),
@@ -90,15 +107,23 @@ def params_document(effects: list[ModelEffect], *, base_model: Path, augmented_m
     }  # fmt: skip
 
 
-def write_augmented(out_dir: Path, effects: list[ModelEffect], *, base_model: Path, command_shift_s: float,
-                    payload: PayloadInfo, overwrite: bool = False) -> tuple[Path, Path, list[str]]:
+def write_augmented(
+    out_dir: Path,
+    effects: list[ModelEffect],
+    *,
+    base_model: Path,
+    command_shift_s: float,
+    payload: PayloadInfo,
+    overwrite: bool = False,
+) -> tuple[Path, Path, list[str]]:
     """Write ``augmented.xml`` and ``params.json`` into ``out_dir``; return both paths and the edit notes."""
     root, notes = augmented_tree(base_model, effects)
     xml_text = "<!-- written by rina-logs diagnose: the nominal model plus the effects found -->\n"
     xml_text += ET.tostring(root, encoding="unicode")
     xml_path = atomic_write_bytes(out_dir / "augmented.xml", xml_text.encode(), overwrite=overwrite)
-    doc = params_document(effects, base_model=base_model, augmented_model=xml_path.name,
-                          command_shift_s=command_shift_s, payload=payload)
+    doc = params_document(
+        effects, base_model=base_model, augmented_model=xml_path.name, command_shift_s=command_shift_s, payload=payload
+    )
     json_path = atomic_write_bytes(out_dir / "params.json", json.dumps(doc, indent=2).encode(), overwrite=overwrite)
     return xml_path, json_path, notes
 
@@ -119,8 +144,13 @@ def load_params(path: str | Path) -> tuple[dict[str, Any], list[ModelEffect]]:
     return doc, [ModelEffect.from_json(r, f"{p}: effects[{i}]") for i, r in enumerate(raw)]
 
 
-def motor_side_torque(effects: list[ModelEffect], q: FloatArray, dq: FloatArray, tau_applied: FloatArray,
-                      tau_delayed: dict[float, FloatArray]) -> FloatArray:
+def motor_side_torque(
+    effects: list[ModelEffect],
+    q: FloatArray,
+    dq: FloatArray,
+    tau_applied: FloatArray,
+    tau_delayed: dict[float, FloatArray],
+) -> FloatArray:
     """Return the torque (N, 12) the motor-side effects add to the nominal applied command.
 
     ``tau_delayed`` maps each delay (s) to the command that long before the nominal one.
@@ -135,9 +165,16 @@ def motor_side_torque(effects: list[ModelEffect], q: FloatArray, dq: FloatArray,
     return extra
 
 
-def augmented_residual(augmented_xml: Path, motion: Motion, effects: list[ModelEffect], *, payload: PayloadInfo,
-                       zero_order_hold: bool, joint_names: list[str],
-                       command_shift_s: float | None = None) -> tuple[DynamicsTerms, RobotModel]:
+def augmented_residual(
+    augmented_xml: Path,
+    motion: Motion,
+    effects: list[ModelEffect],
+    *,
+    payload: PayloadInfo,
+    zero_order_hold: bool,
+    joint_names: list[str],
+    command_shift_s: float | None = None,
+) -> tuple[DynamicsTerms, RobotModel]:
     """Return the DynamicsTerms of ``motion`` against the augmented model and the JSON's motor-side effects.
 
     ``command_shift_s`` is the command lag of the diagnosis (``RunDiagnosis.terms.command_shift_s``); None: dt/2.
@@ -145,8 +182,11 @@ def augmented_residual(augmented_xml: Path, motion: Motion, effects: list[ModelE
     robot = with_declared_payload(load_robot(augmented_xml, joint_names=tuple(joint_names)), payload)
     terms = compute_terms(robot, motion, zero_order_hold=zero_order_hold, command_shift_s=command_shift_s)
     applied = terms.applied_tau_cmd()
-    delays = {e.params["delay_ms"] * 1e-3: terms.delayed_tau_cmd(e.params["delay_ms"] * 1e-3) for e in effects
-              if e.candidate.effect == "command_delay"}
+    delays = {
+        e.params["delay_ms"] * 1e-3: terms.delayed_tau_cmd(e.params["delay_ms"] * 1e-3)
+        for e in effects
+        if e.candidate.effect == "command_delay"
+    }
     extra = motor_side_torque(effects, terms.motion.q, terms.motion.dq, applied, delays)
     total = terms.tau_nominal - terms.joint_torques(applied + extra)
     terms.residual = terms.project(total)

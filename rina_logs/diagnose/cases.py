@@ -67,8 +67,17 @@ def payload_plant(folder: Path, mass: float, com: tuple[float, float, float]) ->
     return path
 
 
-def twin_run(folder: Path, name: str, effects: tuple[str, ...] | list[str] = (), *, plant: Path | None = None,
-             duration: float = TWIN_SECONDS, profile: str = "indoor", seed: int = 0, scenario: str = "mount") -> Run:
+def twin_run(
+    folder: Path,
+    name: str,
+    effects: tuple[str, ...] | list[str] = (),
+    *,
+    plant: Path | None = None,
+    duration: float = TWIN_SECONDS,
+    profile: str = "indoor",
+    seed: int = 0,
+    scenario: str = "mount",
+) -> Run:
     """Return the Run of a twin log with these undeclared effects (simulated, written as .mcap, imported)."""
     from rina_logs.importers.pipeline import import_log
     from rina_logs.importers.presets import get_preset

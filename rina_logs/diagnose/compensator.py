@@ -47,7 +47,8 @@ class PhysicsCompensator:
             if e.candidate.effect == "motor_scale":
                 self.scale[list(e.candidate.joints)] *= e.params["scale"]
         self.torque_effects: list[ModelEffect] = [
-            e for e in self.effects if e.candidate.effect in ("joint_friction", "joint_spring", "torque_bias")]
+            e for e in self.effects if e.candidate.effect in ("joint_friction", "joint_spring", "torque_bias")
+        ]
         self.nominal: RobotModel | None = None
         self.augmented: RobotModel | None = None
         if any(e.candidate.effect in INERTIAL for e in self.effects):

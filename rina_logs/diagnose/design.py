@@ -92,9 +92,15 @@ def subset_terms(terms: DynamicsTerms, rows: IntArray) -> DynamicsTerms:
     fields = {k: getattr(m, k)[rows] for k in m.__dataclass_fields__ if k != "sources"}
     motion = type(m)(**fields, sources=m.sources)
     return DynamicsTerms(
-        robot=terms.robot, motion=motion, tau_nominal=terms.tau_nominal[rows], projector=terms.projector[rows],
-        regressor_trunk=terms.regressor_trunk[rows], regressor_links=terms.regressor_links[rows],
-        residual=terms.residual[rows], history_t=terms.history_t, history_tau_cmd=terms.history_tau_cmd,
+        robot=terms.robot,
+        motion=motion,
+        tau_nominal=terms.tau_nominal[rows],
+        projector=terms.projector[rows],
+        regressor_trunk=terms.regressor_trunk[rows],
+        regressor_links=terms.regressor_links[rows],
+        residual=terms.residual[rows],
+        history_t=terms.history_t,
+        history_tau_cmd=terms.history_tau_cmd,
         command_shift_s=terms.command_shift_s,
     )
 
@@ -144,7 +150,16 @@ def build_design(terms: DynamicsTerms, candidates: Sequence[Candidate], split: S
         cross[b] = a.T @ r
         energy[b] = r @ r
     return Design(
-        candidates=list(candidates), slices=slices, gram=gram, cross=cross, energy=energy, weights=weights,
-        gram_joints=gram_joints, fixed=_fixed_values(candidates),
-        block_of_sample=block, train_blocks=train, test_blocks=test, n_samples=counts,
+        candidates=list(candidates),
+        slices=slices,
+        gram=gram,
+        cross=cross,
+        energy=energy,
+        weights=weights,
+        gram_joints=gram_joints,
+        fixed=_fixed_values(candidates),
+        block_of_sample=block,
+        train_blocks=train,
+        test_blocks=test,
+        n_samples=counts,
     )

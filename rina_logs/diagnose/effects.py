@@ -80,10 +80,14 @@ def _per_joint(effect: str) -> list[Candidate]:
 
 def _joint_groups(effect: str) -> list[Candidate]:
     out = _per_joint(effect)
-    out += [Candidate(effect, f"{leg} leg", tuple(i for i, j in enumerate(JOINT_NAMES) if j.startswith(leg)))
-            for leg in LEGS]
-    out += [Candidate(effect, f"{kind} joints", tuple(i for i, j in enumerate(JOINT_NAMES) if j.endswith(kind)))
-            for kind in JOINT_TYPES]
+    out += [
+        Candidate(effect, f"{leg} leg", tuple(i for i, j in enumerate(JOINT_NAMES) if j.startswith(leg)))
+        for leg in LEGS
+    ]
+    out += [
+        Candidate(effect, f"{kind} joints", tuple(i for i, j in enumerate(JOINT_NAMES) if j.endswith(kind)))
+        for kind in JOINT_TYPES
+    ]
     out.append(Candidate(effect, "all joints", tuple(range(len(JOINT_NAMES)))))
     return out
 
@@ -171,8 +175,14 @@ def _rigid_physical(theta: FloatArray, cand: Candidate) -> Physical:
     xx, xy, yy, xz, yz, zz = (theta[:, k] for k in range(4, 10))
     shift = m[:, None, None] * (np.einsum("ni,ni->n", c, c)[:, None, None] * np.eye(3) - np.einsum("ni,nj->nij", c, c))
     i_com = np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], 1) - shift
-    out.update(ixx=i_com[:, 0, 0], iyy=i_com[:, 1, 1], izz=i_com[:, 2, 2], ixy=i_com[:, 0, 1], ixz=i_com[:, 0, 2],
-               iyz=i_com[:, 1, 2])
+    out.update(
+        ixx=i_com[:, 0, 0],
+        iyy=i_com[:, 1, 1],
+        izz=i_com[:, 2, 2],
+        ixy=i_com[:, 0, 1],
+        ixz=i_com[:, 0, 2],
+        iyz=i_com[:, 1, 2],
+    )
     return out
 
 
@@ -195,9 +205,11 @@ def _rigid_mjcf(root: ET.Element, cand: Candidate, p: Mapping[str, float]) -> st
     com = (p["com_x"], p["com_y"], p["com_z"])
     i = inertia_matrix(p)
     mjcf.add_rigid_body(root, "trunk", "diagnosed_payload", p["mass"], com, i.tolist())
-    return (f"body 'diagnosed_payload' on the trunk: {p['mass']:.3f} kg at "
-            f"({com[0]:.3f}, {com[1]:.3f}, {com[2]:.3f}) m, "
-            f"inertia diag ({i[0, 0]:.4g}, {i[1, 1]:.4g}, {i[2, 2]:.4g}) kg*m^2")
+    return (
+        f"body 'diagnosed_payload' on the trunk: {p['mass']:.3f} kg at "
+        f"({com[0]:.3f}, {com[1]:.3f}, {com[2]:.3f}) m, "
+        f"inertia diag ({i[0, 0]:.4g}, {i[1, 1]:.4g}, {i[2, 2]:.4g}) kg*m^2"
+    )
 
 
 def _link_candidates(dt: float) -> list[Candidate]:
@@ -228,8 +240,7 @@ def _friction_candidates(dt: float) -> list[Candidate]:
 
 def _friction_regressor(terms: DynamicsTerms, cand: Candidate) -> FloatArray:
     dq = terms.motion.dq
-    return -np.concatenate([_on_joints(terms, cand, dq),
-                            _on_joints(terms, cand, np.tanh(dq / cand.option))], axis=-1)
+    return -np.concatenate([_on_joints(terms, cand, dq), _on_joints(terms, cand, np.tanh(dq / cand.option))], axis=-1)
 
 
 def _friction_physical(theta: FloatArray, cand: Candidate) -> Physical:
@@ -294,9 +305,7 @@ def _bias_mjcf(root: ET.Element, cand: Candidate, p: Mapping[str, float]) -> str
     return f"torque bias {p['bias']:.4g} N*m on {cand.target}: MJCF has no motor offset, kept in the params JSON"
 
 
-def _bias_torque(
-    p: Mapping[str, float], cand: Candidate, q: FloatArray, dq: FloatArray, tau: FloatArray
-) -> FloatArray:
+def _bias_torque(p: Mapping[str, float], cand: Candidate, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
     return _joint_mask(cand, np.full((len(q), len(cand.joints)), p["bias"]))
 
 
@@ -353,35 +362,107 @@ def _delay_mjcf(root: ET.Element, cand: Candidate, p: Mapping[str, float]) -> st
 EFFECTS: dict[str, Effect] = {
     e.name: e
     for e in (
-        Effect("payload", "unmodelled point payload on the trunk: mass and centre of mass (trunk frame)",
-               (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m")), 4,
-               lambda dt: [Candidate("payload", "trunk", ())], _payload_regressor, _mass_physical,
-               _payload_plausible, _payload_mjcf, "trunk_inertia"),
-        Effect("payload_rigid", "unmodelled rigid payload on the trunk: mass, centre of mass and inertia about it",
-               (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m"),
-                *((k, "kg*m^2") for k in _INERTIA_KEYS)),
-               10, lambda dt: [Candidate("payload_rigid", "trunk", ())], _rigid_regressor, _rigid_physical,
-               _rigid_plausible, _rigid_mjcf, "trunk_inertia"),
-        Effect("joint_friction", "viscous + Coulomb joint friction, per joint, per leg, per joint type or all",
-               (("viscous", "N*m*s/rad"), ("coulomb", "N*m"), ("coulomb_velocity", "rad/s")), 2,
-               _friction_candidates, _friction_regressor, _friction_physical,
-               _friction_plausible, _friction_mjcf, "joint_friction", _friction_torque),
-        Effect("motor_scale", "motor torque scale per joint (weak or strong motor): applied = scale x command",
-               (("scale", "1"),), 1, lambda dt: _per_joint("motor_scale"), _scale_regressor, _scale_physical,
-               _scale_plausible, _scale_mjcf, "motor_scale", _scale_torque),
-        Effect("torque_bias", "constant torque offset per joint", (("bias", "N*m"),), 1,
-               lambda dt: _per_joint("torque_bias"), _bias_regressor, _bias_physical, _bias_plausible,
-               _bias_mjcf, "joint_offset", _bias_torque),
-        Effect("joint_spring", "joint spring about a rest angle, per joint",
-               (("stiffness", "N*m/rad"), ("rest", "rad")), 2, lambda dt: _per_joint("joint_spring"),
-               _spring_regressor, _spring_physical, _spring_plausible, _spring_mjcf, "joint_offset",
-               _spring_torque),
-        Effect("command_delay", "the motors apply the command of `delay` ago (searched on a grid of dt/2, refined)",
-               (("delay_ms", "ms"),), 1, _delay_candidates, _delay_regressor, _delay_physical,
-               _delay_plausible, _delay_mjcf, "command_delay", fixed=(1.0,)),
-        Effect("link_mass", "extra mass on one leg link: mass and its position in the link frame",
-               (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m")), 4, _link_candidates,
-               _link_regressor, _mass_physical, _link_plausible, _link_mjcf, "link_mass"),
+        Effect(
+            "payload",
+            "unmodelled point payload on the trunk: mass and centre of mass (trunk frame)",
+            (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m")),
+            4,
+            lambda dt: [Candidate("payload", "trunk", ())],
+            _payload_regressor,
+            _mass_physical,
+            _payload_plausible,
+            _payload_mjcf,
+            "trunk_inertia",
+        ),
+        Effect(
+            "payload_rigid",
+            "unmodelled rigid payload on the trunk: mass, centre of mass and inertia about it",
+            (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m"), *((k, "kg*m^2") for k in _INERTIA_KEYS)),
+            10,
+            lambda dt: [Candidate("payload_rigid", "trunk", ())],
+            _rigid_regressor,
+            _rigid_physical,
+            _rigid_plausible,
+            _rigid_mjcf,
+            "trunk_inertia",
+        ),
+        Effect(
+            "joint_friction",
+            "viscous + Coulomb joint friction, per joint, per leg, per joint type or all",
+            (("viscous", "N*m*s/rad"), ("coulomb", "N*m"), ("coulomb_velocity", "rad/s")),
+            2,
+            _friction_candidates,
+            _friction_regressor,
+            _friction_physical,
+            _friction_plausible,
+            _friction_mjcf,
+            "joint_friction",
+            _friction_torque,
+        ),
+        Effect(
+            "motor_scale",
+            "motor torque scale per joint (weak or strong motor): applied = scale x command",
+            (("scale", "1"),),
+            1,
+            lambda dt: _per_joint("motor_scale"),
+            _scale_regressor,
+            _scale_physical,
+            _scale_plausible,
+            _scale_mjcf,
+            "motor_scale",
+            _scale_torque,
+        ),
+        Effect(
+            "torque_bias",
+            "constant torque offset per joint",
+            (("bias", "N*m"),),
+            1,
+            lambda dt: _per_joint("torque_bias"),
+            _bias_regressor,
+            _bias_physical,
+            _bias_plausible,
+            _bias_mjcf,
+            "joint_offset",
+            _bias_torque,
+        ),
+        Effect(
+            "joint_spring",
+            "joint spring about a rest angle, per joint",
+            (("stiffness", "N*m/rad"), ("rest", "rad")),
+            2,
+            lambda dt: _per_joint("joint_spring"),
+            _spring_regressor,
+            _spring_physical,
+            _spring_plausible,
+            _spring_mjcf,
+            "joint_offset",
+            _spring_torque,
+        ),
+        Effect(
+            "command_delay",
+            "the motors apply the command of `delay` ago (searched on a grid of dt/2, refined)",
+            (("delay_ms", "ms"),),
+            1,
+            _delay_candidates,
+            _delay_regressor,
+            _delay_physical,
+            _delay_plausible,
+            _delay_mjcf,
+            "command_delay",
+            fixed=(1.0,),
+        ),
+        Effect(
+            "link_mass",
+            "extra mass on one leg link: mass and its position in the link frame",
+            (("mass", "kg"), ("com_x", "m"), ("com_y", "m"), ("com_z", "m")),
+            4,
+            _link_candidates,
+            _link_regressor,
+            _mass_physical,
+            _link_plausible,
+            _link_mjcf,
+            "link_mass",
+        ),
     )
 }
 

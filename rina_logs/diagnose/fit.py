@@ -95,8 +95,11 @@ def _sums(design: Design, weights: FloatArray, cols: npt.NDArray[np.int64]) -> t
         if key not in cache:
             if len(cache) > 64:
                 cache.clear()
-            cache[key] = (np.tensordot(weights, design.gram, axes=1), np.tensordot(weights, design.cross, axes=1),
-                          float(weights @ design.energy))
+            cache[key] = (
+                np.tensordot(weights, design.gram, axes=1),
+                np.tensordot(weights, design.cross, axes=1),
+                float(weights @ design.energy),
+            )
         gram, rhs, energy = cache[key]
         return gram[np.ix_(cols, cols)], rhs[cols], energy
     used = np.flatnonzero(weights)
@@ -160,8 +163,9 @@ def physical_params(design: Design, chosen: Sequence[int], theta: FloatArray) ->
     return out
 
 
-def joint_torque_rms(design: Design, chosen: Sequence[int], theta: FloatArray, slot: int,
-                     blocks: npt.NDArray[np.int64]) -> float:
+def joint_torque_rms(
+    design: Design, chosen: Sequence[int], theta: FloatArray, slot: int, blocks: npt.NDArray[np.int64]
+) -> float:
     """Return the RMS joint torque (N*m) that chosen candidate ``slot`` predicts on the given blocks."""
     start = sum(EFFECTS[design.candidates[c].effect].n_coefficients for c in chosen[:slot])
     cols = design.columns([chosen[slot]])
@@ -186,8 +190,9 @@ def _implausible(design: Design, chosen: Sequence[int], config: SelectionConfig)
     return None
 
 
-def select(design: Design, config: SelectionConfig) -> tuple[list[int], list[float], list[dict[str, float | str]],
-                                                            list[dict[str, str]]]:
+def select(
+    design: Design, config: SelectionConfig
+) -> tuple[list[int], list[float], list[dict[str, float | str]], list[dict[str, str]]]:
     """Return (chosen candidate indices, their CV gains, the selection log, rejected candidates)."""
     groups: dict[tuple[str, str], list[int]] = {}
     for i, c in enumerate(design.candidates):
@@ -220,16 +225,22 @@ def select(design: Design, config: SelectionConfig) -> tuple[list[int], list[flo
                 continue
             best = (gain, m, cv)
         if best is None or best[0] < config.min_gain:
-            steps.append({"step": len(chosen) + 1, "stop": "no candidate explains enough of the residual",
-                          "best_gain": 0.0 if runner_up is None else runner_up[0],
-                          "best_candidate": "" if runner_up is None else runner_up[1]})
+            steps.append(
+                {
+                    "step": len(chosen) + 1,
+                    "stop": "no candidate explains enough of the residual",
+                    "best_gain": 0.0 if runner_up is None else runner_up[0],
+                    "best_candidate": "" if runner_up is None else runner_up[1],
+                }
+            )
             break
         gain, m, cv = best
         chosen.append(m)
         gains.append(gain)
         current = cv
-        steps.append({"step": len(chosen), "added": design.candidates[m].label, "cv_gain": gain,
-                      "cv_error_share": cv / base})
+        steps.append(
+            {"step": len(chosen), "added": design.candidates[m].label, "cv_gain": gain, "cv_error_share": cv / base}
+        )
     return chosen, gains, steps, rejected
 
 
@@ -286,20 +297,27 @@ def diagnose_design(design: Design, config: SelectionConfig | None = None) -> Di
         if k == delay_slot and delay_s is not None:
             params["delay_ms"] = delay_s * 1e3
         stderr = {name: float(np.nanstd(samples[k][name])) for name in params}
-        found.append(FoundEffect(
-            candidate=design.candidates[c], coefficients=[float(x) for x in theta[start : start + n_coef]],
-            params=params, stderr=stderr, heldout_share=(previous - after_k) / before if before > 0 else 0.0,
-            cv_gain=gains[k],
-        ))
+        found.append(
+            FoundEffect(
+                candidate=design.candidates[c],
+                coefficients=[float(x) for x in theta[start : start + n_coef]],
+                params=params,
+                stderr=stderr,
+                heldout_share=(previous - after_k) / before if before > 0 else 0.0,
+                cv_gain=gains[k],
+            )
+        )
         previous = after_k
         start += n_coef
     after = _sse(design, test_w, cols, theta) if chosen else before
-    return Diagnosis(found=found, heldout_energy_before=before, heldout_energy_after=after, steps=steps,
-                     rejected=rejected)
+    return Diagnosis(
+        found=found, heldout_energy_before=before, heldout_energy_after=after, steps=steps, rejected=rejected
+    )
 
 
-def _bootstrap(design: Design, chosen: list[int], delay_slot: int | None,
-               config: SelectionConfig) -> list[dict[str, FloatArray]]:
+def _bootstrap(
+    design: Design, chosen: list[int], delay_slot: int | None, config: SelectionConfig
+) -> list[dict[str, FloatArray]]:
     """Return, per chosen candidate, each physical parameter over bootstrap resamples of the training blocks."""
     rng = np.random.default_rng(config.seed)
     train = design.train_blocks
@@ -315,5 +333,7 @@ def _bootstrap(design: Design, chosen: list[int], delay_slot: int | None,
         if delay_slot is not None and delay_s is not None:
             params[delay_slot]["delay_ms"] = delay_s * 1e3
         rows.append(params)
-    return [{name: np.array([r[k][name] for r in rows]) for name in (rows[0][k] if rows else {})}
-            for k in range(len(chosen))]
+    return [
+        {name: np.array([r[k][name] for r in rows]) for name in (rows[0][k] if rows else {})}
+        for k in range(len(chosen))
+    ]

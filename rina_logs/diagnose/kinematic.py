@@ -155,8 +155,11 @@ def kinematic_section(effects: list[KinematicEffect]) -> str:
     for e in effects:
         value = ", ".join(f"{v:.4f} ± {s:.4f}" for v, s in zip(e.value, e.std, strict=True))
         lines.append(f"| {e.effect} | {value} | {e.before:.4f} | {e.after:.4f} | {'yes' if e.found else 'no'} |")
-    lines += ["", f"Held-out metric: {effects[0].metric}; accelerometer bias: {effects[1].metric}." if effects else "",
-              ""]
+    lines += [
+        "",
+        f"Held-out metric: {effects[0].metric}; accelerometer bias: {effects[1].metric}." if effects else "",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -168,6 +171,8 @@ def observability_warnings(run: Run) -> list[str]:
         return []
     why = "its foot sensors are raw counts, not newtons" if counts else "the Run has no foot-force channel"
     source = est.params.get("contact_source", "?") if est is not None else "?"
-    return [f"stance force split not observable: {why}; contacts came from {source} and the stance forces only "
-            "from the base wrench (minimum norm), so an unmodelled payload or link mass can show up as other, "
-            "phantom effects: confidence lowered, found effects need confirming on a log with foot forces"]
+    return [
+        f"stance force split not observable: {why}; contacts came from {source} and the stance forces only "
+        "from the base wrench (minimum norm), so an unmodelled payload or link mass can show up as other, "
+        "phantom effects: confidence lowered, found effects need confirming on a log with foot forces"
+    ]

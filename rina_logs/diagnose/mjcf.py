@@ -49,8 +49,9 @@ def add_point_mass(root: ET.Element, parent_body: str, name: str, mass: float, c
     parent.insert(first_body, body)
 
 
-def add_rigid_body(root: ET.Element, parent_body: str, name: str, mass: float, com: Sequence[float],
-                   inertia: Sequence[Sequence[float]]) -> None:
+def add_rigid_body(
+    root: ET.Element, parent_body: str, name: str, mass: float, com: Sequence[float], inertia: Sequence[Sequence[float]]
+) -> None:
     """Add a fixed child body ``name``: ``mass`` at ``com`` with the 3x3 ``inertia`` about its COM (parent axes)."""
     add_point_mass(root, parent_body, name, mass, com)
     body = find(root, "body", name)

@@ -144,18 +144,35 @@ def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_g
         raise MissingField("diagnosis needs contact flags: contact_<leg> (estimate) or gt_contact_<leg>", path=run.path)
     contact_raw = run.array(contact_col)
     tau_cmd = run.array("tau_cmd")
-    sources.update(base_pos=pos_col or "zeros (no position column)", base_quat=quat_col, base_linvel=linvel_col,
-                   base_angvel=angvel_col, contact=contact_col)
+    sources.update(
+        base_pos=pos_col or "zeros (no position column)",
+        base_quat=quat_col,
+        base_linvel=linvel_col,
+        base_angvel=angvel_col,
+        contact=contact_col,
+    )
     sources["tau_cmd"] = "tau_cmd"
-    stacked = np.hstack([q, dq, ddq, base_quat, base_linvel, base_angvel, base_linacc, base_angacc, contact_raw,
-                         tau_cmd])
+    stacked = np.hstack(
+        [q, dq, ddq, base_quat, base_linvel, base_angvel, base_linacc, base_angacc, contact_raw, tau_cmd]
+    )
     valid = np.all(np.isfinite(stacked), axis=1)
     contact = np.nan_to_num(contact_raw) > 0.5
     valid &= ~near_contact_change(contact, dt, transition_guard_s)
     return Motion(
-        t=t, q=q, dq=dq, ddq=ddq, base_pos=base_pos, base_quat=base_quat, base_linvel=base_linvel,
-        base_angvel=base_angvel, base_linacc=base_linacc, base_angacc=base_angacc,
-        contact=contact, tau_cmd=tau_cmd, valid=valid, sources=sources,
+        t=t,
+        q=q,
+        dq=dq,
+        ddq=ddq,
+        base_pos=base_pos,
+        base_quat=base_quat,
+        base_linvel=base_linvel,
+        base_angvel=base_angvel,
+        base_linacc=base_linacc,
+        base_angacc=base_angacc,
+        contact=contact,
+        tau_cmd=tau_cmd,
+        valid=valid,
+        sources=sources,
     )
 
 

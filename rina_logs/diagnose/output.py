@@ -17,23 +17,54 @@ from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run, atomic_write_bytes, run_filename
 
 
-def diagnose_to_folder(run: Run, robot: RobotModel, config: DiagnoseConfig, out_dir: Path, *, name: str,
-                       source: str, overwrite: bool = False) -> RunReport:
+def diagnose_to_folder(
+    run: Run,
+    robot: RobotModel,
+    config: DiagnoseConfig,
+    out_dir: Path,
+    *,
+    name: str,
+    source: str,
+    overwrite: bool = False,
+) -> RunReport:
     """Return the report of one Run after writing its augmented model, params JSON and plots into ``out_dir``."""
     rd = diagnose_run(run, robot, config)
     effects = model_effects(rd.diagnosis.found)
-    xml_path, json_path, edits = write_augmented(out_dir, effects, base_model=robot.path,
-                                                 command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload,
-                                                 overwrite=overwrite)
-    after_terms, _ = augmented_residual(xml_path, rd.motion, effects, payload=run.meta.payload,
-                                        zero_order_hold=config.zero_order_hold, joint_names=run.joints,
-                                        command_shift_s=rd.terms.command_shift_s)
+    xml_path, json_path, edits = write_augmented(
+        out_dir,
+        effects,
+        base_model=robot.path,
+        command_shift_s=rd.terms.command_shift_s,
+        payload=run.meta.payload,
+        overwrite=overwrite,
+    )
+    after_terms, _ = augmented_residual(
+        xml_path,
+        rd.motion,
+        effects,
+        payload=run.meta.payload,
+        zero_order_hold=config.zero_order_hold,
+        joint_names=run.joints,
+        command_shift_s=rd.terms.command_shift_s,
+    )
     rmse_after = np.sqrt(np.mean(after_terms.residual[rd.heldout] ** 2, axis=0))
-    rep = RunReport(name=name, source=source, diagnosis=rd, rmse_before=rd.rmse(after=False), rmse_after=rmse_after,
-                    files={"augmented_model": f"{name}/{xml_path.name}", "params": f"{name}/{json_path.name}",
-                           # the commands the report suggests are run from the user's cwd, not from the report's
-                           "augmented_model_cli": str(xml_path), "params_cli": str(json_path)},
-                    edits=edits, kinematic=_kinematic(run, robot), warnings=observability_warnings(run))
+    rep = RunReport(
+        name=name,
+        source=source,
+        diagnosis=rd,
+        rmse_before=rd.rmse(after=False),
+        rmse_after=rmse_after,
+        files={
+            "augmented_model": f"{name}/{xml_path.name}",
+            "params": f"{name}/{json_path.name}",
+            # the commands the report suggests are run from the user's cwd, not from the report's
+            "augmented_model_cli": str(xml_path),
+            "params_cli": str(json_path),
+        },
+        edits=edits,
+        kinematic=_kinematic(run, robot),
+        warnings=observability_warnings(run),
+    )
     write_plots(rep, out_dir, overwrite=overwrite)
     rep.files["rmse_plot"] = f"{name}/{rep.files['rmse_plot']}"
     rep.files["residual_plot"] = f"{name}/{rep.files['residual_plot']}"
@@ -59,11 +90,11 @@ def run_names(sources: Sequence[str]) -> list[str]:
     return names
 
 
-def write_summary(out: Path, reports: list[RunReport], failures: list[str], config: DiagnoseConfig, command: str,
-                  *, overwrite: bool) -> None:
+def write_summary(
+    out: Path, reports: list[RunReport], failures: list[str], config: DiagnoseConfig, command: str, *, overwrite: bool
+) -> None:
     """Write report.md and results.json at the top of ``out``."""
-    doc = {"command": command, "config": config.to_json(), "runs": [r.to_json() for r in reports],
-           "failures": failures}
+    doc = {"command": command, "config": config.to_json(), "runs": [r.to_json() for r in reports], "failures": failures}
     atomic_write_bytes(out / "results.json", json.dumps(doc, indent=2, default=float).encode(), overwrite=overwrite)
     atomic_write_bytes(out / "report.md", report_markdown(reports, command, failures).encode(), overwrite=overwrite)
 

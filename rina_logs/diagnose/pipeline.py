@@ -45,21 +45,31 @@ class DiagnoseConfig:
         if not self.effects:
             raise ConfigError("no effects to test; pick at least one of " + ", ".join(EFFECTS))
         if not 0.0 <= self.transition_guard_s <= 0.2 or not 0.0 < self.derivative_window_s <= 0.2:
-            raise ConfigError(f"transition_guard_s={self.transition_guard_s} must be in [0, 0.2] and "
-                              f"derivative_window_s={self.derivative_window_s} in (0, 0.2]")
+            raise ConfigError(
+                f"transition_guard_s={self.transition_guard_s} must be in [0, 0.2] and "
+                f"derivative_window_s={self.derivative_window_s} in (0, 0.2]"
+            )
         if self.command_period_s is not None and not 0.0 < self.command_period_s <= 0.1:
             raise ConfigError(f"command_period_s={self.command_period_s} must be in (0, 0.1] s")
 
     def to_json(self) -> dict[str, object]:
         """Return the configuration as plain JSON values."""
-        return {"effects": list(self.effects), "n_blocks": self.split.n_blocks, "test_every": self.split.test_every,
-                "min_gain": self.selection.min_gain,
-                "min_total_gain": self.selection.min_total_gain, "param_penalty": self.selection.param_penalty,
-                "min_torque_rms": self.selection.min_torque_rms, "max_effects": self.selection.max_effects,
-                "n_bootstrap": self.selection.n_bootstrap, "seed": self.selection.seed,
-                "zero_order_hold": self.zero_order_hold, "command_period_s": self.command_period_s,
-                "derivative_window_s": self.derivative_window_s,
-                "transition_guard_s": self.transition_guard_s}
+        return {
+            "effects": list(self.effects),
+            "n_blocks": self.split.n_blocks,
+            "test_every": self.split.test_every,
+            "min_gain": self.selection.min_gain,
+            "min_total_gain": self.selection.min_total_gain,
+            "param_penalty": self.selection.param_penalty,
+            "min_torque_rms": self.selection.min_torque_rms,
+            "max_effects": self.selection.max_effects,
+            "n_bootstrap": self.selection.n_bootstrap,
+            "seed": self.selection.seed,
+            "zero_order_hold": self.zero_order_hold,
+            "command_period_s": self.command_period_s,
+            "derivative_window_s": self.derivative_window_s,
+            "transition_guard_s": self.transition_guard_s,
+        }
 
 
 @dataclass
@@ -121,8 +131,9 @@ def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = No
     """Return the diagnosis of one Run against the nominal ``robot`` (plus the payload the Run declares)."""
     config = config or DiagnoseConfig()
     nominal = with_declared_payload(robot, run.meta.payload)
-    motion = motion_from_run(run, derivative_window_s=config.derivative_window_s,
-                             transition_guard_s=config.transition_guard_s)
+    motion = motion_from_run(
+        run, derivative_window_s=config.derivative_window_s, transition_guard_s=config.transition_guard_s
+    )
     terms = compute_terms(nominal, motion, zero_order_hold=config.zero_order_hold)
     set_command_shift(terms, config)
     candidates = all_candidates(config.effects, motion.dt)
@@ -138,6 +149,13 @@ def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = No
         design = build_design(terms, candidates, config.split)
         diagnosis = diagnose_design(design, config.selection)
     heldout = np.isin(design.block_of_sample, design.test_blocks)
-    return RunDiagnosis(diagnosis=diagnosis, terms=terms, design=design, heldout=heldout,
-                        predicted=predicted_residual(terms, diagnosis.found), robot=nominal, motion=motion,
-                        config=config)
+    return RunDiagnosis(
+        diagnosis=diagnosis,
+        terms=terms,
+        design=design,
+        heldout=heldout,
+        predicted=predicted_residual(terms, diagnosis.found),
+        robot=nominal,
+        motion=motion,
+        config=config,
+    )

@@ -120,8 +120,14 @@ def link_joint_ids(robot: RobotModel) -> list[int]:
     return ids
 
 
-def compute_terms(robot: RobotModel, motion: Motion, *, contact_offset: float | None = None,
-                  zero_order_hold: bool = True, command_shift_s: float | None = None) -> DynamicsTerms:
+def compute_terms(
+    robot: RobotModel,
+    motion: Motion,
+    *,
+    contact_offset: float | None = None,
+    zero_order_hold: bool = True,
+    command_shift_s: float | None = None,
+) -> DynamicsTerms:
     """Return the DynamicsTerms of the valid samples of ``motion`` (one Pinocchio pass per sample).
 
     With ``zero_order_hold`` the command of sample k is taken to act from t_k to t_(k+1), so the
@@ -158,8 +164,15 @@ def compute_terms(robot: RobotModel, motion: Motion, *, contact_offset: float | 
                 jac[i, 3 * k : 3 * k + 3] = contact_point_jacobian(j6, rho)
     projector = stance_projector(jac)
     terms = DynamicsTerms(
-        robot=robot, motion=sub, tau_nominal=tau_nominal, projector=projector, regressor_trunk=reg_trunk,
-        regressor_links=reg_links, residual=np.zeros((n, nv)), history_t=motion.t, history_tau_cmd=motion.tau_cmd,
+        robot=robot,
+        motion=sub,
+        tau_nominal=tau_nominal,
+        projector=projector,
+        regressor_trunk=reg_trunk,
+        regressor_links=reg_links,
+        residual=np.zeros((n, nv)),
+        history_t=motion.t,
+        history_tau_cmd=motion.tau_cmd,
         command_shift_s=0.5 * motion.dt if zero_order_hold else 0.0,
     )
     if command_shift_s is not None:

@@ -94,46 +94,71 @@ def _lag_source(rd: RunDiagnosis) -> str:
         return "no zero-order hold"
     if rd.config.command_period_s is not None:
         return f"half the given command period of {rd.config.command_period_s * 1e3:g} ms"
-    return (f"half the controller's hold period, fitted on the training blocks between 0 and the "
-            f"{rd.motion.dt * 1e3:.3g} ms sample period")
+    return (
+        f"half the controller's hold period, fitted on the training blocks between 0 and the "
+        f"{rd.motion.dt * 1e3:.3g} ms sample period"
+    )
 
 
 def run_section(rep: RunReport) -> str:
     """Return the markdown section of one Run."""
     rd, d = rep.diagnosis, rep.diagnosis.diagnosis
-    lines = [f"## {rep.name}", "", f"Run: `{rep.source}`  ", f"Samples: {len(rd.motion)} in the log, {len(rd.terms)} "
-             f"used (the rest lie within {rd.config.transition_guard_s * 1e3:g} ms of a touchdown or lift-off, or "
-             f"are not finite), {int(rd.heldout.sum())} of them held out "
-             f"(one block in {rd.config.split.test_every} of {rd.config.split.n_blocks} time blocks, "
-             "never fitted on).  ",
-             f"Nominal model: `{rd.robot.path}` (+ the payload the log declares)  ",
-             f"Command lag: the motors apply τ_cmd {rd.terms.command_shift_s * 1e3:.3g} ms after its stamp "
-             f"({_lag_source(rd)}).", ""]
+    lines = [
+        f"## {rep.name}",
+        "",
+        f"Run: `{rep.source}`  ",
+        f"Samples: {len(rd.motion)} in the log, {len(rd.terms)} "
+        f"used (the rest lie within {rd.config.transition_guard_s * 1e3:g} ms of a touchdown or lift-off, or "
+        f"are not finite), {int(rd.heldout.sum())} of them held out "
+        f"(one block in {rd.config.split.test_every} of {rd.config.split.n_blocks} time blocks, "
+        "never fitted on).  ",
+        f"Nominal model: `{rd.robot.path}` (+ the payload the log declares)  ",
+        f"Command lag: the motors apply τ_cmd {rd.terms.command_shift_s * 1e3:.3g} ms after its stamp "
+        f"({_lag_source(rd)}).",
+        "",
+    ]
     lines += [f"**Warning (confidence lowered):** {w}." for w in rep.warnings] + ([""] if rep.warnings else [])
     if not d.significant:
         stop = d.steps[-1] if d.steps else {}
-        lines += ["**No significant effect.** No candidate explains at least "
-                  f"{rd.config.selection.min_gain:.0%} of the residual (cross-validated on the training blocks) with "
-                  f"plausible parameters and at least {rd.config.selection.min_torque_rms:g} N·m at the joints. "
-                  f"Best candidate: {stop.get('best_candidate', '-')} "
-                  f"({float(stop.get('best_gain', 0.0)):.1%} of the training residual, after the parameter "
-                  "penalty).", ""]
+        lines += [
+            "**No significant effect.** No candidate explains at least "
+            f"{rd.config.selection.min_gain:.0%} of the residual (cross-validated on the training blocks) with "
+            f"plausible parameters and at least {rd.config.selection.min_torque_rms:g} N·m at the joints. "
+            f"Best candidate: {stop.get('best_candidate', '-')} "
+            f"({float(stop.get('best_gain', 0.0)):.1%} of the training residual, after the parameter "
+            "penalty).",
+            "",
+        ]
     else:
-        lines += ["### Effects found", "", "| effect | where | parameters (± bootstrap std) | held-out share |",
-                  "|---|---|---|---|"]
+        lines += [
+            "### Effects found",
+            "",
+            "| effect | where | parameters (± bootstrap std) | held-out share |",
+            "|---|---|---|---|",
+        ]
         for f in d.found:
             units = dict(EFFECTS[f.candidate.effect].parameters)
-            params = ", ".join(param_text(k, v, f.stderr.get(k, float("nan")), units.get(k, ""))
-                               for k, v in f.params.items())
+            params = ", ".join(
+                param_text(k, v, f.stderr.get(k, float("nan")), units.get(k, "")) for k, v in f.params.items()
+            )
             lines.append(f"| {f.candidate.effect} | {f.candidate.target} | {params} | {f.heldout_share:.1%} |")
-        lines += ["", f"Unexplained: {d.unexplained:.1%} of the held-out residual (weighted energy) remains after "
-                  "these effects.", ""]
+        lines += [
+            "",
+            f"Unexplained: {d.unexplained:.1%} of the held-out residual (weighted energy) remains after these effects.",
+            "",
+        ]
     if rep.kinematic:
         lines.append(kinematic_section(rep.kinematic))
-    lines += ["### Residual RMSE on held-out data", "",
-              f"All joints: {rep.joint_rmse(False):.4f} → {rep.joint_rmse(True):.4f} N·m "
-              f"({_change(rep.joint_rmse(False), rep.joint_rmse(True))}); 'after' is the augmented model written "
-              "below, re-run through the dynamics.", "", "| row | before | after | change |", "|---|---|---|---|"]
+    lines += [
+        "### Residual RMSE on held-out data",
+        "",
+        f"All joints: {rep.joint_rmse(False):.4f} → {rep.joint_rmse(True):.4f} N·m "
+        f"({_change(rep.joint_rmse(False), rep.joint_rmse(True))}); 'after' is the augmented model written "
+        "below, re-run through the dynamics.",
+        "",
+        "| row | before | after | change |",
+        "|---|---|---|---|",
+    ]
     for name, b, a in zip(rep.row_names(), rep.rmse_before, rep.rmse_after, strict=True):
         unit = "N" if name in ("base_fx", "base_fy", "base_fz") else "N·m"
         lines.append(f"| {name} | {b:.4f} {unit} | {a:.4f} {unit} | {_change(b, a)} |")
@@ -142,11 +167,16 @@ def run_section(rep: RunReport) -> str:
         if role in rep.files:
             lines += [f"![{role}]({rep.files[role]})", ""]
     if rep.edits:
-        lines += ["### Augmented model", "", f"MJCF: `{rep.files.get('augmented_model', '')}`, parameters: "
-                  f"`{rep.files.get('params', '')}` (also a feed-forward compensator: `--compensator "
-                  f"physics:{_cli_path(rep, 'params')}`). Estimation and dynamics with it: `rina-logs estimate "
-                  f"{rep.source} --robot {_cli_path(rep, 'augmented_model')} --out DIR` (inertial effects, friction "
-                  "and springs are in the MJCF; bias and delay only in the JSON).", ""]
+        lines += [
+            "### Augmented model",
+            "",
+            f"MJCF: `{rep.files.get('augmented_model', '')}`, parameters: "
+            f"`{rep.files.get('params', '')}` (also a feed-forward compensator: `--compensator "
+            f"physics:{_cli_path(rep, 'params')}`). Estimation and dynamics with it: `rina-logs estimate "
+            f"{rep.source} --robot {_cli_path(rep, 'augmented_model')} --out DIR` (inertial effects, friction "
+            "and springs are in the MJCF; bias and delay only in the JSON).",
+            "",
+        ]
         lines += [f"- {e}" for e in rep.edits] + [""]
     if d.rejected:
         lines += ["<details><summary>Candidates rejected as implausible or too small</summary>", ""]
@@ -160,11 +190,21 @@ def _change(before: float, after: float) -> str:
 
 def report_markdown(reports: list[RunReport], command: str, failures: list[str]) -> str:
     """Return the whole report.md."""
-    head = ["# rina-logs diagnose", "", "Reproduce with:", "", "```", command, "```", "",
-            "Residual r = P (M v̇ + h − Sᵀ τ_cmd) of the nominal model, P the stance-force null-space projector; each "
-            "effect is a regressor linear in its parameters (a delay is searched). Candidates are chosen by forward "
-            "selection on cross-validated error over training time blocks with a penalty per parameter, kept only when "
-            "physically plausible; held-out blocks judge the result.", ""]
+    head = [
+        "# rina-logs diagnose",
+        "",
+        "Reproduce with:",
+        "",
+        "```",
+        command,
+        "```",
+        "",
+        "Residual r = P (M v̇ + h − Sᵀ τ_cmd) of the nominal model, P the stance-force null-space projector; each "
+        "effect is a regressor linear in its parameters (a delay is searched). Candidates are chosen by forward "
+        "selection on cross-validated error over training time blocks with a penalty per parameter, kept only when "
+        "physically plausible; held-out blocks judge the result.",
+        "",
+    ]
     if failures:
         head += ["**Runs that failed:**", ""] + [f"- {f}" for f in failures] + [""]
     return "\n".join(head + [run_section(r) for r in reports])

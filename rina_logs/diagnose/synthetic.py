@@ -42,6 +42,7 @@ class TruePlant:
 
 def _trajectory(t: FloatArray, rng: np.random.Generator) -> dict[str, FloatArray]:
     """Return base and joint trajectories with analytic first and second derivatives."""
+
     def sines(n: int, amp: float, fmin: float, fmax: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         a = rng.uniform(0.5, 1.0, (3, n)) * amp / 3
         w = 2 * np.pi * rng.uniform(fmin, fmax, (3, n))
@@ -53,17 +54,29 @@ def _trajectory(t: FloatArray, rng: np.random.Generator) -> dict[str, FloatArray
     pos[:, 2] += 0.28
     rpy, drpy, ddrpy = sines(3, 0.08, 0.3, 1.5)
     q, dq, ddq = sines(12, 0.3, 0.5, 3.0)
-    return {"pos": pos, "vel": vel, "acc": acc, "rpy": rpy, "drpy": drpy, "ddrpy": ddrpy,
-            "q": q + STAND, "dq": dq, "ddq": ddq}
+    return {
+        "pos": pos,
+        "vel": vel,
+        "acc": acc,
+        "rpy": rpy,
+        "drpy": drpy,
+        "ddrpy": ddrpy,
+        "q": q + STAND,
+        "dq": dq,
+        "ddq": ddq,
+    }
 
 
 def _rpy_to_body_rates(rpy: FloatArray, drpy: FloatArray, ddrpy: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Return body angular velocity and acceleration (N, 3) of ZYX Euler angles and their derivatives."""
+
     def omega(r: FloatArray, dr: FloatArray) -> FloatArray:
         roll, pitch = r[:, 0], r[:, 1]
         sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-        return np.stack([dr[:, 0] - sp * dr[:, 2], cr * dr[:, 1] + sr * cp * dr[:, 2],
-                         -sr * dr[:, 1] + cr * cp * dr[:, 2]], axis=1)
+        return np.stack(
+            [dr[:, 0] - sp * dr[:, 2], cr * dr[:, 1] + sr * cp * dr[:, 2], -sr * dr[:, 1] + cr * cp * dr[:, 2]], axis=1
+        )
+
     h = 1e-6  # central difference of the analytic map along the trajectory's tangent
     w = omega(rpy, drpy)
     dw = (omega(rpy + h * drpy, drpy + h * ddrpy) - omega(rpy - h * drpy, drpy - h * ddrpy)) / (2 * h)
@@ -79,8 +92,15 @@ def _crawl_contacts(t: FloatArray, period: float = 1.0) -> npt.NDArray[np.bool_]
     return contact
 
 
-def synthetic_run(plant: TruePlant | None = None, *, duration: float = 6.0, rate_hz: float = 500.0,
-                  seed: int = 0, accel_noise: float = 0.5, robot: RobotModel | None = None) -> Run:
+def synthetic_run(
+    plant: TruePlant | None = None,
+    *,
+    duration: float = 6.0,
+    rate_hz: float = 500.0,
+    seed: int = 0,
+    accel_noise: float = 0.5,
+    robot: RobotModel | None = None,
+) -> Run:
     """Return a Run whose residual against the nominal model is exactly the plant's effects plus noise."""
     plant = plant or TruePlant()
     robot = robot or load_robot()
@@ -98,7 +118,8 @@ def synthetic_run(plant: TruePlant | None = None, *, duration: float = 6.0, rate
     true_model = model.copy()
     if plant.payload_mass > 0:
         true_model.inertias[1] = true_model.inertias[1] + pin.Inertia(
-            plant.payload_mass, np.asarray(plant.payload_com), np.zeros((3, 3)))
+            plant.payload_mass, np.asarray(plant.payload_com), np.zeros((3, 3))
+        )
     for j, mass in plant.link_mass.items():
         jid = link_joint_ids(robot)[j]
         old = true_model.inertias[jid]
@@ -116,9 +137,13 @@ def synthetic_run(plant: TruePlant | None = None, *, duration: float = 6.0, rate
         tau = pin.rnea(true_model, data, qp, v, a)
         pin.computeJointJacobians(true_model, data, qp)
         pin.updateFramePlacements(true_model, data)
-        jc = [contact_point_jacobian(pin.getFrameJacobian(true_model, data, robot.foot_frames[leg],
-                                                          pin.LOCAL_WORLD_ALIGNED), rho)
-              for k, leg in enumerate(LEGS) if contact[i, k]]
+        jc = [
+            contact_point_jacobian(
+                pin.getFrameJacobian(true_model, data, robot.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED), rho
+            )
+            for k, leg in enumerate(LEGS)
+            if contact[i, k]
+        ]
         sel = np.zeros((12, model.nv))
         sel[np.arange(12), robot.v_index] = 1.0
         lhs = np.vstack([sel, *jc]).T  # tau = Sᵀ τ_joint + J_cᵀ f

@@ -228,7 +228,7 @@ def standing(contact: BoolArray, dq: FloatArray, dt: float, *, still_rad_s: floa
     need = round(min_s / dt)
     for a, b in zip(starts, stops, strict=True):
         if b - a >= need:
-            out[a + need // 3:b - need // 3] = True  # away from the ends (settling, the first step)
+            out[a + need // 3 : b - need // 3] = True  # away from the ends (settling, the first step)
     return out
 
 

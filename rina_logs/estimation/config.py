@@ -58,8 +58,16 @@ class EstimateConfig:
     count_off: float = 0.15
 
     def __post_init__(self) -> None:
-        for name in ("sg_window_s", "acc_window_s", "force_on_n", "height_off_m", "gap_factor", "calib_window_s",
-                     "attitude_time_constant_s", "count_on"):
+        for name in (
+            "sg_window_s",
+            "acc_window_s",
+            "force_on_n",
+            "height_off_m",
+            "gap_factor",
+            "calib_window_s",
+            "attitude_time_constant_s",
+            "count_on",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
                 raise ConfigError(f"estimate.{name} must be a positive number, got {value!r}")
@@ -70,8 +78,10 @@ class EstimateConfig:
                 f"estimate.force_off_n ({self.force_off_n}) must be >= 0 and below force_on_n ({self.force_on_n})"
             )
         if not 0 <= self.count_off < self.count_on < 1:
-            raise ConfigError(f"estimate.count_off ({self.count_off}) and count_on ({self.count_on}) must satisfy "
-                              "0 <= count_off < count_on < 1 (fractions of each leg's swing-to-stance span)")
+            raise ConfigError(
+                f"estimate.count_off ({self.count_off}) and count_on ({self.count_on}) must satisfy "
+                "0 <= count_off < count_on < 1 (fractions of each leg's swing-to-stance span)"
+            )
         if not 0 <= self.height_on_m < self.height_off_m:
             raise ConfigError(
                 f"estimate.height_on_m ({self.height_on_m}) must be >= 0 and below height_off_m ({self.height_off_m})"

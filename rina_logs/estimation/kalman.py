@@ -188,11 +188,11 @@ def run_filterpy(inp: FilterInputs, cfg: KalmanConfig) -> FilterResult:
         big_f[np.ix_(idx, idx)] = f
         big_b[idx, a] = b
         m = h.shape[0]
-        big_h[row:row + m][:, idx] = h
+        big_h[row : row + m][:, idx] = h
         q, r = _axis_noise(cfg, inp, with_h)
         q_all[:, idx] = q
-        r_all[:, row:row + m] = r
-        z_all[:, row:row + m] = _axis_measurements(inp, a, with_h)
+        r_all[:, row : row + m] = r
+        z_all[:, row : row + m] = _axis_measurements(inp, a, with_h)
         row += m
     kf = KalmanFilter(dim_x=18, dim_z=m_total, dim_u=3)
     kf.F, kf.B, kf.H = big_f, big_b, big_h
@@ -224,17 +224,17 @@ def _scan(elems: Elements, combine: Callable[[Elements, Elements], Elements]) ->
     if n == 1:
         return elems
     half = n // 2
-    pairs = combine(tuple(e[0:2 * half:2] for e in elems), tuple(e[1:2 * half:2] for e in elems))
+    pairs = combine(tuple(e[0 : 2 * half : 2] for e in elems), tuple(e[1 : 2 * half : 2] for e in elems))
     sub = _scan(pairs, combine)
     out = tuple(np.empty_like(e) for e in elems)
     for o, s, e in zip(out, sub, elems, strict=True):
-        o[1:2 * half:2] = s
+        o[1 : 2 * half : 2] = s
         o[0] = e[0]
     rest = (n - 1) // 2  # even positions 2, 4, … below n
     if rest:
-        tail = combine(tuple(s[:rest] for s in sub), tuple(e[2:2 * rest + 1:2] for e in elems))
+        tail = combine(tuple(s[:rest] for s in sub), tuple(e[2 : 2 * rest + 1 : 2] for e in elems))
         for o, t in zip(out, tail, strict=True):
-            o[2:2 * rest + 1:2] = t
+            o[2 : 2 * rest + 1 : 2] = t
     return out
 
 
@@ -333,8 +333,15 @@ def run_per_axis(inp: FilterInputs, cfg: KalmanConfig, solve: AxisSolver) -> Fil
 
 
 def _scan_axes(
-    f: FloatArray, b: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray, y: FloatArray, u: FloatArray,
-    x0: FloatArray, p0: FloatArray,
+    f: FloatArray,
+    b: FloatArray,
+    h: FloatArray,
+    q: FloatArray,
+    r: FloatArray,
+    y: FloatArray,
+    u: FloatArray,
+    x0: FloatArray,
+    p0: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     means, covs = _filter_axes(f, b, h, q, r, y, u, x0, p0)
     return means, _smooth_axes(f, b, q, u, means, covs)

@@ -68,9 +68,21 @@ def _cholesky_solve_into(fac: FloatArray, inv_diag: FloatArray, rhs: FloatArray,
 
 @kernel
 def _eliminate(
-    f_ptr: IntArray, f_col: IntArray, f_val: FloatArray, h_ptr: IntArray, h_col: IntArray, h_val: FloatArray,
-    b: FloatArray, q: FloatArray, r: FloatArray, y: FloatArray, u: FloatArray, prior_info: FloatArray,
-    prior_eta: FloatArray, filtered: FloatArray, smoothed: FloatArray,
+    f_ptr: IntArray,
+    f_col: IntArray,
+    f_val: FloatArray,
+    h_ptr: IntArray,
+    h_col: IntArray,
+    h_val: FloatArray,
+    b: FloatArray,
+    q: FloatArray,
+    r: FloatArray,
+    y: FloatArray,
+    u: FloatArray,
+    prior_info: FloatArray,
+    prior_eta: FloatArray,
+    filtered: FloatArray,
+    smoothed: FloatArray,
 ) -> int:  # pragma: no cover - compiled
     """Return 0 after writing filtered and smoothed means (N, NS, k), else 1 + the step whose block is not SPD.
 

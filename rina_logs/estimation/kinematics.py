@@ -97,9 +97,18 @@ def _copy3(src: FloatArray, dst: FloatArray) -> None:  # pragma: no cover - comp
 
 @kernel
 def _chain_kinematics(
-    cos_q: FloatArray, sin_q: FloatArray, q_cols: IntArray, place_rot: FloatArray, place_trans: FloatArray,
-    axes: FloatArray, axis_kind: IntArray, foot_offset: FloatArray, point_offset: FloatArray, pos: FloatArray,
-    jac: FloatArray, axes_base: FloatArray,
+    cos_q: FloatArray,
+    sin_q: FloatArray,
+    q_cols: IntArray,
+    place_rot: FloatArray,
+    place_trans: FloatArray,
+    axes: FloatArray,
+    axis_kind: IntArray,
+    foot_offset: FloatArray,
+    point_offset: FloatArray,
+    pos: FloatArray,
+    jac: FloatArray,
+    axes_base: FloatArray,
 ) -> None:  # pragma: no cover - compiled
     """Write foot positions (N, L, 3), leg Jacobians and joint axes (N, L, 3, J), base frame, for serial chains.
 
@@ -124,15 +133,21 @@ def _chain_kinematics(
                     rot[i, col] = 1.0 if i == col else 0.0
             for j in range(joints):
                 for i in range(3):
-                    trans[i] += rot[i, 0] * place_trans[leg, j, 0] + rot[i, 1] * place_trans[leg, j, 1] \
+                    trans[i] += (
+                        rot[i, 0] * place_trans[leg, j, 0]
+                        + rot[i, 1] * place_trans[leg, j, 1]
                         + rot[i, 2] * place_trans[leg, j, 2]
+                    )
                     origins[j, i] = trans[i]
                 kind = axis_kind[leg, j]
                 if kind < 4:  # rot ← rot · placement rotation
                     for i in range(3):
                         for col in range(3):
-                            tmp[i, col] = rot[i, 0] * place_rot[leg, j, 0, col] \
-                                + rot[i, 1] * place_rot[leg, j, 1, col] + rot[i, 2] * place_rot[leg, j, 2, col]
+                            tmp[i, col] = (
+                                rot[i, 0] * place_rot[leg, j, 0, col]
+                                + rot[i, 1] * place_rot[leg, j, 1, col]
+                                + rot[i, 2] * place_rot[leg, j, 2, col]
+                            )
                     _copy3(tmp, rot)
                 kind &= 3
                 c, s = cos_q[t, q_cols[leg, j]], sin_q[t, q_cols[leg, j]]
@@ -155,8 +170,12 @@ def _chain_kinematics(
                             tmp[i, col] = rot[i, 0] * turn[0, col] + rot[i, 1] * turn[1, col] + rot[i, 2] * turn[2, col]
                     _copy3(tmp, rot)
             for i in range(3):
-                pos[t, leg, i] = trans[i] + rot[i, 0] * foot_offset[leg, 0] + rot[i, 1] * foot_offset[leg, 1] \
+                pos[t, leg, i] = (
+                    trans[i]
+                    + rot[i, 0] * foot_offset[leg, 0]
+                    + rot[i, 1] * foot_offset[leg, 1]
                     + rot[i, 2] * foot_offset[leg, 2]
+                )
                 if point_offset.shape[0] > 0:
                     pos[t, leg, i] += point_offset[t, leg, i]
             for j in range(joints):

@@ -98,7 +98,7 @@ def segments(run: Run, required: list[str], dt: float, gap_factor: float, min_le
 
 
 def _split(start: int, stop: int, breaks: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
-    cuts = [start, *(int(i) for i in np.flatnonzero(breaks[start + 1:stop]) + start + 1), stop]
+    cuts = [start, *(int(i) for i in np.flatnonzero(breaks[start + 1 : stop]) + start + 1), stop]
     return list(itertools.pairwise(cuts))
 
 
@@ -149,8 +149,10 @@ class Estimator:
             covered = sum(b - a for a, b in segs)
             notes.append(f"estimated {len(segs)} segment(s) separately; {len(run) - covered} row(s) left NaN")
         if not has["imu_quat"]:
-            notes.append("no IMU orientation: gyro + gravity complementary filter (roll/pitch held to the "
-                         "accelerometer; yaw from the gyro alone, starts at 0)")
+            notes.append(
+                "no IMU orientation: gyro + gravity complementary filter (roll/pitch held to the "
+                "accelerometer; yaw from the gyro alone, starts at 0)"
+            )
         if not has["dq"]:
             notes.append("no joint velocities: differentiated q (Savitzky-Golay)")
         source = "foot_force" if has["foot_force"] else "torque" if has["tau_cmd"] or has["tau_meas"] else "kinematics"
@@ -283,8 +285,10 @@ class Estimator:
             units = judge_foot_force(force, mass * GRAVITY)
             info["foot_force_unit"], info["foot_force_weight_ratio"] = units.unit, round(units.weight_ratio, 4)
             if units.unit == "counts":
-                info["foot_force_levels"] = {"swing": [round(float(v), 3) for v in units.low],
-                                             "stance": [round(float(v), 3) for v in units.high]}
+                info["foot_force_levels"] = {
+                    "swing": [round(float(v), 3) for v in units.low],
+                    "stance": [round(float(v), 3) for v in units.high],
+                }
                 return ct.hysteresis(units.normalised(force), cfg.count_on, cfg.count_off)
             return ct.hysteresis(force, cfg.force_on_n, cfg.force_off_n)
         if source == "torque":
@@ -308,16 +312,22 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
     if held:
         share = max(float(i["imu_held_share"]) for i in held)  # type: ignore[arg-type]
         rate = min(float(i["imu_rate_hz"]) for i in held)  # type: ignore[arg-type]
-        out.append(f"IMU sample-and-held on the log clock ({share:.0%} of rows repeat; about {rate:.0f} Hz): "
-                   "held rows interpolated between fresh samples")
+        out.append(
+            f"IMU sample-and-held on the log clock ({share:.0%} of rows repeat; about {rate:.0f} Hz): "
+            "held rows interpolated between fresh samples"
+        )
     if any(i.get("foot_force_unit") == "counts" for i in infos):
-        out.append("foot_force is not in newtons (raw sensor counts, judged from the data): contacts from a "
-                   "per-leg swing/stance split of each leg's own readings")
+        out.append(
+            "foot_force is not in newtons (raw sensor counts, judged from the data): contacts from a "
+            "per-leg swing/stance split of each leg's own readings"
+        )
     for i in infos:
         if "leg_scale" in i:
-            out.append(f"rows {i['rows']}: leg-odometry scale {i['leg_scale']:.4f} ± {i['leg_scale_std']:.4f}, "
-                       f"accelerometer bias {i['acc_bias']} m/s², gyro bias {i['gyro_bias']} rad/s "
-                       f"({i['gyro_bias_source']}), learned from the log")
+            out.append(
+                f"rows {i['rows']}: leg-odometry scale {i['leg_scale']:.4f} ± {i['leg_scale_std']:.4f}, "
+                f"accelerometer bias {i['acc_bias']} m/s², gyro bias {i['gyro_bias']} rad/s "
+                f"({i['gyro_bias_source']}), learned from the log"
+            )
     return out
 
 
@@ -332,5 +342,3 @@ def estimate_run(run: Run, robot: RobotModel, config: EstimateConfig | None = No
     out = out.with_columns(values, stage=StageInfo("estimate", est.params))
     out.meta.notes.extend(f"estimate: {n}" for n in est.notes)
     return out.flag_nonfinite()
-
-

@@ -121,8 +121,9 @@ def judge_foot_force(force: FloatArray, weight_n: float) -> FootForceUnits:
 
 
 @kernel
-def _mahony(gyro: FloatArray, acc: FloatArray, dt: float, kp: float, q0: FloatArray,
-            out: FloatArray) -> None:  # pragma: no cover
+def _mahony(
+    gyro: FloatArray, acc: FloatArray, dt: float, kp: float, q0: FloatArray, out: FloatArray
+) -> None:  # pragma: no cover
     w, x, y, z = q0[0], q0[1], q0[2], q0[3]
     for k in range(gyro.shape[0]):
         ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]

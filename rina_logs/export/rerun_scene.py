@@ -39,8 +39,9 @@ def base_pose(run: Run) -> tuple[FloatArray, FloatArray, str]:
     quat_src = next((p for p in ("est_quat", "gt_quat", "imu_quat") if run.has(p)), None)
     pos = run.array(pos_src) if pos_src else np.zeros((n, 3))
     quat = run.array(quat_src) if quat_src else np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    note = (f"position from {pos_src or 'nothing (drawn at the origin)'}, "
-            f"orientation from {quat_src or 'nothing (level)'}")
+    note = (
+        f"position from {pos_src or 'nothing (drawn at the origin)'}, orientation from {quat_src or 'nothing (level)'}"
+    )
     # flagged non-finite samples are allowed in a Run; draw those rows level / at the origin, and say so
     bad_quat = ~np.isfinite(quat).all(axis=1) | (np.linalg.norm(np.nan_to_num(quat), axis=1) < 1e-9)
     bad_pos = ~np.isfinite(pos).all(axis=1)
@@ -70,21 +71,64 @@ def _log_shapes(rec: rr.RecordingStream, path: str, shapes: list[GeomShape]) -> 
         labels = [s.name for s in group]
         entity = f"{path}/{kind}"
         if kind == "box":
-            rec.log(entity, rr.Boxes3D(half_sizes=size, centers=centers, quaternions=quats, colors=colors,
-                                       labels=labels, show_labels=False, fill_mode="solid"), static=True)
+            rec.log(
+                entity,
+                rr.Boxes3D(
+                    half_sizes=size,
+                    centers=centers,
+                    quaternions=quats,
+                    colors=colors,
+                    labels=labels,
+                    show_labels=False,
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
         elif kind in ("sphere", "ellipsoid"):
             half = np.repeat(size[:, :1], 3, axis=1) if kind == "sphere" else size
-            rec.log(entity, rr.Ellipsoids3D(half_sizes=half, centers=centers, quaternions=quats, colors=colors,
-                                            labels=labels, show_labels=False, fill_mode="solid"), static=True)
+            rec.log(
+                entity,
+                rr.Ellipsoids3D(
+                    half_sizes=half,
+                    centers=centers,
+                    quaternions=quats,
+                    colors=colors,
+                    labels=labels,
+                    show_labels=False,
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
         elif kind == "cylinder":
-            rec.log(entity, rr.Cylinders3D(lengths=2 * size[:, 1], radii=size[:, 0], centers=centers, quaternions=quats,
-                                           colors=colors, labels=labels, show_labels=False, fill_mode="solid"),
-                    static=True)
+            rec.log(
+                entity,
+                rr.Cylinders3D(
+                    lengths=2 * size[:, 1],
+                    radii=size[:, 0],
+                    centers=centers,
+                    quaternions=quats,
+                    colors=colors,
+                    labels=labels,
+                    show_labels=False,
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
         else:  # capsule: MuJoCo centres it on pos along its z; rerun starts it at the translation
             start = centers + quat_apply(quats_wxyz, np.column_stack((np.zeros((len(group), 2)), -size[:, 1])))
-            rec.log(entity, rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], translations=start,
-                                          quaternions=quats, colors=colors, labels=labels, show_labels=False),
-                    static=True)
+            rec.log(
+                entity,
+                rr.Capsules3D(
+                    lengths=2 * size[:, 1],
+                    radii=size[:, 0],
+                    translations=start,
+                    quaternions=quats,
+                    colors=colors,
+                    labels=labels,
+                    show_labels=False,
+                ),
+                static=True,
+            )
 
 
 def _contact_flags(run: Run, leg: str) -> npt.NDArray[np.bool_] | None:
@@ -115,8 +159,11 @@ def _log_payload(rec: rr.RecordingStream, root: str, run: Run, robot: RobotModel
         return
     mass = f", {p.mass_kg} kg" if p.mass_kg is not None else ""
     radius = 0.03 if p.mass_kg is None else 0.02 + 0.01 * min(p.mass_kg, 5.0)
-    rec.log(f"{root}/links/{base}/payload", rr.Points3D([p.offset_m], radii=radius, colors=[(220, 60, 60, 255)],
-                                                         labels=[f"payload {p.label}{mass}"]), static=True)
+    rec.log(
+        f"{root}/links/{base}/payload",
+        rr.Points3D([p.offset_m], radii=radius, colors=[(220, 60, 60, 255)], labels=[f"payload {p.label}{mass}"]),
+        static=True,
+    )
 
 
 def _log_feet_and_forces(
@@ -134,15 +181,21 @@ def _log_feet_and_forces(
         stance = np.stack([f for f in flags if f is not None], axis=1).reshape(-1)
         colors = np.where(stance[:, None], STANCE_RGBA, SWING_RGBA).astype(np.uint8)
     rec.log(f"{root}/feet", rr.Points3D.from_fields(radii=0.025), static=True)
-    rec.send_columns(f"{root}/feet", indexes=times,
-                     columns=rr.Points3D.columns(positions=feet, colors=colors).partition([len(legs)] * n))
+    rec.send_columns(
+        f"{root}/feet",
+        indexes=times,
+        columns=rr.Points3D.columns(positions=feet, colors=colors).partition([len(legs)] * n),
+    )
     logged = [f"{root}/feet"]
     forces = [_force_vectors(run, leg) for leg in legs]
     if all(f is not None for f in forces):
         vec = np.stack([f for f in forces if f is not None], axis=1).reshape(-1, 3) * FORCE_SCALE_M_PER_N
         rec.log(f"{root}/forces", rr.Arrows3D.from_fields(colors=[FORCE_RGBA], radii=0.006), static=True)
-        rec.send_columns(f"{root}/forces", indexes=times,
-                         columns=rr.Arrows3D.columns(vectors=vec, origins=feet).partition([len(legs)] * n))
+        rec.send_columns(
+            f"{root}/forces",
+            indexes=times,
+            columns=rr.Arrows3D.columns(vectors=vec, origins=feet).partition([len(legs)] * n),
+        )
         logged.append(f"{root}/forces")
     return logged
 
@@ -162,15 +215,17 @@ def log_robot(
     for k, link in enumerate(poses.links):
         entity = f"{root}/links/{link}"
         _log_shapes(rec, entity, [s for s in shapes if s.body == link])
-        rec.send_columns(entity, indexes=times,
-                         columns=rr.Transform3D.columns(translation=poses.pos[k], quaternion=poses.quat_xyzw[k]))
+        rec.send_columns(
+            entity,
+            indexes=times,
+            columns=rr.Transform3D.columns(translation=poses.pos[k], quaternion=poses.quat_xyzw[k]),
+        )
         logged.append(entity)
     _log_payload(rec, root, run, robot, poses.links)
     logged += _log_feet_and_forces(rec, root, run, poses, times)
     n = len(run)
     step = max(1, n // BASE_PATH_POINTS)
-    rec.log(f"{root}/base_path", rr.LineStrips3D([pos[::step]], colors=[(90, 140, 230, 255)], radii=0.004),
-            static=True)
+    rec.log(f"{root}/base_path", rr.LineStrips3D([pos[::step]], colors=[(90, 140, 230, 255)], radii=0.004), static=True)
     logged.append(f"{root}/base_path")
     return logged, note
 
@@ -233,8 +288,11 @@ def log_events(rec: rr.RecordingStream, entity: str, run: Run, epoch: bool) -> i
                 f"{g.missing_samples} sample(s) missing") for g in run.meta.gaps]  # fmt: skip
     events.sort(key=lambda e: e[0])
     stamps = np.array([e[0] for e in events], dtype=np.int64)
-    rec.send_columns(entity, indexes=time_columns(stamps, t0, epoch),
-                     columns=rr.TextLog.columns(text=[e[2] for e in events], level=[e[1] for e in events]))
+    rec.send_columns(
+        entity,
+        indexes=time_columns(stamps, t0, epoch),
+        columns=rr.TextLog.columns(text=[e[2] for e in events], level=[e[1] for e in events]),
+    )
     return len(events)
 
 

@@ -222,8 +222,10 @@ def view_blueprint(layouts: list[SourceLayout], *, diagnosis: bool) -> rrb.Bluep
     velocity = [_series_view(f"{axis}: expected (cmd) vs actual, base frame", [
         f"/{n}/base_velocity/{axis}/{lbl}" for n in names for lbl in ("cmd", "est", "gt")], logged)
         for axis in VELOCITY_AXES]  # fmt: skip
-    contact = [_series_view("contacts", [f"/{n}/contacts/{leg}" for n in names for leg in LEGS], logged),
-               _series_view("foot forces [N]", [f"/{n}/foot_force/{leg}" for n in names for leg in LEGS], logged)]
+    contact = [
+        _series_view("contacts", [f"/{n}/contacts/{leg}" for n in names for leg in LEGS], logged),
+        _series_view("foot forces [N]", [f"/{n}/foot_force/{leg}" for n in names for leg in LEGS], logged),
+    ]
     docs: list[rrb.View] = [rrb.TextDocumentView(name=f"{n}: run", origin=f"/{n}/info") for n in names]
     if diagnosis:
         docs.insert(0, rrb.TextDocumentView(name="diagnosis", origin="/diagnosis"))

@@ -107,8 +107,9 @@ def save_model(result: TrainResult, ds: Dataset, out: str | Path, *, overwrite: 
     atomic_write_bytes(target / "mixing.safetensors", st_save(extra))
     atomic_write_bytes(target / CONFIG, json.dumps(config, indent=1).encode())
     atomic_write_bytes(target / "loss.csv", _curves_csv(result.curves))
-    atomic_write_bytes(target / "loss.png", _curves_png(result.curves, f"{result.config.kind} on {ds.path.name}",
-                                                                result.config.kind))
+    atomic_write_bytes(
+        target / "loss.png", _curves_png(result.curves, f"{result.config.kind} on {ds.path.name}", result.config.kind)
+    )
     return target
 
 

@@ -49,7 +49,9 @@ def test_out_naming_an_existing_file_is_refused_by_every_command(
         assert main(argv) == 2, name
         line = _one_error(capsys)
         assert line == f"error: {a_file}: --out names an existing file, but it must be a folder; give a folder name", (
-            name, line)
+            name,
+            line,
+        )
     assert a_file.read_text() == "not a folder"
 
 
@@ -112,7 +114,8 @@ def test_a_raw_log_given_for_a_run_says_to_import_it(
                                   f"rina-logs import {raw_log} --out DIR")  # fmt: skip
     assert main([a.format(log=raw_log.parent, tmp=tmp_path) for a in argv]) == 2
     assert f"folder holds raw logs, not Runs; import them first: rina-logs import {raw_log.parent}" in _one_error(
-        capsys)
+        capsys
+    )
 
 
 def test_a_folder_of_runs_is_accepted(tmp_path: Path, run_file: Path, capsys: pytest.CaptureFixture[str]) -> None:

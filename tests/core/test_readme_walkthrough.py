@@ -40,5 +40,6 @@ def test_readme_walkthrough_runs_on_a_twin_bag(tmp_path: Path, monkeypatch: pyte
     results = json.loads((tmp_path / "work" / "diag" / "results.json").read_text())
     (entry,) = results["runs"]
     assert entry["significant"] and [(e["effect"], e["target"]) for e in entry["effects"]] == [
-        ("joint_friction", "FR leg")]
+        ("joint_friction", "FR leg")
+    ]
     assert (tmp_path / "work" / "my_robot.rrd").stat().st_size > 50_000

@@ -58,13 +58,19 @@ def test_undeclared_payload_by_default() -> None:
     ("mutate", "message"),
     [
         (lambda t: t.__setitem__("t_ns", t["t_ns"].to_numpy()[::-1].copy()), r"'t_ns': time goes backwards at row 1"),
-        (lambda t: t.__setitem__("t_ns", np.r_[t["t_ns"].to_numpy()[:2], t["t_ns"].to_numpy()[1:-1]]),
-         r"'t_ns': duplicate timestamp at row 2"),
+        (
+            lambda t: t.__setitem__("t_ns", np.r_[t["t_ns"].to_numpy()[:2], t["t_ns"].to_numpy()[1:-1]]),
+            r"'t_ns': duplicate timestamp at row 2",
+        ),
         (lambda t: t.__delitem__("q_RL_calf"), r"joint position column\(s\) \['q_RL_calf'\] missing"),
-        (lambda t: t.__setitem__("dq_FR_hip", np.r_[np.zeros(7), np.nan, np.zeros(42)]),
-         r"column 'dq_FR_hip': non-finite value nan at row 7"),
-        (lambda t: t.__setitem__("tau_cmd_FL_hip", np.r_[np.inf, np.zeros(49)]),
-         r"'tau_cmd_FL_hip': non-finite value inf"),
+        (
+            lambda t: t.__setitem__("dq_FR_hip", np.r_[np.zeros(7), np.nan, np.zeros(42)]),
+            r"column 'dq_FR_hip': non-finite value nan at row 7",
+        ),
+        (
+            lambda t: t.__setitem__("tau_cmd_FL_hip", np.r_[np.inf, np.zeros(49)]),
+            r"'tau_cmd_FL_hip': non-finite value inf",
+        ),
     ],
 )
 def test_validation_names_column_and_first_bad_value(tmp_path: Path, mutate, message: str) -> None:  # type: ignore[no-untyped-def]

@@ -42,8 +42,9 @@ def joint_rmse(rd: RunDiagnosis) -> float:
     return float(np.sqrt(np.mean(rd.rmse(after=False)[rd.robot.v_index] ** 2)))
 
 
-def test_clean_250hz_log_has_no_effect_and_the_lag_is_half_the_control_period(clean_250hz: Run,
-                                                                               robot: RobotModel) -> None:
+def test_clean_250hz_log_has_no_effect_and_the_lag_is_half_the_control_period(
+    clean_250hz: Run, robot: RobotModel
+) -> None:
     rd = diagnose_run(clean_250hz, robot, DiagnoseConfig())
     assert not rd.diagnosis.significant, [f.label for f in rd.diagnosis.found]
     assert rd.terms.command_shift_s == pytest.approx(CONTROL_PERIOD_S / 2, abs=2e-4)
@@ -63,6 +64,7 @@ def test_clean_250hz_log_has_no_effect_and_the_lag_is_half_the_control_period(cl
     assert terms.command_shift_s == pytest.approx(0.002)
     assert float(np.sqrt(np.mean(terms.residual[held][:, joints] ** 2))) == pytest.approx(log_lag)
 
+
 def test_command_period_is_validated() -> None:
     with pytest.raises(ConfigError, match=r"command_period_s=-0\.002"):
         DiagnoseConfig(command_period_s=-0.002)
@@ -78,7 +80,6 @@ def test_undeclared_friction_at_250hz_is_still_found(robot: RobotModel) -> None:
     p = rd.diagnosis.found[0].params
     assert p["coulomb"] == pytest.approx(0.3, rel=0.15) and p["viscous"] == pytest.approx(0.05, rel=0.15), p
     assert 0.0 <= rd.terms.command_shift_s <= 0.002
-
 
 
 @pytest.mark.slow

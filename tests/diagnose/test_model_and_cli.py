@@ -24,18 +24,24 @@ from rina_logs.run import JOINT_NAMES, PayloadInfo, Run, write_run
 def _effects() -> list[ModelEffect]:
     fr = tuple(i for i, j in enumerate(JOINT_NAMES) if j.startswith("FR"))
     return [
-        ModelEffect(Candidate("payload", "trunk", ()), {"mass": 2.0, "com_x": 0.06, "com_y": 0.0, "com_z": 0.09},
-                    {}, []),
-        ModelEffect(Candidate("joint_friction", "FR leg", fr, 0.02),
-                    {"viscous": 0.05, "coulomb": 0.3, "coulomb_velocity": 0.02}, {}, []),
+        ModelEffect(
+            Candidate("payload", "trunk", ()), {"mass": 2.0, "com_x": 0.06, "com_y": 0.0, "com_z": 0.09}, {}, []
+        ),
+        ModelEffect(
+            Candidate("joint_friction", "FR leg", fr, 0.02),
+            {"viscous": 0.05, "coulomb": 0.3, "coulomb_velocity": 0.02},
+            {},
+            [],
+        ),
         ModelEffect(Candidate("motor_scale", "RL_thigh", (10,)), {"scale": 0.8}, {}, []),
         ModelEffect(Candidate("torque_bias", "FL_calf", (5,)), {"bias": 0.4}, {}, []),
     ]
 
 
 def test_augmented_mjcf_compiles_in_mujoco_and_pinocchio(tmp_path: Path, robot: RobotModel) -> None:
-    xml, params, notes = write_augmented(tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001,
-                                         payload=PayloadInfo())
+    xml, params, notes = write_augmented(
+        tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001, payload=PayloadInfo()
+    )
     m = mujoco.MjModel.from_xml_path(str(xml))
     base = mujoco.MjModel.from_xml_path(str(default_model_path()))
     assert m.body_subtreemass[1] == pytest.approx(base.body_subtreemass[1] + 2.0)
@@ -67,14 +73,22 @@ def test_physics_compensator_inverts_the_motor_side_effects(tmp_path: Path) -> N
     from rina_logs.replay.twin.controller import ControllerObs
 
     effects = _effects()[1:]  # torque-side only: exact closed form
-    _, params, _ = write_augmented(tmp_path, effects, base_model=default_model_path(), command_shift_s=0.0,
-                                   payload=PayloadInfo())
+    _, params, _ = write_augmented(
+        tmp_path, effects, base_model=default_model_path(), command_shift_s=0.0, payload=PayloadInfo()
+    )
     comp = make_compensator(f"physics:{params}")
     assert isinstance(comp, PhysicsCompensator)
     rng = np.random.default_rng(1)
     dq = rng.normal(0, 2.0, 12)
-    obs = ControllerObs(t=0.0, base_pos=np.array([0, 0, 0.3]), base_quat_wxyz=np.array([1.0, 0, 0, 0]),
-                        base_linvel_world=np.zeros(3), base_angvel_body=np.zeros(3), q=np.zeros(12), dq=dq)
+    obs = ControllerObs(
+        t=0.0,
+        base_pos=np.array([0, 0, 0.3]),
+        base_quat_wxyz=np.array([1.0, 0, 0, 0]),
+        base_linvel_world=np.zeros(3),
+        base_angvel_body=np.zeros(3),
+        q=np.zeros(12),
+        dq=dq,
+    )
     a_ex = rng.normal(0, 5.0, 12)
     yhat = comp.update(obs, a_ex, None)
     command = a_ex - yhat
@@ -91,8 +105,9 @@ def test_physics_compensator_loads_only_the_legs_its_foot_sensors_see_in_stance(
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.controller import ControllerObs
 
-    _, params, _ = write_augmented(tmp_path, _effects()[:1], base_model=default_model_path(), command_shift_s=0.0,
-                                   payload=PayloadInfo())
+    _, params, _ = write_augmented(
+        tmp_path, _effects()[:1], base_model=default_model_path(), command_shift_s=0.0, payload=PayloadInfo()
+    )
     comp = make_compensator(f"physics:{params}")
     assert isinstance(comp, PhysicsCompensator)
     q = np.tile([0.0, 0.8, -1.6], 4)  # all four feet at the same height: heights cannot tell stance from swing
@@ -162,8 +177,9 @@ def test_cli_writes_report_and_refuses_to_overwrite(
         (["--min-gain", "1.5"], r"min_gain=1.5 must be in \[0, 1\)"),
     ],
 )
-def test_cli_bad_options_are_one_line_errors(tmp_path: Path, argv: list[str], message: str,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_bad_options_are_one_line_errors(
+    tmp_path: Path, argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["diagnose", str(tmp_path / "x.parquet"), "--out", str(tmp_path / "o"), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1
@@ -181,10 +197,14 @@ def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
 
-    _, params, _ = write_augmented(tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001,
-                                   payload=PayloadInfo())
-    log = simulate(get_scenario("mount").with_overrides(profile="forward", twin="legacy"), duration=1.5,
-                   compensator=make_compensator(f"physics:{params}"))
+    _, params, _ = write_augmented(
+        tmp_path, _effects(), base_model=default_model_path(), command_shift_s=0.001, payload=PayloadInfo()
+    )
+    log = simulate(
+        get_scenario("mount").with_overrides(profile="forward", twin="legacy"),
+        duration=1.5,
+        compensator=make_compensator(f"physics:{params}"),
+    )
     assert not log.fell and np.all(np.isfinite(log.yhat))
     walking = log.t > 0.6
     # motor scale 0.8 on RL_thigh: ŷ = a_ex (1 - 1/0.8) there, so |ŷ| tracks |a_ex| at a quarter of it
@@ -195,15 +215,20 @@ def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
     assert np.mean(np.abs(log.yhat[walking][:, [2, 5, 8, 11]])) > 0.2
 
 
-def test_cli_run_without_commanded_torque_or_base_state(tmp_path: Path, robot: RobotModel,
-                                                        capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_run_without_commanded_torque_or_base_state(
+    tmp_path: Path, robot: RobotModel, capsys: pytest.CaptureFixture[str]
+) -> None:
     from rina_logs.diagnose.synthetic import synthetic_run
 
     run = synthetic_run(duration=0.5, robot=robot)
-    no_tau = write_run(run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("tau_cmd")]),
-                                     run.meta), tmp_path / "no_tau.parquet")
-    no_base = write_run(run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("est_linvel")]),
-                                      run.meta), tmp_path / "no_base.parquet")
+    no_tau = write_run(
+        run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("tau_cmd")]), run.meta),
+        tmp_path / "no_tau.parquet",
+    )
+    no_base = write_run(
+        run.__class__(run.table.drop(columns=[c for c in run.table if c.startswith("est_linvel")]), run.meta),
+        tmp_path / "no_base.parquet",
+    )
     assert main(["diagnose", str(no_tau), "--out", str(tmp_path / "a")]) == 2
     assert "needs the tau_cmd_* columns" in capsys.readouterr().err
     assert main(["diagnose", str(no_base), "--out", str(tmp_path / "b")]) == 2

@@ -46,10 +46,18 @@ def test_offcentre_payload(diagnose_twin: Maker, tmp_path: Path) -> None:
     assert_cut(rd)
     # the written MJCF, loaded back and re-run through the dynamics, cuts the residual as much as the fit
     effects = model_effects(rd.diagnosis.found)
-    xml, _, _ = write_augmented(tmp_path, effects, base_model=rd.robot.path, command_shift_s=rd.terms.command_shift_s,
-                                payload=run.meta.payload)
-    terms, aug = augmented_residual(xml, rd.motion, effects, payload=run.meta.payload, zero_order_hold=True,
-                                    joint_names=run.joints, command_shift_s=rd.terms.command_shift_s)
+    xml, _, _ = write_augmented(
+        tmp_path, effects, base_model=rd.robot.path, command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload
+    )
+    terms, aug = augmented_residual(
+        xml,
+        rd.motion,
+        effects,
+        payload=run.meta.payload,
+        zero_order_hold=True,
+        joint_names=run.joints,
+        command_shift_s=rd.terms.command_shift_s,
+    )
     after = np.sqrt(np.mean(terms.residual[rd.heldout][:, rd.robot.v_index] ** 2))
     assert after <= 0.5 * joint_rmse(rd, False)
     assert aug.total_mass == pytest.approx(rd.robot.total_mass + p["mass"])

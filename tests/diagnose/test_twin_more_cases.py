@@ -65,7 +65,10 @@ def test_realistic_preset_effects_and_a_weak_motor(diagnose_twin: Maker) -> None
     # the 'realistic' preset adds sensor noise, 0.05 N*m Coulomb + 0.01 viscous on every joint and a 2 ms delay
     _, rd = diagnose_twin("realistic_motor")
     assert sorted(f.label for f in rd.diagnosis.found) == [
-        "command_delay[all motors]", "joint_friction[all joints]", "motor_scale[RL_thigh]"]
+        "command_delay[all motors]",
+        "joint_friction[all joints]",
+        "motor_scale[RL_thigh]",
+    ]
     p = _by_effect(rd)
     assert p["motor_scale"]["scale"] == pytest.approx(0.8, rel=0.15)
     assert p["command_delay"]["delay_ms"] == pytest.approx(2.0, rel=0.15)

@@ -92,7 +92,7 @@ def test_y_is_estimation_noise_only_when_the_model_matches_the_plant(
     contact = out.array("contact") > 0.5
     switch = np.zeros(len(out), bool)
     for i in np.flatnonzero(np.any(np.diff(contact, axis=0), axis=1)):
-        switch[max(0, i - 6):i + 8] = True
+        switch[max(0, i - 6) : i + 8] = True
     y_plain, keep = plain.array("res"), _keep(out)
     rms_plain = np.sqrt(np.mean(y_plain[keep] ** 2, axis=0))
     away = np.sqrt(np.mean(y_plain[keep & ~switch] ** 2, axis=0))
@@ -142,7 +142,7 @@ def test_payload_wrench_is_recovered_from_r(twin_run: TwinRun, robot: RobotModel
     contact = out.array("contact")[rows]
     switch = np.zeros(len(rows), bool)
     for i in np.flatnonzero(np.any(np.diff(contact, axis=0) != 0, axis=1)):
-        switch[max(0, i - 3):i + 4] = True
+        switch[max(0, i - 3) : i + 4] = True
     kernel = np.ones(5) / 5
 
     def mean10ms(x: np.ndarray) -> np.ndarray:
@@ -157,9 +157,11 @@ def test_payload_wrench_is_recovered_from_r(twin_run: TwinRun, robot: RobotModel
     fitted, wrench = fitted[keep], wrench[keep]
     mean_fz = fitted[:, 2].mean() / wrench[:, 2].mean() - 1
     raw_base = out.array("rfree_base")[rows][keep]
-    print(f"10lb: payload wrench from r, relative RMS error: 10 ms means {averaged:.3f}, away from switches "
-          f"{steady:.3f}, raw samples {raw:.3f}; mean fz error {mean_fz:+.3f}; mean fz analytic "
-          f"{wrench[:, 2].mean():.1f} N, raw base rows of r {raw_base[:, 2].mean():.1f} N")
+    print(
+        f"10lb: payload wrench from r, relative RMS error: 10 ms means {averaged:.3f}, away from switches "
+        f"{steady:.3f}, raw samples {raw:.3f}; mean fz error {mean_fz:+.3f}; mean fz analytic "
+        f"{wrench[:, 2].mean():.1f} N, raw base rows of r {raw_base[:, 2].mean():.1f} N"
+    )
     assert averaged <= 0.10
     assert steady <= 0.10
     assert abs(mean_fz) <= 0.05

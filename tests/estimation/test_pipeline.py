@@ -168,7 +168,7 @@ def test_importer_declared_gaps_are_not_bridged(twin_run: TwinRun, robot: RobotM
 
 def test_config_file_sets_every_parameter_and_rejects_unknown_keys(tmp_path: Path) -> None:
     good = tmp_path / "est.toml"
-    good.write_text('sg_window_s = 0.05\nforce_on_n = 20.0\n[kalman]\naccel_noise = 1.5\nuse_foot_height = false\n')
+    good.write_text("sg_window_s = 0.05\nforce_on_n = 20.0\n[kalman]\naccel_noise = 1.5\nuse_foot_height = false\n")
     cfg = EstimateConfig.from_toml(good)
     assert (cfg.sg_window_s, cfg.force_on_n, cfg.kalman.accel_noise, cfg.kalman.use_foot_height) == (
         0.05, 20.0, 1.5, False)  # fmt: skip

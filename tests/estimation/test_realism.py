@@ -35,8 +35,9 @@ def twin_log(effect: str, duration: float = SECONDS) -> TwinLog:
     if key not in _LOGS:
         from rina_logs.replay.twin.sim import simulate
 
-        scenario = get_scenario("mount").with_overrides(twin="legacy",
-            effects=(parse_effect(effect, declared=False),) if effect else ())
+        scenario = get_scenario("mount").with_overrides(
+            twin="legacy", effects=(parse_effect(effect, declared=False),) if effect else ()
+        )
         _LOGS[key] = simulate(scenario, duration=duration, seed=0)
         assert not _LOGS[key].fell
     return _LOGS[key]
@@ -172,8 +173,10 @@ def test_longer_calves_scale_learned_and_velocity_better(robot: RobotModel, tmp_
     without = estimate_run(run, robot, EstimateConfig(calibrate=False))
     calib = calibration(with_states)
     true = bench.true_scale(log, 1.06, tmp_path, robot)
-    print(f"calf 1.06, {SECONDS} s: RMSE with {_rmse(with_states, 'est_linvel'):.4f} without "
-          f"{_rmse(without, 'est_linvel'):.4f}; scale {calib['leg_scale']} ± {calib['leg_scale_std']} true {true:.4f}")
+    print(
+        f"calf 1.06, {SECONDS} s: RMSE with {_rmse(with_states, 'est_linvel'):.4f} without "
+        f"{_rmse(without, 'est_linvel'):.4f}; scale {calib['leg_scale']} ± {calib['leg_scale_std']} true {true:.4f}"
+    )
     assert 1.015 < true < 1.04  # the calf is about half the leg's sweep
     assert abs(calib["leg_scale"] - true) < 0.02 * true
     assert _rmse(with_states, "est_linvel") <= 0.03
@@ -217,8 +220,9 @@ def test_indoor_profile_acceptance() -> None:
     if slip["with_states"]["rmse_mps"] > slip["without_states"]["rmse_mps"] + 1e-3:
         # known open point (issue 15): on the μ = 0.35 floor the fit finds a leg scale of ~1.02 that the
         # reference does not support (20 s: 0.0072 m/s with the states against 0.0019 without)
-        pytest.xfail(f"slip: {slip['with_states']['rmse_mps']} m/s with the states, "
-                     f"{slip['without_states']['rmse_mps']} without")
+        pytest.xfail(
+            f"slip: {slip['with_states']['rmse_mps']} m/s with the states, {slip['without_states']['rmse_mps']} without"
+        )
 
 
 def test_kinematic_diagnosis_names_the_scale_on_longer_calves_and_nothing_on_a_clean_log(

@@ -36,8 +36,9 @@ def synthetic_run(duration_s: float = 2.0, rate_hz: float = RATE_HZ, seed: int =
         elif g.prefix in ("gt_linvel", "est_linvel", "est_linvel_causal"):
             arr = v_world
         elif g.prefix in ("gt_pos", "est_pos"):
-            arr = np.column_stack((np.cumsum(v_world[:, 0]) / rate_hz, np.cumsum(v_world[:, 1]) / rate_hz,
-                                   np.full(n, 0.3)))
+            arr = np.column_stack(
+                (np.cumsum(v_world[:, 0]) / rate_hz, np.cumsum(v_world[:, 1]) / rate_hz, np.full(n, 0.3))
+            )
         elif g.prefix == "q":
             arr = STANCE_Q + 0.2 * np.sin(phase)[:, None]
         elif g.prefix.startswith("fhat_"):
@@ -49,9 +50,12 @@ def synthetic_run(duration_s: float = 2.0, rate_hz: float = RATE_HZ, seed: int =
             values[col] = arr[:, i]
     values["cmd_vx"] = np.full(n, 0.5)
     values["cmd_wz"] = np.full(n, 0.2)
-    meta = RunMeta(payload=PayloadInfo(label="5lb-F", mass_kg=2.27, offset_m=[0.076, 0.0, 0.05]),
-                   sample_rate_hz=rate_hz, terrain="concrete",
-                   stages=[StageInfo(name="estimate", params={"smoother": "rts"})])
+    meta = RunMeta(
+        payload=PayloadInfo(label="5lb-F", mass_kg=2.27, offset_m=[0.076, 0.0, 0.05]),
+        sample_rate_hz=rate_hz,
+        terrain="concrete",
+        stages=[StageInfo(name="estimate", params={"smoother": "rts"})],
+    )
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
     return make_run(t_ns, values, meta)
 
@@ -69,6 +73,9 @@ def raw_run_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     full = synthetic_run(duration_s=1.0, seed=1, t0_ns=1_700_000_000 * 10**9)
     keep = ["t_ns", "t"] + [c for c in full.table.columns
                             if c.split("_")[0] in ("q", "dq", "tau", "imu", "cmd", "foot")]  # fmt: skip
-    raw = make_run(full.t_ns, {c: full.table[c].to_numpy() for c in keep if c not in ("t_ns", "t")},
-                   RunMeta(sample_rate_hz=RATE_HZ))
+    raw = make_run(
+        full.t_ns,
+        {c: full.table[c].to_numpy() for c in keep if c not in ("t_ns", "t")},
+        RunMeta(sample_rate_hz=RATE_HZ),
+    )
     return write_run(raw, tmp_path_factory.mktemp("runs") / "raw.parquet")

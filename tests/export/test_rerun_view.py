@@ -170,8 +170,16 @@ def test_annotations(entities: dict[str, Entity]) -> None:
 
 def test_blueprint_names_the_views(two_source_rrd: Path) -> None:
     strings = blueprint_strings(two_source_rrd)
-    for name in ("overview", "FR leg", "RL leg", "diagnosis", "full: robot", "raw: robot",
-                 "residual y = a_act − a_ex and compensation ŷ [N·m]", "vx: expected (cmd) vs actual, base frame"):
+    for name in (
+        "overview",
+        "FR leg",
+        "RL leg",
+        "diagnosis",
+        "full: robot",
+        "raw: robot",
+        "residual y = a_act − a_ex and compensation ŷ [N·m]",
+        "vx: expected (cmd) vs actual, base frame",
+    ):
         assert name in strings, name
 
 

@@ -56,8 +56,10 @@ def test_bad_options_are_one_line_and_exit_2(run_file: Path, tmp_path: Path,
     out = str(tmp_path / "x.rrd")
     cases = [
         (["--diagnosis", str(tmp_path / "nope.json")], "nope.json: diagnosis file not found"),
-        (["--diagnosis", str(_write(tmp_path / "list.json", json.dumps([1, 2]).encode()))],
-         "diagnosis file must hold a JSON object, got list"),
+        (
+            ["--diagnosis", str(_write(tmp_path / "list.json", json.dumps([1, 2]).encode()))],
+            "diagnosis file must hold a JSON object, got list",
+        ),
         (["--name", "a", "--name", "b"], "got 2 name(s) for 1 Run(s)"),
         (["--model", str(tmp_path / "robot.sdf")], "robot.sdf: robot model file not found"),
     ]
@@ -89,6 +91,7 @@ def test_spawn_streams_the_same_recording(run_file: Path, tmp_path: Path, monkey
                                           capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     """--spawn logs into a viewer connection; here the connection is swapped for a file sink to read it back."""
     sink = tmp_path / "spawned.rrd"
+
     def file_instead_of_viewer(*, recording: rr.RecordingStream, **kw: object) -> None:
         recording.save(str(sink))
 
@@ -108,5 +111,7 @@ def test_spawn_failure_is_one_line(run_file: Path, monkeypatch: pytest.MonkeyPat
     monkeypatch.setenv("DISPLAY", ":0")
     assert main(["view", str(run_file), "--spawn"]) == 2
     err = capsys.readouterr().err
-    assert err == ("error: could not stream to a rerun viewer (Failed to find Rerun Viewer executable in PATH.); "
-                   "write a file with --save instead\n")
+    assert err == (
+        "error: could not stream to a rerun viewer (Failed to find Rerun Viewer executable in PATH.); "
+        "write a file with --save instead\n"
+    )

@@ -153,8 +153,14 @@ def _unitree_messages(store, n: int, ros1: bool):  # type: ignore[no-untyped-def
     return vals, quat, states, cmds
 
 
-def write_unitree_log(tmp_path: Path, *, ros1: bool, strip: bool = False, n: int = 60,  # type: ignore[no-untyped-def]
-                      cmd_vel: bool = True):
+def write_unitree_log(
+    tmp_path: Path,
+    *,
+    ros1: bool,
+    strip: bool = False,
+    n: int = 60,  # type: ignore[no-untyped-def]
+    cmd_vel: bool = True,
+):
     """Write a unitree-sdk log (LowState, LowCmd, /cmd_vel at a fifth of the rate): (path, vals, quat, stamps)."""
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     store.register(bundled_msg_types())

@@ -239,8 +239,23 @@ def test_unitree_without_cmd_vel(tmp_path: Path, unitree_log) -> None:  # type: 
 
 def test_csv_map_reading_one_column_twice(tmp_path: Path, logs: dict[str, Path]) -> None:
     """Found by the fuzz campaign: a map naming column 5 by index and by name gave an AttributeError."""
-    names = ", ".join(f'"q_{j}"' for j in ("FR_hip", "FR_thigh", "FR_calf", "FL_hip", "FL_thigh", "FL_calf",
-                                            "RR_hip", "RR_thigh", "RR_calf", "RL_hip", "RL_thigh", "RL_calf"))
+    names = ", ".join(
+        f'"q_{j}"'
+        for j in (
+            "FR_hip",
+            "FR_thigh",
+            "FR_calf",
+            "FL_hip",
+            "FL_thigh",
+            "FL_calf",
+            "RR_hip",
+            "RR_thigh",
+            "RR_calf",
+            "RL_hip",
+            "RL_thigh",
+            "RL_calf",
+        )
+    )
     text = f'name = "m"\nclock = "js"\n[csv]\ntime = "t_ns"\n[topics.js]\ntopic = ""\nstamp = "log"\nq = [{names}]\n'
     bad = tmp_path / "map.toml"
     bad.write_text(text.replace('"q_FR_hip"', '"5"'))  # column 5 is q_FL_thigh, listed again by name

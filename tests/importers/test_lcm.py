@@ -140,7 +140,14 @@ def test_twin_lcm_log_imports_equal_to_its_mcap_log(tmp_path: Path) -> None:
     extra = _compare_to_mcap(run_m, run_l)
     # the command's parts are kept: the twin commands torque, so tau_ff is tau_cmd and every gain is zero
     assert {c.split("_FR")[0].split("_FL")[0].split("_RR")[0].split("_RL")[0] for c in extra} == {
-        "tau_ff", "q_des", "dq_des", "kp", "kd", "f_cart", "tau_cart"}
+        "tau_ff",
+        "q_des",
+        "dq_des",
+        "kp",
+        "kd",
+        "f_cart",
+        "tau_cart",
+    }
     np.testing.assert_allclose(run_l.table["tau_ff_FR_calf"], run_m.table["tau_cmd_FR_calf"], rtol=RTOL, atol=ATOL)
     assert float(np.abs(run_l.table.filter(like="kp_").to_numpy()).max()) == 0.0
     assert run_l.meta.payload == run_m.meta.payload and run_l.meta.terrain == run_m.meta.terrain
@@ -231,8 +238,11 @@ def test_events_that_do_not_fit_their_type_are_dropped_and_counted(tmp_path: Pat
 def test_not_an_lcm_log_and_empty_log_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     fake = tmp_path / "fake.lcm"
     fake.write_bytes(b"#ROSBAG V2.0\n" + bytes(64))
-    with pytest.raises(UnsupportedFormat, match=r"fake\.lcm: not an LCM log: first bytes b'#ROSBAG ', expected the "
-                                                r"LCM sync word eda1da01"):
+    with pytest.raises(
+        UnsupportedFormat,
+        match=r"fake\.lcm: not an LCM log: first bytes b'#ROSBAG ', expected the "
+        r"LCM sync word eda1da01",
+    ):
         import_log(fake, get_preset("cheetah-lcm"))
     only_header = tmp_path / "stub.lcm"
     only_header.write_bytes(b"\xed\xa1\xda\x01" + bytes(10))
@@ -243,8 +253,9 @@ def test_not_an_lcm_log_and_empty_log_are_one_line_errors(tmp_path: Path, capsys
     assert len(lines) == 2 and all(line.startswith("error: ") for line in lines)
 
 
-def test_unknown_fingerprint_names_it_and_user_types_decode_it(tmp_path: Path,
-                                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_unknown_fingerprint_names_it_and_user_types_decode_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     types = tmp_path / "types"
     types.mkdir()
     (types / "my_leg_t.lcm").write_text("package lab;\nstruct my_leg_t { int64_t utime; double q[12]; "
@@ -258,11 +269,16 @@ def test_unknown_fingerprint_names_it_and_user_types_decode_it(tmp_path: Path,
         events.append((1_000_000 + 2000 * k, "leg_control_data",
                        codec.encode({"utime": k, "q": q, "qd": [0.5] * 12, "tau": [-1.0] * 12})))  # fmt: skip
     log = write_events(tmp_path / "lab.lcm", events)
-    tmap = (tmp_path / "lab.toml")
-    tmap.write_text('name = "lab"\nclock = "legs"\nmsg_dirs = ["types"]\n'
-                    '[topics.legs]\ntopic = "leg_control_data"\nstamp = "log"\nq = "q"\ndq = "qd"\ntau_meas = "tau"\n')
-    with pytest.raises(MissingTopic, match=r"lab\.lcm: topic 'leg_control_data' cannot be decoded: unknown LCM "
-                                           r"fingerprint 0x[0-9a-f]{16}: .*--lcm-types"):
+    tmap = tmp_path / "lab.toml"
+    tmap.write_text(
+        'name = "lab"\nclock = "legs"\nmsg_dirs = ["types"]\n'
+        '[topics.legs]\ntopic = "leg_control_data"\nstamp = "log"\nq = "q"\ndq = "qd"\ntau_meas = "tau"\n'
+    )
+    with pytest.raises(
+        MissingTopic,
+        match=r"lab\.lcm: topic 'leg_control_data' cannot be decoded: unknown LCM "
+        r"fingerprint 0x[0-9a-f]{16}: .*--lcm-types",
+    ):
         import_log(log, get_preset("cheetah-lcm"))
     assert main(["import", str(log), "--out", str(tmp_path / "r1")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
@@ -296,8 +312,10 @@ def test_warnings_do_not_fire_on_a_clean_log(tmp_path: Path) -> None:
 
 def _hostile_codec(tmp_path: Path) -> MessageCodec:
     f = tmp_path / "h.lcm"
-    f.write_text("package h; struct in_t { string s; int16_t n; byte b[n]; }\n"
-                 "struct h_t { int32_t n; in_t items[n]; double v[n][2]; boolean ok; }")
+    f.write_text(
+        "package h; struct in_t { string s; int16_t n; byte b[n]; }\n"
+        "struct h_t { int32_t n; in_t items[n]; double v[n][2]; boolean ok; }"
+    )
     reg = TypeRegistry()
     reg.add_file(f)
     return MessageCodec(reg, reg.structs["h.h_t"])

@@ -27,8 +27,13 @@ def _f32(rng: np.random.Generator, lo: float, hi: float, shape: tuple[int, ...])
 
 def _cheetah_log(tmp_path: Path, *, joint_pd: bool, cartesian: bool) -> tuple[Path, dict[str, np.ndarray]]:
     """Write a log in Cheetah-software's order (command, then the same tick's leg data, IMU, estimate)."""
-    gen = lcm_gen_classes(tmp_path, *(BUNDLED / f"{n}.lcm" for n in (
-        "leg_control_data_lcmt", "leg_control_command_lcmt", "microstrain_lcmt", "state_estimator_lcmt")))
+    gen = lcm_gen_classes(
+        tmp_path,
+        *(
+            BUNDLED / f"{n}.lcm"
+            for n in ("leg_control_data_lcmt", "leg_control_command_lcmt", "microstrain_lcmt", "state_estimator_lcmt")
+        ),
+    )
     rng = np.random.default_rng(7)
     v: dict[str, np.ndarray] = {
         "q": _f32(rng, -0.6, 0.6, (N, 12)) + np.tile([0.0, 0.8, -1.6], 4), "qd": _f32(rng, -2, 2, (N, 12)),
@@ -51,20 +56,42 @@ def _cheetah_log(tmp_path: Path, *, joint_pd: bool, cartesian: bool) -> tuple[Pa
     for k in range(N):
         t = T0_US + 2000 * k
         cmd = gen["leg_control_command_lcmt"]()
-        for f in ("tau_ff", "f_ff", "q_des", "qd_des", "p_des", "v_des", "kp_cartesian", "kd_cartesian",
-                  "kp_joint", "kd_joint"):
+        for f in (
+            "tau_ff",
+            "f_ff",
+            "q_des",
+            "qd_des",
+            "p_des",
+            "v_des",
+            "kp_cartesian",
+            "kd_cartesian",
+            "kp_joint",
+            "kd_joint",
+        ):
             setattr(cmd, f, v[f][k].tolist())
         data = gen["leg_control_data_lcmt"]()
         for f in ("q", "qd", "p", "v", "tau_est"):
             setattr(data, f, v[f][k].tolist())
         imu = gen["microstrain_lcmt"]()
-        imu.quat, imu.omega, imu.acc, imu.rpy = v["quat"][k].tolist(), v["omega"][k].tolist(), v["acc"][k].tolist(), \
-            [0.0] * 3
+        imu.quat, imu.omega, imu.acc, imu.rpy = (
+            v["quat"][k].tolist(),
+            v["omega"][k].tolist(),
+            v["acc"][k].tolist(),
+            [0.0] * 3,
+        )
         est = gen["state_estimator_lcmt"]()
-        est.p, est.vWorld, est.omegaBody, est.quat = (v["p_est"][k].tolist(), v["vWorld"][k].tolist(),
-                                                      v["omegaBody"][k].tolist(), v["quat"][k].tolist())
-        events += [(t, "leg_control_command", cmd.encode()), (t + 50, "leg_control_data", data.encode()),
-                   (t + 100, "microstrain", imu.encode()), (t + 150, "state_estimator", est.encode())]
+        est.p, est.vWorld, est.omegaBody, est.quat = (
+            v["p_est"][k].tolist(),
+            v["vWorld"][k].tolist(),
+            v["omegaBody"][k].tolist(),
+            v["quat"][k].tolist(),
+        )
+        events += [
+            (t, "leg_control_command", cmd.encode()),
+            (t + 50, "leg_control_data", data.encode()),
+            (t + 100, "microstrain", imu.encode()),
+            (t + 150, "state_estimator", est.encode()),
+        ]
     return write_events(tmp_path / "cheetah.lcm", events), v
 
 
@@ -98,15 +125,25 @@ def test_joint_pd_gives_tau_ff_plus_pd(tmp_path: Path) -> None:
     expected = v["tau_ff"] + v["kp_joint"] * (v["q_des"] - v["q"]) + v["kd_joint"] * (v["qd_des"] - v["qd"])
     np.testing.assert_allclose(_column(run, "tau_cmd"), expected, rtol=1e-12, atol=1e-12)
     assert float(np.abs(expected - v["tau_ff"]).max()) > 10.0  # the PD part is not small: the test can fail
-    for group, key in (("tau_ff", "tau_ff"), ("kp", "kp_joint"), ("kd", "kd_joint"), ("q_des", "q_des"),
-                       ("dq_des", "qd_des"), ("q", "q"), ("dq", "qd"), ("tau_meas", "tau_est")):
+    for group, key in (
+        ("tau_ff", "tau_ff"),
+        ("kp", "kp_joint"),
+        ("kd", "kd_joint"),
+        ("q_des", "q_des"),
+        ("dq_des", "qd_des"),
+        ("q", "q"),
+        ("dq", "qd"),
+        ("tau_meas", "tau_est"),
+    ):
         np.testing.assert_array_equal(_column(run, group), v[key], err_msg=group)
     assert float(np.abs(_column(run, "tau_cart")).max()) == 0.0  # no cartesian command: no cartesian torque
     # the IMU and the estimate arrive 50 and 100 µs after the leg data: linearly interpolated onto its clock
-    for cols, key, lag in ((["imu_gyro_x", "imu_gyro_y", "imu_gyro_z"], "omega", 50),
-                           (["imu_acc_x", "imu_acc_y", "imu_acc_z"], "acc", 50),
-                           (["est_linvel_x", "est_linvel_y", "est_linvel_z"], "vWorld", 100),
-                           (["est_pos_x", "est_pos_y", "est_pos_z"], "p_est", 100)):
+    for cols, key, lag in (
+        (["imu_gyro_x", "imu_gyro_y", "imu_gyro_z"], "omega", 50),
+        (["imu_acc_x", "imu_acc_y", "imu_acc_z"], "acc", 50),
+        (["est_linvel_x", "est_linvel_y", "est_linvel_z"], "vWorld", 100),
+        (["est_pos_x", "est_pos_y", "est_pos_z"], "p_est", 100),
+    ):
         w = 1.0 - lag / 2000
         expected_rows = v[key][:-1] + w * (v[key][1:] - v[key][:-1])
         np.testing.assert_allclose(run.table[cols].to_numpy()[1:], expected_rows, rtol=1e-9, atol=1e-9, err_msg=key)

@@ -44,8 +44,9 @@ def test_train_cli_rejects_a_negative_thread_count(capsys: pytest.CaptureFixture
     assert err.count("\n") == 1 and "--threads must be >= 0" in err and "Traceback" not in err
 
 
-def test_loss_curve_has_many_points_plain_ticks_and_a_legend_of_its_own_kind(dataset: Dataset,
-                                                                             tiny: dict[str, object]) -> None:
+def test_loss_curve_has_many_points_plain_ticks_and_a_legend_of_its_own_kind(
+    dataset: Dataset, tiny: dict[str, object]
+) -> None:
     opts = {**tiny, "eval_every": 0}
     for kind in ("rina", "mlp"):
         result = train(dataset, TrainConfig(kind=kind, steps=100, **opts), progress=False)  # type: ignore[arg-type]

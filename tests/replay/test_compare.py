@@ -44,7 +44,8 @@ def test_table_averages_improvement_and_failure_marks() -> None:
     # three-axis figures: the RMSE of the error vector, from the per-axis RMSEs (x, y, z = lin, lin/2, 0.01)
     five_lb = data["averages"]["all"]["WBIC"]
     assert everything["RINA"]["linear_3d"] == pytest.approx(
-        (math.hypot(0.08, 0.04, 0.01) + (math.hypot(0.09, 0.045, 0.01) + math.hypot(0.11, 0.055, 0.01)) / 2) / 2)
+        (math.hypot(0.08, 0.04, 0.01) + (math.hypot(0.09, 0.045, 0.01) + math.hypot(0.11, 0.055, 0.01)) / 2) / 2
+    )
     assert five_lb["angular_3d"] == pytest.approx((math.hypot(0.1, 0.1, 0.4) + math.hypot(0.1, 0.1, 0.5)) / 2)
     assert "All three axes" in md and "RINA lin3 (m/s)" in md
 

@@ -35,15 +35,18 @@ def loop() -> ModuleType:
     return mod
 
 
-@pytest.mark.parametrize(("field", "value", "match"), [
-    ("duty", 0.95, "duty is out of range, got 0.95"),
-    ("body_height", 0.5, "body_height is out of range, got 0.5"),
-    ("gait_period", -0.3, "gait_period must be a positive number, got -0.3"),
-    ("kp_pos", (1.0, 2.0), r"kp_pos must be 3 positive numbers, got \(1.0, 2.0\)"),
-    ("fz_min", 500.0, "fz_min is out of range, got 500.0"),
-    ("mu", "high", "mu must be a finite number, got 'high'"),
-    ("hip_xy", ((0.2, 1.0),), r"hip_xy must be 4 pairs"),
-])
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("duty", 0.95, "duty is out of range, got 0.95"),
+        ("body_height", 0.5, "body_height is out of range, got 0.5"),
+        ("gait_period", -0.3, "gait_period must be a positive number, got -0.3"),
+        ("kp_pos", (1.0, 2.0), r"kp_pos must be 3 positive numbers, got \(1.0, 2.0\)"),
+        ("fz_min", 500.0, "fz_min is out of range, got 500.0"),
+        ("mu", "high", "mu must be a finite number, got 'high'"),
+        ("hip_xy", ((0.2, 1.0),), r"hip_xy must be 4 pairs"),
+    ],
+)
 def test_config_rejects_bad_values(field: str, value: object, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         ControllerConfig(**{field: value})  # type: ignore[arg-type]
@@ -82,14 +85,29 @@ def test_swing_reference_endpoints_apex_and_derivatives() -> None:
 def test_raibert_footstep_hip_projection_feedback_and_reach() -> None:
     hip = np.array([0.1881, -0.12675])
     zero = np.zeros(2)
-    still = raibert_footstep(np.array([1.0, 2.0, 0.28]), 0.0, hip, zero, zero, 0.0, 0.0, 0.1, 0.18,
-                             0.08, 0.28, 0.18, 0.0)
+    still = raibert_footstep(
+        np.array([1.0, 2.0, 0.28]), 0.0, hip, zero, zero, 0.0, 0.0, 0.1, 0.18, 0.08, 0.28, 0.18, 0.0
+    )
     np.testing.assert_allclose(still, [1.1881, 2.0 - 0.12675, 0.0])
-    fast = raibert_footstep(np.array([0.0, 0.0, 0.28]), 0.0, hip, np.array([0.6, 0.0]), np.array([0.5, 0.0]),
-                            0.0, 0.0, 0.0, 0.18, 0.08, 0.28, 0.18, 0.0)
+    fast = raibert_footstep(
+        np.array([0.0, 0.0, 0.28]),
+        0.0,
+        hip,
+        np.array([0.6, 0.0]),
+        np.array([0.5, 0.0]),
+        0.0,
+        0.0,
+        0.0,
+        0.18,
+        0.08,
+        0.28,
+        0.18,
+        0.0,
+    )
     assert fast[0] - hip[0] == pytest.approx(0.5 * 0.18 * 0.6 + 0.08 * 0.1)  # symmetric stance + feedback
-    clipped = raibert_footstep(np.zeros(3), 0.0, hip, np.array([5.0, 0.0]), zero, 0.0, 0.0, 0.0, 0.18,
-                               0.08, 0.28, 0.18, 0.0)
+    clipped = raibert_footstep(
+        np.zeros(3), 0.0, hip, np.array([5.0, 0.0]), zero, 0.0, 0.0, 0.0, 0.18, 0.08, 0.28, 0.18, 0.0
+    )
     assert math.hypot(*(clipped[:2] - hip)) == pytest.approx(0.18)
 
 
@@ -99,8 +117,9 @@ def test_srb_forces_support_weight_and_respect_the_cone() -> None:
     f = srb_forces(feet, com, mass, inertia, np.zeros(3), np.zeros(3), 9.81, 0.6, 2.0, 200.0, w, 1e-4)
     assert f[:, 2].sum() == pytest.approx(mass * 9.81, rel=1e-3)
     np.testing.assert_allclose(f[:, 2], mass * 9.81 / 4, rtol=1e-3)
-    f = srb_forces(feet, com, mass, inertia, np.array([20.0, 0.0, 0.0]), np.zeros(3), 9.81, 0.6, 2.0, 200.0, w,
-                   1e-4)  # asks for more than friction allows
+    f = srb_forces(
+        feet, com, mass, inertia, np.array([20.0, 0.0, 0.0]), np.zeros(3), 9.81, 0.6, 2.0, 200.0, w, 1e-4
+    )  # asks for more than friction allows
     assert np.all(np.abs(f[:, 0]) <= 0.6 * f[:, 2] + 1e-6)
     assert f[:, 0].sum() == pytest.approx(0.6 * f[:, 2].sum(), rel=1e-3)
 
@@ -128,8 +147,7 @@ def test_wbic_torques_satisfy_the_full_dynamics() -> None:
     np.testing.assert_allclose(jc @ vdot, -drift, atol=1e-8)  # stance feet do not accelerate
     np.testing.assert_allclose(vdot[3:6], [0.5, -0.2, 0.1], atol=1e-6)  # the task holds in the null space
     f_ref = np.array([0.0, 0.0, 62.0, 0.0, 0.0, 62.0])
-    res = relax_and_solve(data.M, data.nle, jc, vdot, f_ref, 0.6, 2.0, 200.0, np.full(12, 40.0), np.full(6, 0.1),
-                          1.0)
+    res = relax_and_solve(data.M, data.nle, jc, vdot, f_ref, 0.6, 2.0, 200.0, np.full(12, 40.0), np.full(6, 0.1), 1.0)
     tau_full = np.concatenate([np.zeros(6), res.tau])
     np.testing.assert_allclose(data.M @ res.vdot + data.nle, tau_full + jc.T @ res.forces.reshape(-1), atol=1e-8)
     assert np.all(np.abs(res.forces[:, :2]) <= 0.6 * res.forces[:, 2:3] + 1e-9)
@@ -137,9 +155,15 @@ def test_wbic_torques_satisfy_the_full_dynamics() -> None:
 
 def test_controller_step_outputs_and_stance_contract() -> None:
     ctl = WBICController()
-    obs = ControllerObs(t=0.0, base_pos=np.array([0.0, 0.0, 0.28]), base_quat_wxyz=np.array([1.0, 0, 0, 0]),
-                        base_linvel_world=np.zeros(3), base_angvel_body=np.zeros(3),
-                        q=np.tile([0.0, 0.8, -1.6], 4), dq=np.zeros(12))
+    obs = ControllerObs(
+        t=0.0,
+        base_pos=np.array([0.0, 0.0, 0.28]),
+        base_quat_wxyz=np.array([1.0, 0, 0, 0]),
+        base_linvel_world=np.zeros(3),
+        base_angvel_body=np.zeros(3),
+        q=np.tile([0.0, 0.8, -1.6], 4),
+        dq=np.zeros(12),
+    )
     out = ctl.step(obs, np.zeros(6))
     assert out.tau.shape == (12,) and out.contact_plan.tolist() == [True] * 4 and out.foot_forces.shape == (4, 3)
     assert out.foot_forces[:, 2].sum() == pytest.approx(ctl.robot.total_mass * 9.81, rel=0.15)

@@ -87,8 +87,11 @@ def test_estimated_state_lags_and_has_correlated_noise_of_the_given_size() -> No
 def test_presets_default_and_bad_names() -> None:
     assert DEFAULT_PRESET == "go1" and Scenario("s").twin == "go1"
     legacy = controller_config("legacy")
-    assert legacy.force_planner == "srb" and legacy.hold_xy_position and legacy == ControllerConfig(
-        force_planner="srb", hold_xy_position=True)  # the old defaults, unchanged
+    assert (
+        legacy.force_planner == "srb"
+        and legacy.hold_xy_position
+        and legacy == ControllerConfig(force_planner="srb", hold_xy_position=True)
+    )  # the old defaults, unchanged
     go1 = controller_config("go1")
     assert go1.force_planner == "mpc" and not go1.hold_xy_position and go1.armature == (0.01, 0.01, 0.02)
     with pytest.raises(ConfigError, match="unknown twin preset 'nope'; known: legacy, go1"):
@@ -178,8 +181,9 @@ class _ConstantMpcFeed:
 
 def test_mpc_feed_sends_stance_legs_prediction_to_the_planner_not_the_motors() -> None:
     yhat = np.tile([0.0, 0.5, 1.0], 4)
-    log = simulate(Scenario("feed", payload="mount", profile="forward"), duration=1.2,
-                   compensator=_ConstantMpcFeed(yhat))
+    log = simulate(
+        Scenario("feed", payload="mount", profile="forward"), duration=1.2, compensator=_ConstantMpcFeed(yhat)
+    )
     assert not log.fell
     stance = np.repeat(log.contact_plan, 3, axis=1)
     sent = log.a_ex - log.tau_cmd  # what the motors got on top of the controller
@@ -193,14 +197,21 @@ def test_stance_wrench_inverts_the_leg_jacobians() -> None:
     from rina_logs.replay.twin.controller import LWA, ControllerObs
 
     ctl = WBICController(config=controller_config("go1"))
-    obs = ControllerObs(0.0, np.array([0.0, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
-                        np.tile([0.0, 0.8, -1.6], 4), np.zeros(12))
+    obs = ControllerObs(
+        0.0,
+        np.array([0.0, 0.0, 0.3]),
+        np.array([1.0, 0, 0, 0]),
+        np.zeros(3),
+        np.zeros(3),
+        np.tile([0.0, 0.8, -1.6], 4),
+        np.zeros(12),
+    )
     ctl.reset(obs)
     df = np.array([[1.0, 0.0, 5.0], [0.0, -2.0, 5.0], [0.0, 0.0, 7.0], [3.0, 0.0, 0.0]])
     yhat = np.zeros(12)
     for leg, fid in enumerate(ctl._foot_ids):
-        cols = 6 + ctl._joint_cols[3 * leg:3 * leg + 3]
-        yhat[3 * leg:3 * leg + 3] = pin.getFrameJacobian(ctl.model, ctl.data, fid, LWA)[:3, cols].T @ df[leg]
+        cols = 6 + ctl._joint_cols[3 * leg : 3 * leg + 3]
+        yhat[3 * leg : 3 * leg + 3] = pin.getFrameJacobian(ctl.model, ctl.data, fid, LWA)[:3, cols].T @ df[leg]
     stance = np.array([True, False, False, True])
     w = ctl.stance_wrench(yhat, stance)
     assert w[:3] == pytest.approx(-(df[0] + df[3]), abs=1e-9)
@@ -214,10 +225,27 @@ def test_compare_tables_average_the_paper_metric_against_truth_and_estimate() ->
     from rina_logs.replay.tables import table_data, table_markdown
 
     def trial(label: str, seed: int, lin: float) -> TrialResult:
-        return TrialResult("7.5lb-FL", "concrete", label.lower(), label, seed, 0.1, 0.2, [0.1, 0.0, 0.0],
-                           [0.0, 0.0, 0.2], False, None, 10.0, 1.0,
-                           extra={"paper_linear": lin, "paper_angular": 0.4, "paper_linear_est": lin + 0.01,
-                                  "paper_angular_est": 0.41})
+        return TrialResult(
+            "7.5lb-FL",
+            "concrete",
+            label.lower(),
+            label,
+            seed,
+            0.1,
+            0.2,
+            [0.1, 0.0, 0.0],
+            [0.0, 0.0, 0.2],
+            False,
+            None,
+            10.0,
+            1.0,
+            extra={
+                "paper_linear": lin,
+                "paper_angular": 0.4,
+                "paper_linear_est": lin + 0.01,
+                "paper_angular_est": 0.41,
+            },
+        )
 
     results = [trial("WBIC", 0, 0.10), trial("WBIC", 1, 0.12), trial("RINA", 0, 0.088), trial("RINA", 1, 0.088)]
     data = table_data(results, ["7.5lb-FL"], ["WBIC", "RINA"])

@@ -47,15 +47,16 @@ def test_swing_leg_torques_match_the_nominal_model() -> None:
 def test_injected_friction_shows_in_the_swing_leg_residual() -> None:
     """FR friction (Coulomb 0.3 N*m, viscous 0.05 N*m*s/rad): tau_meas − nominal ID on the swinging FR leg fits it."""
     effect = parse_effect("friction:joints=FR_*,coulomb=0.3,viscous=0.05")
-    log = simulate(get_scenario("mount").with_overrides(profile="forward", effects=(effect,), twin="legacy"),
-                   duration=2.5)
+    log = simulate(
+        get_scenario("mount").with_overrides(profile="forward", effects=(effect,), twin="legacy"), duration=2.5
+    )
     robot = load_robot()
     data = robot.new_data()
     v_body = log.body_linvel()
     v = np.array([robot.velocity(v_body[k], log.gt_angvel[k], log.dq[k]) for k in range(len(log))])
     features, residual = [], []
     for k in range(600, len(log) - 1):
-        if log.contact[k - 1: k + 2, 0].any():  # FR only while it swings
+        if log.contact[k - 1 : k + 2, 0].any():  # FR only while it swings
             continue
         q = robot.configuration(log.gt_pos[k], log.gt_quat[k], log.q[k])
         tau = pin.rnea(robot.model, data, q, v[k], (v[k + 1] - v[k]) / 0.002)[robot.v_index]

@@ -81,7 +81,8 @@ def test_user_plant_variant(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match=r"broken.xml: plant has no joint 'FL_thigh_joint'"):
         build_plant(get_scenario("mount"), broken)
     (tmp_path / "no_motor.xml").write_text(
-        text.replace('<motor name="RR_calf" joint="RR_calf_joint"', '<motor name="RR_calf" joint="RR_thigh_joint"'))
+        text.replace('<motor name="RR_calf" joint="RR_calf_joint"', '<motor name="RR_calf" joint="RR_thigh_joint"')
+    )
     with pytest.raises(ModelError, match=r"plant joint 'RR_thigh_joint' needs exactly one motor, has 2"):
         build_plant(get_scenario("mount"), tmp_path / "no_motor.xml")
     servo = '<position kp="50" name="FL_calf" joint="FL_calf_joint"'

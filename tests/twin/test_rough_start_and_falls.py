@@ -39,7 +39,7 @@ def test_ground_height_follows_the_heightfield() -> None:
     hid = int(m.geom_dataid[plant.index.floor_geom])
     nrow, ncol = int(m.hfield_nrow[hid]), int(m.hfield_ncol[hid])
     sx, sy, top = (float(v) for v in m.hfield_size[hid][:3])
-    heights = m.hfield_data[m.hfield_adr[hid]: m.hfield_adr[hid] + nrow * ncol].reshape(nrow, ncol) * top
+    heights = m.hfield_data[m.hfield_adr[hid] : m.hfield_adr[hid] + nrow * ncol].reshape(nrow, ncol) * top
     row, col = 310, 290  # a vertex: row runs along y, column along x
     x, y = -sx + 2 * sx * col / (ncol - 1), -sy + 2 * sy * row / (nrow - 1)
     expected = heights[row, col] + plant.data.geom_xpos[plant.index.floor_geom, 2]

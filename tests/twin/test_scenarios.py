@@ -80,8 +80,13 @@ def test_effect_parsing_and_joint_globs() -> None:
 
 
 def test_motor_model_delay_scale_bias() -> None:
-    motor = MotorModel([parse_effect("delay:steps=2"), parse_effect("motor_scale:joints=FR_calf,scale=0.8"),
-                        parse_effect("torque_bias:joints=FL_*,bias=0.5")])
+    motor = MotorModel(
+        [
+            parse_effect("delay:steps=2"),
+            parse_effect("motor_scale:joints=FR_calf,scale=0.8"),
+            parse_effect("torque_bias:joints=FL_*,bias=0.5"),
+        ]
+    )
     commands = np.arange(5 * 12, dtype=float).reshape(5, 12) + 1
     motor.reset(commands[0])
     out = np.array([motor.apply(c) for c in commands])

@@ -24,8 +24,10 @@ ROBOT_MASS = 12.743448
 
 
 def test_motor_effects_act_between_command_and_joint(standing_pd: StandingPD) -> None:
-    effects = tuple(parse_effect(s) for s in ("delay:steps=2", "motor_scale:joints=FR_calf,scale=0.8",
-                                              "torque_bias:joints=FL_hip,bias=0.5"))
+    effects = tuple(
+        parse_effect(s)
+        for s in ("delay:steps=2", "motor_scale:joints=FR_calf,scale=0.8", "torque_bias:joints=FL_hip,bias=0.5")
+    )
     scenario = get_scenario("mount").with_overrides(profile="stand", effects=effects)
     log = simulate(scenario, duration=0.4, controller=standing_pd)
     expected = np.vstack([log.tau_cmd[:1], log.tau_cmd[:1], log.tau_cmd[:-2]])  # two control steps late
@@ -78,21 +80,33 @@ class _Recorder:
 def test_compensator_in_the_loop_gets_the_nominal_residual(standing_pd: StandingPD) -> None:
     comp = _Recorder()
     # legacy: the probe's nominal model and the true velocity are what this test recomputes y from
-    log = simulate(get_scenario("mount").with_overrides(profile="stand", twin="legacy"), duration=0.3,
-                   controller=standing_pd, compensator=comp)
+    log = simulate(
+        get_scenario("mount").with_overrides(profile="stand", twin="legacy"),
+        duration=0.3,
+        controller=standing_pd,
+        compensator=comp,
+    )
     np.testing.assert_allclose(log.tau_cmd, log.a_ex - 0.3)
     np.testing.assert_allclose(log.yhat, 0.3)
     assert comp.y_prev[0] is None and len(comp.y_prev) == len(log)
     robot, dt = load_robot(), 0.002
     data = robot.new_data()
     for k in (50, 120):  # y(k-1) = a_act(k-1) - a_ex(k-1), from the logged motion and the nominal model
+
         def pin_state(i: int) -> tuple[np.ndarray, np.ndarray]:
             w, x, y, z = log.imu_quat[i]
-            rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-            return (robot.configuration(log.gt_pos[i], log.imu_quat[i], log.q[i]),
-                    robot.velocity(rot.T @ log.gt_linvel[i], log.imu_gyro[i], log.dq[i]))
+            rot = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+                ]
+            )
+            return (
+                robot.configuration(log.gt_pos[i], log.imu_quat[i], log.q[i]),
+                robot.velocity(rot.T @ log.gt_linvel[i], log.imu_gyro[i], log.dq[i]),
+            )
+
         (q0, v0), (_, v1) = pin_state(k - 1), pin_state(k)
         # the load split between the feet comes from their force sensors over that step (logged at k)
         a_act = actual_torque_sample(robot, data, q0, v0, (v1 - v0) / dt, np.ones(4, bool), log.foot_force[k])
@@ -109,8 +123,11 @@ def test_metadata_declares_only_what_the_scenario_declares(standing_pd: Standing
     total = 1.5 + 7.5 * LB
     plate_z = 0.057 + 0.02 + 7.5 * LB / (7850 * 0.12 * 0.10) / 2  # steel plates on the 2 cm mount on the trunk top
     com = [7.5 * LB * 0.0762 / total, 0.0, (1.5 * 0.067 + 7.5 * LB * plate_z) / total]
-    assert meta["payload"] == {"label": "7.5lb-F", "mass_kg": pytest.approx(total),
-                               "offset_m": pytest.approx(com, abs=1e-6)}
+    assert meta["payload"] == {
+        "label": "7.5lb-F",
+        "mass_kg": pytest.approx(total),
+        "offset_m": pytest.approx(com, abs=1e-6),
+    }
     effects = meta["effects"]
     assert [e["name"] for e in effects] == ["payload", "friction"]  # type: ignore[index]
     assert effects[1]["params"]["declared"] is False  # type: ignore[index]
@@ -122,13 +139,15 @@ def test_metadata_declares_only_what_the_scenario_declares(standing_pd: Standing
 
 def test_sensor_noise_of_the_realistic_preset(standing_pd: StandingPD) -> None:
     # legacy: the go1 preset adds the estimate's yaw drift to the logged orientation on top of the IMU noise
-    log = simulate(get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=1.0,
-                   controller=standing_pd)
+    log = simulate(
+        get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=1.0, controller=standing_pd
+    )
     assert np.std(log.imu_gyro - log.gt_angvel) == pytest.approx(0.005, rel=0.1)
     angle = 2 * np.arccos(np.clip(np.abs(np.sum(log.imu_quat * log.gt_quat, axis=1)), 0, 1))
     assert np.sqrt(np.mean(angle**2)) == pytest.approx(0.002 * np.sqrt(3), rel=0.15)
-    assert simulate(get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=0.2,
-                    controller=StandingPD()).q[5] == pytest.approx(log.q[5])  # same seed, same noise
+    assert simulate(
+        get_scenario("realistic").with_overrides(profile="stand", twin="legacy"), duration=0.2, controller=StandingPD()
+    ).q[5] == pytest.approx(log.q[5])  # same seed, same noise
     with pytest.raises(ConfigError, match="duration=-1"):
         simulate(get_scenario("mount"), duration=-1, controller=standing_pd)
 

@@ -27,8 +27,12 @@ def test_acceptance_table() -> None:
     for payload, profile in RUNS:
         log = simulate(get_scenario(payload).with_overrides(profile=profile), duration=DURATION_S)
         rmse = log.tracking_rmse()
-        table[f"{payload}/{profile}"] = {"fell": log.fell, "seconds": round(log.duration, 2),
-                                         "linear_rmse": round(rmse.linear, 4), "angular_rmse": round(rmse.angular, 4)}
+        table[f"{payload}/{profile}"] = {
+            "fell": log.fell,
+            "seconds": round(log.duration, 2),
+            "linear_rmse": round(rmse.linear, 4),
+            "angular_rmse": round(rmse.angular, 4),
+        }
     print(json.dumps(table, indent=2))
     for key, row in table.items():
         assert not row["fell"], key

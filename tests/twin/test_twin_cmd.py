@@ -17,17 +17,44 @@ from rina_logs.importers.presets import get_preset
 def test_list_shows_every_building_block(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["twin", "list"]) == 0
     out = capsys.readouterr().out
-    for needle in ("7.5lb-FL", "10lb-drop", "outdoor-gravel", "gravel", "indoor", "63.0 s", "realistic",
-                   "friction", "motor_scale", "delay", "link_mass"):
+    for needle in (
+        "7.5lb-FL",
+        "10lb-drop",
+        "outdoor-gravel",
+        "gravel",
+        "indoor",
+        "63.0 s",
+        "realistic",
+        "friction",
+        "motor_scale",
+        "delay",
+        "link_mass",
+    ):
         assert needle in out
     assert "none" in out.split("compensators: ")[1].split(", ")
 
 
 def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "walk.db3"
-    code = main(["twin", "run", "--scenario", "7.5lb-F", "--profile", "forward", "--duration", "3",
-                 "--effect", "friction:joints=FR_*,coulomb=0.2", "--undeclared", "--undeclared-payload",
-                 "--no-progress", "--out", str(out)])
+    code = main(
+        [
+            "twin",
+            "run",
+            "--scenario",
+            "7.5lb-F",
+            "--profile",
+            "forward",
+            "--duration",
+            "3",
+            "--effect",
+            "friction:joints=FR_*,coulomb=0.2",
+            "--undeclared",
+            "--undeclared-payload",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     line = capsys.readouterr().out.strip()
     assert line.startswith("7.5lb-F: 3.00 s simulated, no fall, tracking RMSE linear") and "wrote" in line
@@ -49,8 +76,9 @@ def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixtur
     (["--scenario", "mount", "--rate", "0"], "--rate 0.0 must be in (0, 500] Hz"),
     (["--scenario", "mount", "--seed", "-3"], "seed=-3 must be a non-negative integer"),
 ])  # fmt: skip
-def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
-                               message: str) -> None:
+def test_bad_input_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
     assert main(["twin", "run", *args, "--out", str(tmp_path / "x.mcap")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and err.count("\n") == 1
@@ -58,8 +86,12 @@ def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str
 
 
 def test_bad_extension_through_a_subprocess(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount",
-                           "--out", str(tmp_path / "x.txt")], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount", "--out", str(tmp_path / "x.txt")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.startswith("error: ") and ".txt" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -88,8 +120,28 @@ def test_registry_toml_and_plant_options(tmp_path: Path, capsys: pytest.CaptureF
         plant = tmp_path / "heavy.xml"
         plant.write_text(default_model_path().read_text().replace('mass="5.204"', 'mass="6.204"'))
         out = tmp_path / "c.csv"
-        assert main(["twin", "run", "--scenarios", str(toml), "--scenario", "mine", "--compensator", "constant:0.25",
-                     "--plant", str(plant), "--duration", "0.6", "--no-progress", "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "twin",
+                    "run",
+                    "--scenarios",
+                    str(toml),
+                    "--scenario",
+                    "mine",
+                    "--compensator",
+                    "constant:0.25",
+                    "--plant",
+                    str(plant),
+                    "--duration",
+                    "0.6",
+                    "--no-progress",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         assert capsys.readouterr().out.startswith("mine: 0.60 s simulated, no fall")
         run = import_log(out, get_preset("ros2-standard"))
         assert run.meta.payload.label == "5lb-L"
