@@ -17,6 +17,7 @@ matches (see ``is_current``). One hidden folder per output folder, so listings o
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -148,6 +149,19 @@ def _write_sidecar(output: Path, fingerprint: dict[str, JSONValue], state: str) 
     atomic_write_bytes(sidecar_path(output), body, overwrite=True)
 
 
+def _drop_claim(task: Task) -> None:
+    """Remove a failed task's "running" record (and an emptied .tasks folder) when it wrote no output."""
+    if task.output is None or task.output.exists():
+        return
+    side = sidecar_path(task.output)
+    with contextlib.suppress(OSError):
+        record = _read_sidecar(task.output)
+        if record is not None and record.get("state") == "running":
+            side.unlink()
+        if not any(side.parent.iterdir()):
+            side.parent.rmdir()
+
+
 def execute(task: Task) -> Outcome:
     """Return the outcome of one task, run here; the function a worker runs (errors are returned, not raised).
 
@@ -166,15 +180,22 @@ def execute(task: Task) -> Outcome:
             if task.output.exists() and not (task.force or ours):
                 raise OutputExists(path=task.output)  # made from other inputs or parameters, or not by rina-logs
             _write_sidecar(task.output, fp, "running")
-        value = task.func(*task.args)
+        # one BLAS/OpenMP thread, as dask's nanny gives its workers: a multi-threaded BLAS sums in another order,
+        # and a twin trial amplifies that last-bit difference, so results would depend on where a task ran
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            value = task.func(*task.args)
         if task.output is not None and fp is not None:
             _write_sidecar(task.output, fp, "done")
         return Outcome(task.name, value=value, wall_s=time.perf_counter() - start)
     except RinaLogsError as err:
+        _drop_claim(task)
         text = task.describe(err) if task.describe is not None else str(err)
         message = text if err.path is not None else f"{task.name}: {text}"
         return Outcome(task.name, error=message, wall_s=time.perf_counter() - start)
     except Exception as err:  # one damaged input must not stop the batch: report it by name
+        _drop_claim(task)
         first = str(err).splitlines()[0] if str(err) else ""
         message = f"{task.name}: cannot process ({type(err).__name__}: {first})"
         return Outcome(task.name, error=message, wall_s=time.perf_counter() - start)

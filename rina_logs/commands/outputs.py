@@ -131,14 +131,23 @@ def runs_in(paths: Iterable[Path | str]) -> list[Path]:
 
 @contextlib.contextmanager
 def removed_if_empty(out: Path) -> Iterator[None]:
-    """Yield; afterwards remove ``out`` if it did not exist before and is an empty folder now (a failed run)."""
+    """Yield; afterwards remove ``out`` if it did not exist before and holds no output now (a failed run).
+
+    The batch layer's empty resume folder (``.tasks``) does not count as output.
+    """
+    from rina_logs.execution import SIDECAR_DIR
+
     existed = out.exists()
     try:
         yield
     finally:
-        if not existed and out.is_dir() and not any(out.iterdir()):
+        if not existed and out.is_dir():
+            tasks = out / SIDECAR_DIR
             with contextlib.suppress(OSError):
-                out.rmdir()
+                if tasks.is_dir() and not any(tasks.iterdir()):
+                    tasks.rmdir()
+                if not any(out.iterdir()):
+                    out.rmdir()
 
 
 __all__ = [

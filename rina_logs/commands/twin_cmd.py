@@ -13,7 +13,7 @@ from rina_logs.commands.outputs import check_out_file
 from rina_logs.errors import ConfigError
 
 # the endings the log writer tells formats by (rina_logs/importers/writers.py)
-OUT_SUFFIXES = (".mcap", ".db3", ".bag", ".csv")
+OUT_SUFFIXES = (".mcap", ".db3", ".bag", ".csv", ".lcm")
 
 EPILOG = """examples:
   rina-logs twin list

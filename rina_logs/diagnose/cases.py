@@ -77,8 +77,13 @@ def twin_run(
     profile: str = "indoor",
     seed: int = 0,
     scenario: str = "mount",
+    twin: str = "legacy",
 ) -> Run:
-    """Return the Run of a twin log with these undeclared effects (simulated, written as .mcap, imported)."""
+    """Return the Run of a twin log with these undeclared effects (simulated, written as .mcap, imported).
+
+    The default ``legacy`` twin's plant is the nominal model plus only these effects (the ``go1`` preset adds
+    armature and friction of its own, which a diagnosis rightly finds too).
+    """
     from rina_logs.importers.pipeline import import_log
     from rina_logs.importers.presets import get_preset
     from rina_logs.replay.twin.effects import parse_effect
@@ -86,7 +91,9 @@ def twin_run(
     from rina_logs.replay.twin.sim import simulate
 
     base = get_scenario(scenario)
-    sc = base.with_overrides(profile=profile, effects=tuple(parse_effect(e, declared=False) for e in effects))
+    sc = base.with_overrides(
+        profile=profile, twin=twin, effects=tuple(parse_effect(e, declared=False) for e in effects)
+    )
     log = simulate(sc, duration=duration, plant=plant, seed=seed)
     if log.fell:
         raise ConfigError(f"twin run {name} fell: {log.summary()}")

@@ -138,7 +138,7 @@ def test_view_spawn_without_a_display_fails_at_once(
 def test_twin_run_names_the_allowed_suffixes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "x.txt"
     assert main(["twin", "run", "--scenario", "mount", "--out", str(out)]) == 2
-    assert _one_error(capsys) == f"error: {out}: --out must end in one of .mcap, .db3, .bag, .csv; got '.txt'"
+    assert _one_error(capsys) == f"error: {out}: --out must end in one of .mcap, .db3, .bag, .csv, .lcm; got '.txt'"
     assert not out.exists()
 
 

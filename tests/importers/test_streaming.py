@@ -131,7 +131,8 @@ def test_cli_import_streams_the_same_run(tmp_path: Path, make_streams, capsys) -
     robot = load_robot().info()  # what the CLI records by default
     whole = write_run(import_log(log, get_preset("ros2-standard"), robot=robot, max_gap=5), tmp_path / "whole.parquet")
     assert_same_file(tmp_path / "cli" / "log.parquet", whole)
-    assert sorted(p.name for p in (tmp_path / "cli").iterdir()) == ["log.parquet"]  # no temp or spill left
+    left = sorted(p.name for p in (tmp_path / "cli").iterdir() if p.name != ".tasks")  # .tasks: resume records
+    assert left == ["log.parquet"]  # no temp or spill left
 
 
 def test_streamed_import_reads_one_window_at_a_time(tmp_path: Path, make_streams, monkeypatch) -> None:
