@@ -161,7 +161,13 @@ def _log_payload(rec: rr.RecordingStream, root: str, run: Run, robot: RobotModel
     radius = 0.03 if p.mass_kg is None else 0.02 + 0.01 * min(p.mass_kg, 5.0)
     rec.log(
         f"{root}/links/{base}/payload",
-        rr.Points3D([p.offset_m], radii=radius, colors=[(220, 60, 60, 255)], labels=[f"payload {p.label}{mass}"]),
+        rr.Points3D(
+            [p.offset_m],
+            radii=radius,
+            colors=[(220, 60, 60, 255)],
+            labels=[f"payload {p.label}{mass}"],
+            show_labels=False,
+        ),  # a label this size hides the robot in a small view; hover names it
         static=True,
     )
 

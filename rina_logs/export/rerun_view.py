@@ -34,13 +34,14 @@ from rina_logs.errors import ConfigError, ModelError, OutputExists
 from rina_logs.export.rerun_scene import (
     EPOCH_2000_NS,
     TIMELINE,
+    base_pose,
     diagnosis_markdown,
     log_events,
     log_robot,
     run_summary,
     time_columns,
 )
-from rina_logs.export.robot_geometry import quat_apply
+from rina_logs.export.robot_geometry import base_body, quat_apply
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS, Run, atomic_write
 
@@ -55,6 +56,9 @@ JOINT_VIEWS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("residual y = a_act − a_ex and compensation ŷ [N·m]", ("res", "yhat")),
 )
 VELOCITY_AXES: tuple[str, ...] = ("vx", "vy", "wz")
+LEGEND_MAX_LINES = 6
+# the 3D camera starts behind and to the left of the robot, looking at its base, and follows the base
+EYE_OFFSET_M = (-0.75, -1.05, 0.6)
 _UNSAFE = re.compile(r"[^A-Za-z0-9_-]+")
 RESERVED_NAMES = frozenset({"diagnosis"})
 
@@ -66,6 +70,8 @@ class SourceLayout:
     name: str
     entities: set[str] = field(default_factory=set)
     legs: list[str] = field(default_factory=list)
+    series: dict[str, int] = field(default_factory=dict)  # entity -> number of lines it draws
+    eye: rrb.EyeControls3D | None = None  # the 3D view's starting camera, when the robot is drawn
 
 
 def source_names(runs: Sequence[Run], names: Sequence[str] | None = None) -> list[str]:
@@ -105,16 +111,16 @@ def _column(run: Run, name: str) -> FloatArray | None:
 
 def _send_series(
     rec: rr.RecordingStream, entity: str, times: list[rr.TimeColumn], series: list[tuple[str, FloatArray]]
-) -> bool:
-    """Send (name, values) series as one multi-line scalar entity; return whether anything was sent."""
+) -> int:
+    """Send (name, values) series as one multi-line scalar entity; return the number of lines sent."""
     if not series:
-        return False
+        return 0
     values = np.column_stack([v for _, v in series])
     n, k = values.shape
     rec.log(entity, rr.SeriesLines(names=[name for name, _ in series]), static=True)
     cols = rr.Scalars.columns(scalars=values.reshape(-1))
     rec.send_columns(entity, indexes=times, columns=cols.partition([k] * n) if k > 1 else cols)
-    return True
+    return int(k)
 
 
 def _body_velocity(run: Run, linvel: str, quat_order: Sequence[str]) -> FloatArray | None:
@@ -162,8 +168,9 @@ def _log_joint_series(rec: rr.RecordingStream, layout: SourceLayout, run: Run, t
         for grp in JOINT_GROUPS:
             entity = f"/{layout.name}/legs/{leg}/{grp}"
             series = [(f"{tag}{grp} {j}", v) for j in joints if (v := _column(run, f"{grp}_{j}")) is not None]
-            if _send_series(rec, entity, times, series):
+            if count := _send_series(rec, entity, times, series):
                 layout.entities.add(entity)
+                layout.series[entity] = count
 
 
 def _log_base_and_contacts(rec: rr.RecordingStream, layout: SourceLayout, run: Run, times: list[rr.TimeColumn],
@@ -171,16 +178,33 @@ def _log_base_and_contacts(rec: rr.RecordingStream, layout: SourceLayout, run: R
     for axis, series in base_velocity_series(run).items():
         for label, values in series:
             entity = f"/{layout.name}/base_velocity/{axis}/{label}"
-            if _send_series(rec, entity, times, [(f"{tag}{label} {axis}", values)]):
+            if count := _send_series(rec, entity, times, [(f"{tag}{label} {axis}", values)]):
                 layout.entities.add(entity)
+                layout.series[entity] = count
     for leg in LEGS:
         flag_cols = (("contact", f"contact_{leg}"), ("gt", f"gt_contact_{leg}"))
         force_cols = (("foot_force", f"foot_force_{leg}"), ("gt_force", f"gt_force_{leg}"), ("fhat_z", f"fhat_{leg}_z"))
         for kind, cols in (("contacts", flag_cols), ("foot_force", force_cols)):
             entity = f"/{layout.name}/{kind}/{leg}"
             series = [(f"{tag}{lbl} {leg}", v) for lbl, col in cols if (v := _column(run, col)) is not None]
-            if _send_series(rec, entity, times, series):
+            if count := _send_series(rec, entity, times, series):
                 layout.entities.add(entity)
+                layout.series[entity] = count
+
+
+def _eye(root: str, run: Run, robot: RobotModel, logged: list[str]) -> rrb.EyeControls3D:
+    """Return a camera that frames the robot at its first pose and tracks its base link."""
+    pos, _, _ = base_pose(run)
+    start = pos[0] if len(pos) else np.zeros(3)
+    body = base_body(robot)
+    base = f"{root}/links/{body}" if body else None
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=start + np.asarray(EYE_OFFSET_M),
+        look_target=start,
+        eye_up=(0.0, 0.0, 1.0),
+        tracking_entity=base if base in logged else None,
+    )
 
 
 def _log_source(
@@ -199,6 +223,7 @@ def _log_source(
             model = robot if same_joints else load_robot(robot.path, joint_names=tuple(run.joints))
             logged, pose_note = log_robot(rec, f"/{name}/world", run, model, times)
             layout.entities.update([*logged, f"/{name}/world"])
+            layout.eye = _eye(f"/{name}/world", run, model, logged)
         except ModelError as err:  # the timelines are still worth having without the 3D view
             pose_note = f"not drawn: {err}"
     summary = run_summary(name, run, pose_note)
@@ -208,23 +233,32 @@ def _log_source(
     return layout
 
 
-def _series_view(name: str, paths: list[str], logged: set[str]) -> rrb.TimeSeriesView | None:
-    present = [p for p in paths if p in logged]
-    return rrb.TimeSeriesView(name=name, origin="/", contents=present) if present else None
+def _series_view(name: str, paths: list[str], series: dict[str, int]) -> rrb.TimeSeriesView | None:
+    """Return a time-series view of the logged ``paths``; its legend only when it stays small."""
+    present = [p for p in paths if p in series]
+    if not present:
+        return None
+    # a legend of more than a few lines covers half the plot (four Runs overlaid make 12-32 lines);
+    # then the lines are named on hover and in the selection panel instead
+    lines = sum(series[p] for p in present)
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=lines <= LEGEND_MAX_LINES)
+    return rrb.TimeSeriesView(name=name, origin="/", contents=present, plot_legend=legend)
 
 
 def view_blueprint(layouts: list[SourceLayout], *, diagnosis: bool) -> rrb.Blueprint:
     """Return the blueprint: an overview tab (3D, base velocity, contacts, notes) and one tab per leg."""
     logged = set().union(*(lay.entities for lay in layouts))
+    series = {path: count for lay in layouts for path, count in lay.series.items()}
     names = [lay.name for lay in layouts]
-    scenes = [rrb.Spatial3DView(name=f"{n}: robot", origin=f"/{n}/world", line_grid=True)
-              for n in names if f"/{n}/world" in logged]  # fmt: skip
+    scenes = [rrb.Spatial3DView(name=f"{lay.name}: robot", origin=f"/{lay.name}/world", line_grid=True,
+                                eye_controls=lay.eye)
+              for lay in layouts if f"/{lay.name}/world" in logged]  # fmt: skip
     velocity = [_series_view(f"{axis}: expected (cmd) vs actual, base frame", [
-        f"/{n}/base_velocity/{axis}/{lbl}" for n in names for lbl in ("cmd", "est", "gt")], logged)
+        f"/{n}/base_velocity/{axis}/{lbl}" for n in names for lbl in ("cmd", "est", "gt")], series)
         for axis in VELOCITY_AXES]  # fmt: skip
     contact = [
-        _series_view("contacts", [f"/{n}/contacts/{leg}" for n in names for leg in LEGS], logged),
-        _series_view("foot forces [N]", [f"/{n}/foot_force/{leg}" for n in names for leg in LEGS], logged),
+        _series_view("contacts", [f"/{n}/contacts/{leg}" for n in names for leg in LEGS], series),
+        _series_view("foot forces [N]", [f"/{n}/foot_force/{leg}" for n in names for leg in LEGS], series),
     ]
     docs: list[rrb.View] = [rrb.TextDocumentView(name=f"{n}: run", origin=f"/{n}/info") for n in names]
     if diagnosis:
@@ -241,7 +275,7 @@ def view_blueprint(layouts: list[SourceLayout], *, diagnosis: bool) -> rrb.Bluep
     tabs: list[rrb.Container] = [rrb.Horizontal(*columns, name="overview")]
     legs = [leg for leg in (*LEGS, "other") if any(leg in lay.legs for lay in layouts)]
     for leg in legs:
-        views = [_series_view(title, [f"/{n}/legs/{leg}/{g}" for n in names for g in groups], logged)
+        views = [_series_view(title, [f"/{n}/legs/{leg}/{g}" for n in names for g in groups], series)
                  for title, groups in JOINT_VIEWS]  # fmt: skip
         present = [v for v in views if v is not None]
         if present:

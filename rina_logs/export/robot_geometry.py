@@ -142,6 +142,12 @@ def _joint_axis(model: pin.Model, joint_id: int) -> tuple[FloatArray, FloatArray
     return s[:3], s[3:]
 
 
+def base_body(robot: RobotModel) -> str | None:
+    """Return the name of the body the free-flyer joint carries (the base link), None if there is none."""
+    frames = robot.model.frames
+    return next((f.name for f in frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY), None)
+
+
 def link_poses(
     robot: RobotModel, base_pos: FloatArray, base_quat_wxyz: FloatArray, q: FloatArray, links: list[str]
 ) -> LinkPoses:

@@ -13,11 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
+import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 from rina_logs.errors import ConfigError, OutputExists, SchemaError
-from rina_logs.export.rerun_view import JOINT_GROUPS, export_rrd, source_names
-from rina_logs.run import LEGS, RobotInfo, RunMeta, make_run, read_run
+from rina_logs.export.rerun_view import JOINT_GROUPS, export_rrd, log_runs, source_names
+from rina_logs.robots.model import load_robot
+from rina_logs.run import LEGS, RobotInfo, Run, RunMeta, make_run, read_run
 
 GEOM_BODIES = ["trunk"] + [f"{leg}_{part}" for leg in LEGS for part in ("hip", "thigh", "calf")]
 
@@ -263,3 +266,46 @@ def test_joints_the_model_lacks_keep_their_timelines(tmp_path: Path) -> None:
     info = got["/tail/info"].columns["TextDocument:text"][0][0]
     assert "3D view: not drawn: " in info and "model has no joint 'tail_yaw_joint'" in info
     assert "other leg" in blueprint_strings(tmp_path / "tail.rrd")
+
+
+def _views(node: object) -> list[object]:
+    """Return every view below a blueprint container (depth first)."""
+    found: list[object] = []
+    for child in getattr(node, "contents", []) or []:
+        if isinstance(child, rrb.View):
+            found.append(child)
+        else:
+            found += _views(child)
+    return found
+
+
+def _overview_views(runs: list[Run]) -> dict[str, rrb.View]:
+    rec = rr.RecordingStream("rina-logs-test")
+    rec.memory_recording()
+    blueprint = log_runs(rec, runs, names=[f"run{i}" for i in range(len(runs))], robot=load_robot())
+    tabs = blueprint.root_container
+    overview = tabs.contents[0]
+    return {str(v.name): v for v in _views(overview)}
+
+
+def test_legends_shown_for_one_run_hidden_when_runs_overlay(run_file: Path) -> None:
+    """Four Runs overlaid draw 12 lines per velocity plot: a legend that size would hide half the plot."""
+    vx = "vx: expected (cmd) vs actual, base frame"
+    one = _overview_views([read_run(run_file)])
+    four = _overview_views([read_run(run_file)] * 4)
+    legend_one = one[vx].properties["PlotLegend"]
+    legend_four = four[vx].properties["PlotLegend"]
+    assert legend_one.visible is not None and legend_one.visible.as_arrow_array().to_pylist() == [True]
+    assert legend_four.visible is not None and legend_four.visible.as_arrow_array().to_pylist() == [False]
+
+
+def test_3d_camera_frames_and_tracks_the_base(run_file: Path) -> None:
+    """The 3D view starts a couple of metres from the robot's first pose, looking at it, following its base."""
+    run = read_run(run_file)
+    eye = _overview_views([run])["run0: robot"].properties["EyeControls3D"]
+    start = run.array("est_pos" if run.has("est_pos") else "gt_pos")[0]
+    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    assert np.allclose(target, start, atol=1e-6)
+    assert 1.0 < np.linalg.norm(position - start) < 2.5  # the whole robot (0.6 m long) fits, nothing is tiny
+    assert eye.tracking_entity.as_arrow_array().to_pylist() == ["/run0/world/links/trunk"]
