@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from rina_logs.errors import ConfigError, CorruptLog, MissingTopic
+from rina_logs.files import clean_stale_temps, sha256_file, temp_prefix
 from rina_logs.importers.assemble import AlignPlan, align_window, plan_alignment, window_columns
 from rina_logs.importers.base import Extracted, LogSummary, detect_importer, get_importer
 from rina_logs.importers.topicmap import TopicMap
@@ -31,10 +32,7 @@ from rina_logs.run import (
     SourceInfo,
     StageInfo,
     TopicStats,
-    clean_stale_temps,
     make_run,
-    sha256_file,
-    temp_prefix,
 )
 
 NO_CMD_NOTE = "no commanded velocity"  # the note's start: commands that need cmd_* look for it

@@ -255,7 +255,7 @@ def _spec_inputs(trial: Trial) -> tuple[Path, ...]:
 
 def run_trial_to(trial: Trial, config: AdaptationConfig, target: Path | None) -> TrialResult:
     """Return the trial's result; a successful one is also written to ``target`` (JSON, atomically)."""
-    from rina_logs.run import atomic_write_bytes
+    from rina_logs.files import atomic_write_bytes
 
     result = _safe_trial((trial, config))
     if target is not None and result.error is None:
@@ -277,7 +277,8 @@ def run_trials(
     With ``store``, each finished trial is kept as ``store/<trial_name>.json`` with its inputs' hashes and
     parameters; a rerun with the same trials reads those back and runs only the rest.
     """
-    from rina_logs import __version__, execution
+    from rina_logs import execution
+    from rina_logs._version import __version__
 
     tasks = []
     for trial in trials:

@@ -14,6 +14,7 @@ import numpy as np
 
 from rina_logs import execution
 from rina_logs.catalog import select_runs
+from rina_logs.files import atomic_write_bytes
 from rina_logs.replay.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
     CONDITION_FIELD,
@@ -29,7 +30,7 @@ from rina_logs.replay.compare import (
 from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
-from rina_logs.run import JSONValue, atomic_write_bytes
+from rina_logs.run import JSONValue
 
 ORACLE_NOTE = (
     "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model: what knowing "

@@ -8,7 +8,8 @@ import shlex
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from rina_logs.run import JSONValue, atomic_write_bytes
+from rina_logs.files import atomic_write_bytes
+from rina_logs.run import JSONValue
 
 
 def command_line(prog: str, args: argparse.Namespace, positional: Sequence[str], skip: Sequence[str] = ()) -> str:

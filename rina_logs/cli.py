@@ -34,7 +34,7 @@ import importlib.util  # noqa: E402
 import traceback  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 
-from rina_logs import __version__  # noqa: E402
+from rina_logs._version import __version__  # noqa: E402
 from rina_logs.commands import COMMANDS, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, error_line  # noqa: E402
 from rina_logs.errors import RinaLogsError  # noqa: E402
 

@@ -24,10 +24,11 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rina_logs import __version__
+from rina_logs._version import __version__
 from rina_logs.errors import ConfigError, MissingField, OutputExists, SchemaError
+from rina_logs.files import atomic_write_bytes, sha256_file
 from rina_logs.models.features import build_features, feature_sources, feature_spec
-from rina_logs.run import FloatArray, Run, atomic_write_bytes, check_json_fields, read_run, sha256_file
+from rina_logs.run import FloatArray, Run, check_json_fields, read_run
 
 __all__ = ["Dataset", "DatasetMeta", "DatasetOptions", "build_dataset", "build_features", "load_dataset"]
 

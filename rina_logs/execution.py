@@ -32,7 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
-from rina_logs.run import JSONValue, atomic_write, atomic_write_bytes, sha256_file
+from rina_logs.files import atomic_write, atomic_write_bytes, sha256_file
+from rina_logs.run import JSONValue
 
 SCHEDULER_ENV = "RINA_LOGS_SCHEDULER"
 JOBS_ENV = "RINA_LOGS_JOBS"  # default --jobs (e.g. 1 in a test suite that must not start clusters)

@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from rina_logs.files import atomic_write_bytes, sha256_file
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.replay.twin.effects import parse_effect
 from rina_logs.replay.twin.scenarios import Scenario, get_scenario
 from rina_logs.replay.twin.sim import simulate
-from rina_logs.run import atomic_write_bytes, sha256_file
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_DIR = ROOT / "sample_logs"

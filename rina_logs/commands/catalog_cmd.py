@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 from rina_logs import execution
 from rina_logs.catalog import SCHEMA, catalog_row, catalog_table, diagnosis_summaries, find_runs, query
 from rina_logs.errors import ConfigError, OutputExists
-from rina_logs.run import atomic_write
+from rina_logs.files import atomic_write
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from rina_logs.errors import RinaLogsError
-from rina_logs.run import atomic_write_bytes, read_run
+from rina_logs.files import atomic_write_bytes
+from rina_logs.run import read_run
 
 
 class StepLine(Protocol):

@@ -7,8 +7,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from rina_logs import __version__, execution
+from rina_logs import execution
 from rina_logs._api import estimate_with_notes
+from rina_logs._version import __version__
 from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.commands import EXIT_OK, command_help, error_line
 from rina_logs.commands.outputs import check_out_folder, runs_in

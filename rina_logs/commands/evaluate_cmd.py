@@ -31,9 +31,9 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate, print the Markdown table and write the tables; return the exit code."""
     from rina_logs.datasets import load_dataset
     from rina_logs.errors import ConfigError
+    from rina_logs.files import atomic_write_bytes
     from rina_logs.models.checkpoint import load_model
     from rina_logs.models.evaluate import evaluate, summary_table, to_markdown
-    from rina_logs.run import atomic_write_bytes
 
     if len(args.paths) < 2:
         raise ConfigError("give at least one MODEL folder and then the DATASET folder")

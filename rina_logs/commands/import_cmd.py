@@ -8,8 +8,9 @@ import sys
 import warnings
 from pathlib import Path
 
-from rina_logs import __version__, execution
+from rina_logs import execution
 from rina_logs._api import collect_logs
+from rina_logs._version import __version__
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, command_help, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError

@@ -24,8 +24,9 @@ from rina_logs.diagnose.fit import FoundEffect
 from rina_logs.diagnose.motion import Motion
 from rina_logs.diagnose.regressors import DynamicsTerms, compute_terms, with_declared_payload
 from rina_logs.errors import ConfigError
+from rina_logs.files import atomic_write_bytes, sha256_file
 from rina_logs.robots.model import RobotModel, load_robot
-from rina_logs.run import JOINT_NAMES, PayloadInfo, atomic_write_bytes, sha256_file
+from rina_logs.run import JOINT_NAMES, PayloadInfo
 
 FloatArray = npt.NDArray[np.float64]
 PARAMS_SCHEMA = "rina_logs.diagnose.params/1"

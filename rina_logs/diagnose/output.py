@@ -13,8 +13,9 @@ from rina_logs.diagnose.kinematic import KinematicEffect, diagnose_kinematics, o
 from rina_logs.diagnose.pipeline import DiagnoseConfig, diagnose_run
 from rina_logs.diagnose.report import RunReport, report_markdown, write_plots
 from rina_logs.errors import OutputExists, RinaLogsError
+from rina_logs.files import atomic_write_bytes
 from rina_logs.robots.model import RobotModel
-from rina_logs.run import Run, atomic_write_bytes, run_filename
+from rina_logs.run import Run, run_filename
 
 
 def diagnose_to_folder(

@@ -14,7 +14,8 @@ import numpy.typing as npt
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.kinematic import KinematicEffect, kinematic_section
 from rina_logs.diagnose.pipeline import RunDiagnosis
-from rina_logs.run import WRENCH, atomic_write_bytes
+from rina_logs.files import atomic_write_bytes
+from rina_logs.run import WRENCH
 
 FloatArray = npt.NDArray[np.float64]
 

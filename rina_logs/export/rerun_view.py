@@ -42,8 +42,9 @@ from rina_logs.export.rerun_scene import (
     time_columns,
 )
 from rina_logs.export.robot_geometry import base_body, quat_apply
+from rina_logs.files import atomic_write
 from rina_logs.robots.model import RobotModel, load_robot
-from rina_logs.run import LEGS, Run, atomic_write
+from rina_logs.run import LEGS, Run
 
 FloatArray = npt.NDArray[np.float64]
 

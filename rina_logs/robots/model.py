@@ -11,7 +11,8 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from rina_logs.errors import ModelError, RobotModelMissing
-from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, Run, model_joint_name, sha256_file
+from rina_logs.files import sha256_file
+from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, Run, model_joint_name
 
 
 def default_model_path() -> Path:

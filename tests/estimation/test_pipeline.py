@@ -14,8 +14,9 @@ from rina_logs.dynamics_stage import NO_RESIDUAL_NOTE, dynamics_run
 from rina_logs.errors import MissingField
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import estimate_run
+from rina_logs.files import sha256_file
 from rina_logs.robots.model import RobotModel
-from rina_logs.run import Run, columns, read_run, sha256_file, write_run
+from rina_logs.run import Run, columns, read_run, write_run
 
 from .conftest import SKIP_S
 

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from rina_logs.files import clean_stale_temps
 from rina_logs.importers.pipeline import import_to_file
 from rina_logs.importers.presets import get_preset
 from rina_logs.importers.writers import write_log
-from rina_logs.run import clean_stale_temps, read_run
+from rina_logs.run import read_run
 
 
 def _leftovers(folder: Path) -> list[str]:

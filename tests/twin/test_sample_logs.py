@@ -11,9 +11,9 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+from rina_logs.files import sha256_file
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
-from rina_logs.run import sha256_file
 
 ROOT = Path(__file__).resolve().parents[2]
 
