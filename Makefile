@@ -58,6 +58,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check rina_logs importers replay tests benchmarks scripts
 	$(BIN)/ruff format --check rina_logs importers replay tests benchmarks scripts
 	$(BIN)/mypy
+	$(BIN)/python scripts/check_layers.py  # the architecture contract ([tool.importlinter] in pyproject.toml)
 
 # speed figures (each script prints JSON); minutes, not seconds
 bench: $(STAMP)

@@ -13,7 +13,7 @@ import json
 import numpy as np
 
 from rina_logs.models import load_model
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.closed_loop import RecordingCompensator, RinaCompensator
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.sim import simulate

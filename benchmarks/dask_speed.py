@@ -26,7 +26,7 @@ import time  # noqa: E402
 from dataclasses import asdict  # noqa: E402
 
 from rina_logs import execution  # noqa: E402
-from rina_logs.replay.adaptation import AdaptationConfig  # noqa: E402
+from rina_logs.models.adaptation import AdaptationConfig  # noqa: E402
 from rina_logs.replay.compare import MethodSpec, TrialResult, plan_trials, run_trials  # noqa: E402
 
 

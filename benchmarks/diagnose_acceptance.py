@@ -25,6 +25,7 @@ from rina_logs.robots.model import load_robot
 def closed_loop(folder: Path, payload: tuple[float, tuple[float, float, float]], params: Path) -> dict[str, object]:
     """Return tracking RMSE and trunk height of 12 s indoor driving, uncompensated vs physics compensator."""
     from rina_logs.diagnose.cases import payload_plant
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
@@ -33,7 +34,9 @@ def closed_loop(folder: Path, payload: tuple[float, tuple[float, float, float]],
     scenario = get_scenario("mount").with_overrides(profile="indoor")
     rows: dict[str, object] = {"closed_loop_payload": payload}
     for label, spec in (("none", None), ("physics", f"physics:{params}")):
-        log = simulate(scenario, duration=12.0, plant=plant, compensator=make_compensator(spec))
+        log = simulate(
+            scenario, duration=12.0, plant=plant, compensator=make_compensator(spec, compensator_factories())
+        )
         rmse = log.tracking_rmse()
         rows[label] = {
             "linear_rmse": round(rmse.linear, 4),

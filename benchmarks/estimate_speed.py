@@ -29,8 +29,8 @@ import pandas as pd
 import pinocchio as pin
 
 from rina_logs.dynamics_stage import dynamics_run
-from rina_logs.estimation.jit import compile_stats
 from rina_logs.estimation.pipeline import estimate_run
+from rina_logs.jit import compile_stats
 from rina_logs.robots.model import load_robot
 from rina_logs.run import Run
 

@@ -26,16 +26,16 @@ import numpy as np
 from rina_logs.estimation.calibration import leg_velocity
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.kalman import contact_trust
-from rina_logs.estimation.kinematics import foot_measurements, leg_kinematics
-from rina_logs.estimation.orientation import rotation_matrices
 from rina_logs.estimation.pipeline import contact_point_offset, estimate_run
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
+from rina_logs.orientation import rotation_matrices
 from rina_logs.replay.twin.effects import parse_effect
 from rina_logs.replay.twin.scenarios import get_scenario
 from rina_logs.replay.twin.sensors import write_real_sensors
 from rina_logs.replay.twin.sim import simulate
 from rina_logs.replay.twin.twinlog import TwinLog
+from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 from rina_logs.run import Run
 

@@ -61,7 +61,7 @@ q = ["q_FR_hip", "q_FR_thigh", "q_FR_calf", "q_FL_hip", "q_FL_thigh", "q_FL_calf
 
 
 def _streams(seconds: float, seed: int) -> Any:
-    from rina_logs.importers.writers import LogStreams
+    from rina_logs.replay.twin.writers import LogStreams
     from rina_logs.run import JOINT_NAMES
 
     rng = np.random.default_rng(seed)
@@ -85,7 +85,7 @@ def build_corpus(root: Path, seconds: float = 1.0) -> dict[str, Path]:
     """Return the clean inputs (one per kind) written into ``root``, plus the clean Runs under root/ref."""
     from rina_logs.importers.pipeline import import_log
     from rina_logs.importers.presets import get_preset
-    from rina_logs.importers.writers import write_log
+    from rina_logs.replay.twin.writers import write_log
     from rina_logs.run import write_run
 
     s = _streams(seconds, 0)

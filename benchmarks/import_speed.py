@@ -34,7 +34,7 @@ from rosbags.highlevel import AnyReader
 
 from rina_logs.cli import main as cli_main
 from rina_logs.importers.presets import default_typestore, get_preset
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.run import JOINT_NAMES
 
 T0_NS = 1_700_000_000_000_000_000

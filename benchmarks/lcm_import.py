@@ -27,7 +27,7 @@ import lcm
 
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from import_speed import generate

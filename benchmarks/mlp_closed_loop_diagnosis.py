@@ -22,12 +22,13 @@ import numpy as np
 def record(payload: str, spec: str, seed: int, duration: float) -> dict[str, object]:
     """Return the time series of one closed-loop run of ``spec`` on ``payload``."""
     from rina_logs.models import build_features, load_model
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.closed_loop import RecordingCompensator, run_meta_from_twin
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.scenarios import Scenario
     from rina_logs.replay.twin.sim import simulate
 
-    rec = RecordingCompensator(inner=make_compensator(spec))
+    rec = RecordingCompensator(inner=make_compensator(spec, compensator_factories()))
     log = simulate(Scenario("diag", payload=payload, seed=seed), duration=duration, compensator=rec, seed=seed)
     run = rec.to_run(run_meta_from_twin(log.metadata))
     n = len(run)

@@ -23,8 +23,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rina_logs.replay.adaptation import AdaptationConfig, adapt_kalman, adapt_reference  # noqa: E402
-from rina_logs.replay.adaptation_batch import adapt_batch  # noqa: E402
+from rina_logs.models.adaptation import AdaptationConfig, adapt_kalman, adapt_reference  # noqa: E402
+from rina_logs.models.adaptation_batch import adapt_batch  # noqa: E402
 
 
 def _best(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]

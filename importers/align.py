@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.run import GapInfo, TopicStats
+from rina_logs.spatial import quat_rotate as quat_rotate  # its old home (the importers and the twin's writers share it)
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
@@ -155,13 +156,3 @@ def _slerp(q0: FloatArray, q1: FloatArray, u: FloatArray) -> FloatArray:
     q = w0[:, None] * q0 + w1[:, None] * q1
     norm = np.linalg.norm(q, axis=1, keepdims=True)
     return np.asarray(q / np.where(norm > 0, norm, 1.0), dtype=np.float64)
-
-
-def quat_rotate(q_wxyz: npt.ArrayLike, v: npt.ArrayLike) -> FloatArray:
-    """Return ``v`` rotated by the unit quaternions ``q`` (w, x, y, z), row by row (body -> world)."""
-    q = np.asarray(q_wxyz, dtype=np.float64)
-    vec = np.asarray(v, dtype=np.float64)
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, vec)
-    return np.asarray(vec + w * t + np.cross(u, t), dtype=np.float64)

@@ -24,11 +24,12 @@ from rina_logs.errors import CorruptLog, DamagedLogWarning, RinaLogsError, Unsup
 from rina_logs.importers.base import LCM_MAGIC, Extracted, LogSummary, TopicSummary
 from rina_logs.importers.extract import MapExtractor
 from rina_logs.importers.lcm_cartesian import CommandPairing
+from rina_logs.importers.lcm_schema import BUNDLED as BUNDLED
+from rina_logs.importers.lcm_schema import BUNDLED_TYPES as BUNDLED_TYPES
 from rina_logs.importers.lcm_schema import LcmStruct, MessageCodec, TypeRegistry
+from rina_logs.importers.lcm_schema import type_registry as type_registry  # its old home
 from rina_logs.importers.topicmap import TopicMap
 
-BUNDLED_TYPES = Path(__file__).parent / "lcm_types"
-BUNDLED = "<bundled>"
 _HEADER = 28  # sync word, event number, utime, channel length, data length
 MAX_UTIME = (2**63 - 1) // 1000  # µs stamps beyond this do not fit the Run's int64 ns clock: a damaged stamp
 
@@ -45,16 +46,6 @@ def has_lcm_magic(path: Path) -> bool:
             return bool(fh.read(4) == LCM_MAGIC)
     except OSError:
         return False
-
-
-def type_registry(dirs: list[str] | None = None) -> TypeRegistry:
-    """Return the bundled LCM types plus those of every folder in ``dirs`` (later folders override)."""
-    reg = TypeRegistry()
-    reg.add_dir(BUNDLED_TYPES)
-    for d in dirs or []:
-        if d != BUNDLED:
-            reg.add_dir(Path(d))
-    return reg
 
 
 @dataclass

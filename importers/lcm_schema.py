@@ -372,3 +372,19 @@ def _shape(flat: tuple[Any, ...], dims: tuple[int, ...]) -> tuple[Any, ...]:
 
 
 Codec = Callable[[bytes], Decoded]
+
+
+# the types bundled with rina-logs (importers/lcm_types/: MIT Cheetah-software's); the reader and the twin's
+# writer share them, so they live with the codec rather than with either
+BUNDLED_TYPES = Path(__file__).parent / "lcm_types"
+BUNDLED = "<bundled>"
+
+
+def type_registry(dirs: list[str] | None = None) -> TypeRegistry:
+    """Return the bundled LCM types plus those of every folder in ``dirs`` (later folders override)."""
+    reg = TypeRegistry()
+    reg.add_dir(BUNDLED_TYPES)
+    for d in dirs or []:
+        if d != BUNDLED:
+            reg.add_dir(Path(d))
+    return reg

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rina_logs.errors import ConfigError
-from rina_logs.replay.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
+from rina_logs.models.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
 from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
 from rina_logs.spatial import quat_to_matrix

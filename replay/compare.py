@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rina_logs.errors import ConfigError
-from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
+from rina_logs.models.adaptation import AdaptationConfig, FloatArray
 from rina_logs.run import JSONValue
 
 if TYPE_CHECKING:
-    from rina_logs.replay.twin.compensator import Compensator
+    from rina_logs.replay.twin.compensator import Compensator, Factories
 
 INDOOR_CONDITIONS: tuple[str, ...] = (
     "0lb",
@@ -67,9 +67,14 @@ CONDITION_FIELD = "{condition}"  # in a method spec: replaced by each trial's pa
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """A compensator spec as the twin names it: ``none``, ``mlp:MODEL``, ``rina:MODEL``, ``physics:JSON``…"""
+    """A compensator spec as the twin names it: ``none``, ``mlp:MODEL``, ``rina:MODEL``, ``physics:JSON``…
+
+    ``factories``: the compensators besides replay's own learned kinds (e.g. ``physics`` of the diagnosis), which
+    the caller passes in (``rina_logs.plugins.compensator_factories()``); they take no part in equality.
+    """
 
     spec: str
+    factories: Factories = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def kind(self) -> str:
@@ -90,7 +95,7 @@ class MethodSpec:
 
         A spec holding ``{condition}`` (e.g. ``physics:ids/{condition}/params.json``) needs the condition.
         """
-        from rina_logs.replay.compensators import KINDS, build_compensator
+        from rina_logs.replay.compensators import FACTORIES, KINDS, build_compensator
         from rina_logs.replay.twin.compensator import make_compensator
 
         spec = self.spec
@@ -104,7 +109,7 @@ class MethodSpec:
             return None
         if self.kind in KINDS:
             return build_compensator(self.kind, spec.partition(":")[2] or None, config)
-        return make_compensator(spec)
+        return make_compensator(spec, {**FACTORIES, **self.factories})
 
 
 @dataclass(frozen=True)

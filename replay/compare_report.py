@@ -8,14 +8,14 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from rina_logs import execution
 from rina_logs.catalog import select_runs
 from rina_logs.files import atomic_write_bytes
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
     CONDITION_FIELD,
     DROP_WINDOW_S,
@@ -31,6 +31,9 @@ from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
 from rina_logs.run import JSONValue
+
+if TYPE_CHECKING:
+    from rina_logs.replay.twin.compensator import Factories
 
 ORACLE_NOTE = (
     "Oracle: no compensator; the same controller with the true payload (mount and plates) in its model: what knowing "
@@ -68,13 +71,18 @@ def _labels(methods: list[MethodSpec]) -> list[str]:
     return seen
 
 
-def closed_loop_compare(args: argparse.Namespace, config: AdaptationConfig, specs: list[str]) -> int:
-    """Run conditions × methods × terrains × seeds in the twin; write report.md, results.json, radar.png."""
+def closed_loop_compare(
+    args: argparse.Namespace, config: AdaptationConfig, specs: list[str], factories: Factories | None = None
+) -> int:
+    """Run conditions × methods × terrains × seeds in the twin; write report.md, results.json, radar.png.
+
+    ``factories``: the compensators besides replay's learned kinds (``physics``…), passed in by the caller.
+    """
     out: Path = args.out
     conditions, terrains, profile = TABLES[args.table]
     conditions = tuple(args.conditions or conditions)
     terrains = tuple(args.terrains or terrains)
-    methods = [MethodSpec(s) for s in specs]
+    methods = [MethodSpec(s, dict(factories or {})) for s in specs]
     for m in methods:  # build once now so a bad spec or model fails before any simulation
         for cond in conditions if CONDITION_FIELD in m.spec else conditions[:1]:
             m.build(config, cond)

@@ -6,20 +6,21 @@ which in the loop settles near half the payload torque; it is kept for compariso
 stance-leg prediction reaches the go1 twin's MPC as a known base wrench (respecting what the stance feet and the
 gait schedule can hold) instead of a torque added after the controller; swing legs still get the torque.
 
-Imported by ``rina_logs.replay.twin.compensator`` on first lookup (it lists this module in PROVIDERS).
-The adaptation uses ``AdaptationConfig()`` defaults; ``rina-logs compare`` passes its own options.
+``FACTORIES`` maps each kind to ``factory(MODEL_FOLDER)``: the caller passes them to the twin
+(``make_compensator(spec, FACTORIES)``; ``rina_logs.plugins`` gathers every part's). The adaptation uses
+``AdaptationConfig()`` defaults; ``rina-logs compare`` passes its own options.
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 
 from rina_logs.errors import ConfigError
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
 from rina_logs.replay.open_loop import ResidualModel
-from rina_logs.replay.twin.compensator import Compensator, CompensatorFactory, register_compensator
+from rina_logs.replay.twin.compensator import Compensator, CompensatorFactory
 
 KINDS: tuple[str, ...] = ("rina", "rina-kalman", "rina-eq5", "rina-mpc", "mlp")
 
@@ -80,14 +81,9 @@ def stale_twin_models(specs: list[str]) -> list[str]:
     return out
 
 
-def _factory(kind: str) -> CompensatorFactory:
-    """Return the factory ``arg -> compensator`` of one learned kind."""
-
-    def build(arg: str | None) -> Compensator:
-        return build_compensator(kind, arg)
-
-    return build
+def _build(kind: str, arg: str | None) -> Compensator:
+    """Return ``build_compensator(kind, arg)`` (module-level, so that a factory pickles to a worker)."""
+    return build_compensator(kind, arg)
 
 
-for _kind in KINDS:
-    register_compensator(_kind, _factory(_kind))
+FACTORIES: dict[str, CompensatorFactory] = {kind: partial(_build, kind) for kind in KINDS}

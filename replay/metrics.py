@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from rina_logs.errors import ConfigError
-from rina_logs.replay.adaptation import FloatArray
+from rina_logs.models.adaptation import FloatArray
 from rina_logs.run import JSONValue
 
 

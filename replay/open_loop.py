@@ -17,8 +17,8 @@ from typing import Protocol, cast
 import numpy as np
 
 from rina_logs.errors import ConfigError, MissingField
-from rina_logs.replay.adaptation import AdaptationConfig, FloatArray
-from rina_logs.replay.adaptation_batch import adapt_batch
+from rina_logs.models.adaptation import AdaptationConfig, FloatArray
+from rina_logs.models.adaptation_batch import adapt_batch
 from rina_logs.replay.metrics import residual_metrics
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo
 

@@ -21,9 +21,9 @@ if TYPE_CHECKING:
     from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis
     from rina_logs.estimation.config import EstimateConfig
     from rina_logs.importers.topicmap import TopicMap
+    from rina_logs.models.adaptation import AdaptationConfig
     from rina_logs.models.checkpoint import TrainedModel
     from rina_logs.models.train import TrainConfig, TrainResult
-    from rina_logs.replay.adaptation import AdaptationConfig
     from rina_logs.replay.compare import TrialResult
     from rina_logs.replay.open_loop import OpenLoopResult
     from rina_logs.robots.model import RobotModel
@@ -280,7 +280,7 @@ def replay(
     RINA models adapt M causally by Algorithm 2 under each law (``ls``, ``kalman``); each result holds ŷ,
     the metrics (``rmse``, ``share_removed``, per joint) and the parameters used.
     """
-    from rina_logs.replay.adaptation import AdaptationConfig
+    from rina_logs.models.adaptation import AdaptationConfig
     from rina_logs.replay.open_loop import methods_for, replay_run
 
     named = [(_model_name(m, i), m) for i, m in enumerate(_models(models))]
@@ -310,7 +310,8 @@ def compare(
     law, or MLP) and any further compensator specs in ``methods`` (e.g. ``physics:params.json``).
     ``table`` picks the paper's conditions, terrains and command profile (``indoor`` or ``outdoor``).
     """
-    from rina_logs.replay.adaptation import AdaptationConfig
+    from rina_logs.models.adaptation import AdaptationConfig
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.compare import CONDITION_FIELD, TABLES, MethodSpec, plan_trials, run_trials
 
     if table not in TABLES:
@@ -326,7 +327,8 @@ def compare(
             specs += [f"{'rina' if law == 'ls' else 'rina-kalman'}:{model.path}" for law in laws]
     default_conditions, default_terrains, profile = TABLES[table]
     conds = tuple(conditions or default_conditions)
-    specs_ = [MethodSpec(s) for s in [*specs, *methods]]
+    factories = compensator_factories()
+    specs_ = [MethodSpec(s, factories) for s in [*specs, *methods]]
     for m in specs_:  # build once now so a bad spec or model fails before any simulation
         for cond in conds if CONDITION_FIELD in m.spec else conds[:1]:
             m.build(config, cond)

@@ -26,8 +26,8 @@ import pyarrow.parquet as pq
 
 from rina_logs._version import __version__
 from rina_logs.errors import ConfigError, MissingField, OutputExists, SchemaError
+from rina_logs.features import build_features, feature_sources, feature_spec
 from rina_logs.files import atomic_write_bytes, sha256_file
-from rina_logs.models.features import build_features, feature_sources, feature_spec
 from rina_logs.run import FloatArray, Run, check_json_fields, read_run
 
 __all__ = ["Dataset", "DatasetMeta", "DatasetOptions", "build_dataset", "build_features", "load_dataset"]

@@ -8,7 +8,7 @@ per-sample Python loop:
   to the base acceleration as ``Rᵀ (0, 0, 9.81)``. The free-flyer equations are written in the base
   frame, so this gives exactly ``M v̇ + h`` of the real pose (the same trick Featherstone's RNEA
   uses for gravity).
-- Foot Jacobians from :mod:`rina_logs.estimation.kinematics` (base frame); the base columns of a
+- Foot Jacobians from :mod:`rina_logs.robots.kinematics` (base frame); the base columns of a
   foot's Jacobian are ``[I, −[p]×]``.
 - Least squares by damped normal equations, ``(A Aᵀ + λ I) x = b`` with the tiny damping ``λ``
   (exactly rank-deficient directions contribute nothing): per sample in one compiled loop over
@@ -27,9 +27,9 @@ import pinocchio as pin
 
 from rina_logs.dynamics import DAMPING
 from rina_logs.errors import ModelError
-from rina_logs.estimation.jit import kernel
-from rina_logs.estimation.kinematics import LegKinematics, _skew, leg_kinematics
-from rina_logs.estimation.orientation import rotate
+from rina_logs.jit import kernel
+from rina_logs.orientation import rotate
+from rina_logs.robots.kinematics import LegKinematics, _skew, leg_kinematics
 from rina_logs.robots.model import RobotModel
 
 FloatArray = npt.NDArray[np.float64]

@@ -11,9 +11,9 @@ from rina_logs.dynamics import DAMPING
 from rina_logs.dynamics_batch import BatchDynamics, pinocchio_accelerations
 from rina_logs.dynamics_wrench import base_wrench_from_residual
 from rina_logs.errors import ConfigError, MissingField
-from rina_logs.estimation.kinematics import LegKinematics, leg_kinematics
-from rina_logs.estimation.orientation import rotation_matrices
 from rina_logs.estimation.pipeline import contact_point_offset
+from rina_logs.orientation import rotation_matrices
+from rina_logs.robots.kinematics import LegKinematics, leg_kinematics
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS, WRENCH, JSONValue, Run, StageInfo, columns
 

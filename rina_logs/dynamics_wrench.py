@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.dynamics_batch import stance_projection
-from rina_logs.estimation.kinematics import LegKinematics
+from rina_logs.robots.kinematics import LegKinematics
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -40,3 +40,13 @@ def quat_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
         ],
         axis=-2,
     )
+
+
+def quat_rotate(q_wxyz: npt.ArrayLike, v: npt.ArrayLike) -> FloatArray:
+    """Return ``v`` rotated by the unit quaternions ``q`` (w, x, y, z), row by row (body -> world)."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    vec = np.asarray(v, dtype=np.float64)
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, vec)
+    return np.asarray(vec + w * t + np.cross(u, t), dtype=np.float64)

@@ -1,16 +1,15 @@
-"""Compensators in the twin's loop (the motors get a_ex - ŷ) and the registry that names them for the CLI.
+"""Compensators in the twin's loop (the motors get a_ex - ŷ), and how a spec names one.
 
-A spec on the command line is ``NAME`` or ``NAME:ARG`` (e.g. ``rina:model.safetensors``, ``physics:params.json``).
-Other parts of rina-logs register their factories here with :func:`register_compensator`; ``none`` is built in.
-Modules that register themselves are listed in ``PROVIDERS`` and imported on first lookup, so a registry query
-sees every compensator that is installed.
+A spec is ``NAME`` or ``NAME:ARG`` (e.g. ``rina:MODEL_FOLDER``, ``physics:params.json``). Only ``none`` is built
+in: the caller passes the other factories in (``factories``, name -> ``factory(arg)``), as the mcap reader takes
+its decoder factories from its caller. The twin sits below the models and the diagnosis that provide
+compensators, so it never imports them; ``rina_logs.plugins.compensator_factories()`` gathers them for the CLI
+and the Python API.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -49,48 +48,41 @@ class NoCompensation:
 
 
 CompensatorFactory = Callable[[str | None], Compensator]
-COMPENSATORS: dict[str, CompensatorFactory] = {"none": lambda arg: NoCompensation()}
-# Modules that call register_compensator when imported (missing ones are skipped).
-PROVIDERS: tuple[str, ...] = (
-    "rina_logs.replay.compensators",
-    "rina_logs.diagnose.compensator",
-)
-_loaded = False
+Factories = Mapping[str, CompensatorFactory]
 
 
-def register_compensator(name: str, factory: CompensatorFactory) -> None:
-    """Make ``name`` (the part before ':' of a spec) build compensators with ``factory(arg)``."""
-    if not name or ":" in name:
-        raise ConfigError(f"compensator name {name!r} must be non-empty and contain no ':'")
-    COMPENSATORS[name] = factory
+def _no_compensation(arg: str | None) -> Compensator:
+    return NoCompensation()
 
 
-def _load_providers() -> None:
-    global _loaded
-    if _loaded:
-        return
-    _loaded = True
-    for mod in PROVIDERS:
-        try:
-            found = importlib.util.find_spec(mod) is not None
-        except ModuleNotFoundError:
-            found = False
-        if found:
-            importlib.import_module(mod)
+BUILTIN: Factories = {"none": _no_compensation}
 
 
-def known_compensators() -> list[str]:
-    """Return the registered compensator names."""
-    _load_providers()
-    return sorted(COMPENSATORS)
+def _all(factories: Factories | None) -> dict[str, CompensatorFactory]:
+    """Return the built-in factories and ``factories`` (which may not redefine a built-in), names checked."""
+    extra = dict(factories or {})
+    for name in extra:
+        if not name or ":" in name:
+            raise ConfigError(f"compensator name {name!r} must be non-empty and contain no ':'")
+        if name in BUILTIN:
+            raise ConfigError(f"compensator name {name!r} is built in")
+    return {**BUILTIN, **extra}
 
 
-def make_compensator(spec: str | None) -> Compensator | None:
-    """Return the compensator named by ``spec`` (``NAME`` or ``NAME:ARG``), None for no spec or ``none``."""
+def known_compensators(factories: Factories | None = None) -> list[str]:
+    """Return the compensator names: the built-in ones and those of ``factories``."""
+    return sorted(_all(factories))
+
+
+def make_compensator(spec: str | None, factories: Factories | None = None) -> Compensator | None:
+    """Return the compensator named by ``spec`` (``NAME`` or ``NAME:ARG``), None for no spec or ``none``.
+
+    ``factories`` (name -> ``factory(arg)``) are the compensators besides the built-in ``none``.
+    """
     if spec is None or spec == "none":
         return None
-    _load_providers()
+    known = _all(factories)
     name, sep, arg = spec.partition(":")
-    if name not in COMPENSATORS:
-        raise ConfigError(f"unknown compensator {name!r}; known: {', '.join(sorted(COMPENSATORS))}")
-    return COMPENSATORS[name](arg if sep else None)
+    if name not in known:
+        raise ConfigError(f"unknown compensator {name!r}; known: {', '.join(sorted(known))}")
+    return known[name](arg if sep else None)

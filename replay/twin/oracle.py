@@ -16,11 +16,11 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from rina_logs.diagnose.mjcf import add_rigid_body, parse_mjcf
 from rina_logs.errors import ModelError
 from rina_logs.replay.twin.controller import WBICController
 from rina_logs.replay.twin.plant import absolute_asset_dirs, trunk_body
 from rina_logs.replay.twin.scenarios import PayloadSpec, Scenario
+from rina_logs.robots.mjcf import add_rigid_body, parse_mjcf
 from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 
 ORACLE_BODY = "oracle_payload"

@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.errors import ConfigError
-from rina_logs.importers.csv_writer import _format_rows
+from rina_logs.replay.twin.csv_writer import _format_rows
 from rina_logs.replay.twin.twinlog import T0_NS, TwinLog
 from rina_logs.run import CMD_FIELDS, LEGS, WXYZ, XYZ, JSONValue, columns
 

@@ -16,10 +16,10 @@ import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.files import sha256_file
-from rina_logs.importers.writers import LogStreams, write_log
 from rina_logs.replay.twin.presets import get_preset
 from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
 from rina_logs.replay.twin.terrain import get_terrain
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.run import JOINT_NAMES, JSONValue, model_joint_name
 from rina_logs.spatial import quat_to_matrix
 

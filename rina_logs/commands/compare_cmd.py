@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         return int(open_loop_compare(args, config))
     if args.where is not None or args.catalog is not None:
         raise ConfigError("--where/--catalog select residual Runs: they need --open-loop")
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.compare_report import closed_loop_compare
 
-    return int(closed_loop_compare(args, config, _method_specs(args)))
+    return int(closed_loop_compare(args, config, _method_specs(args), compensator_factories()))

@@ -12,7 +12,7 @@ from rina_logs.commands import command_help
 from rina_logs.commands.outputs import check_new_folder, runs_in
 from rina_logs.datasets import DatasetOptions, build_dataset_from_paths, load_dataset
 from rina_logs.errors import ConfigError
-from rina_logs.models.features import FEATURES
+from rina_logs.features import FEATURES
 
 
 def register(sub: Any) -> None:

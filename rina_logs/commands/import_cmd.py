@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     tmap = _topic_map(args)
     lcm_map = _topic_map(args, "cheetah-lcm") if args.preset is None and args.map is None else None
     if args.lcm_types:
-        from rina_logs.importers.lcm_reader import type_registry
+        from rina_logs.importers.lcm_schema import type_registry
 
         type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()

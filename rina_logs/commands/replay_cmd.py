@@ -10,7 +10,7 @@ from typing import Any, cast
 from rina_logs.commands import command_help, error_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.errors import RinaLogsError
-from rina_logs.replay.adaptation import LAWS, AdaptationConfig
+from rina_logs.models.adaptation import LAWS, AdaptationConfig
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
 
 

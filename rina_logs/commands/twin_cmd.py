@@ -12,7 +12,7 @@ from rina_logs.commands import command_help
 from rina_logs.commands.outputs import check_out_file
 from rina_logs.errors import ConfigError
 
-# the endings the log writer tells formats by (rina_logs/importers/writers.py)
+# the endings the log writer tells formats by (rina_logs/replay/twin/writers.py)
 OUT_SUFFIXES = (".mcap", ".db3", ".bag", ".csv", ".lcm")
 
 EPILOG = """examples:
@@ -80,6 +80,7 @@ def register(subparsers: Any) -> None:
 
 def run_list(args: argparse.Namespace) -> int:
     """Print every scenario and building block; return 0."""
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import known_compensators
     from rina_logs.replay.twin.effects import EFFECT_KINDS
     from rina_logs.replay.twin.scenarios import PAYLOADS, PROFILES, REALISM, SCENARIOS, load_scenarios
@@ -113,12 +114,13 @@ def run_list(args: argparse.Namespace) -> int:
     for kind, (desc, params) in EFFECT_KINDS.items():
         keys = ", ".join(f"{k}={spec.default}" for k, spec in params.items())
         print(f"  {kind:<14} {desc}; {keys}")
-    print(f"compensators: {', '.join(known_compensators())}")
+    print(f"compensators: {', '.join(known_compensators(compensator_factories()))}")
     return 0
 
 
 def run_sim(args: argparse.Namespace) -> int:
     """Simulate the scenario, write the log, print a one-line summary; return 0."""
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.effects import parse_effect
     from rina_logs.replay.twin.scenarios import get_scenario, load_scenarios
@@ -139,7 +141,7 @@ def run_sim(args: argparse.Namespace) -> int:
         changes["seed"] = args.seed
     if changes:
         scenario = scenario.with_overrides(**changes)
-    compensator = make_compensator(args.compensator)
+    compensator = make_compensator(args.compensator, compensator_factories())
     if compensator is not None:
         from rina_logs.replay.compensators import stale_twin_models
 

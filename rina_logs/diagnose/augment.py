@@ -18,13 +18,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rina_logs.diagnose import mjcf
 from rina_logs.diagnose.effects import EFFECTS, Candidate
 from rina_logs.diagnose.fit import FoundEffect
 from rina_logs.diagnose.motion import Motion
 from rina_logs.diagnose.regressors import DynamicsTerms, compute_terms, with_declared_payload
 from rina_logs.errors import ConfigError
 from rina_logs.files import atomic_write_bytes, sha256_file
+from rina_logs.robots import mjcf
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import JOINT_NAMES, PayloadInfo
 

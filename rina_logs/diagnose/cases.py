@@ -12,8 +12,8 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rina_logs.diagnose import mjcf
 from rina_logs.errors import ConfigError
+from rina_logs.robots import mjcf
 from rina_logs.robots.model import default_model_path
 from rina_logs.run import Run
 

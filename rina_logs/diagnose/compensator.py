@@ -122,12 +122,5 @@ def _factory(arg: str | None) -> PhysicsCompensator:
     return PhysicsCompensator(arg)
 
 
-def _register() -> None:
-    try:
-        from rina_logs.replay.twin.compensator import register_compensator
-    except ImportError:  # the twin is optional for diagnosis
-        return
-    register_compensator("physics", _factory)
-
-
-_register()
+#: the twin's ``physics:PARAMS.json`` compensator; the caller passes it in (see ``rina_logs.plugins``)
+FACTORIES = {"physics": _factory}

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rina_logs.diagnose import mjcf
 from rina_logs.diagnose.regressors import DynamicsTerms
 from rina_logs.errors import ConfigError
+from rina_logs.robots import mjcf
 from rina_logs.run import JOINT_NAMES, LEGS, model_joint_name
 
 FloatArray = npt.NDArray[np.float64]

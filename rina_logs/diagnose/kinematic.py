@@ -27,9 +27,9 @@ import numpy.typing as npt
 from rina_logs.errors import MissingField
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
 from rina_logs.estimation.kalman import contact_trust
-from rina_logs.estimation.kinematics import foot_measurements, leg_kinematics
-from rina_logs.estimation.orientation import normalize_quaternions, rotate, rotation_matrices
 from rina_logs.estimation.pipeline import GRAVITY, contact_point_offset
+from rina_logs.orientation import normalize_quaternions, rotate, rotation_matrices
+from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, Run
 

@@ -16,9 +16,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from rina_logs.diagnose.mjcf import parse_mjcf
 from rina_logs.diagnose.motion import Motion
 from rina_logs.errors import ModelError
+from rina_logs.robots.mjcf import parse_mjcf
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS, PayloadInfo
 

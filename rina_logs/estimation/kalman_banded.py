@@ -18,8 +18,8 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.errors import RinaLogsError
-from rina_logs.estimation.jit import kernel
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, run_per_axis
+from rina_logs.jit import kernel
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

@@ -30,14 +30,14 @@ from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
-from rina_logs.estimation.kinematics import LegKinematics, foot_measurements, leg_kinematics
-from rina_logs.estimation.orientation import (
+from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
+from rina_logs.orientation import (
     normalize_quaternions,
     rotate,
     rotation_matrices,
     tilt_from_gravity,
 )
-from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
+from rina_logs.robots.kinematics import LegKinematics, foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, Run, StageInfo, columns
 

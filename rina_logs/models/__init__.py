@@ -1,7 +1,7 @@
 """Learned residual models: RINA basis network Psi, discriminator zeta, MLP baseline.
 
 Stable API for other stages: ``load_model(path) -> TrainedModel`` (see :mod:`rina_logs.models.checkpoint`)
-and ``build_features(run, spec)`` (see :mod:`rina_logs.models.features`). Imported lazily so that feature
+and ``build_features(run, spec)`` (see :mod:`rina_logs.features`). Imported lazily so that feature
 code does not pull in torch.
 """
 
@@ -14,8 +14,8 @@ _LAZY = {
     "load_model": "rina_logs.models.checkpoint",
     "TrainedModel": "rina_logs.models.checkpoint",
     "save_model": "rina_logs.models.checkpoint",
-    "build_features": "rina_logs.models.features",
-    "FEATURES": "rina_logs.models.features",
+    "build_features": "rina_logs.features",
+    "FEATURES": "rina_logs.features",
     "TrainConfig": "rina_logs.models.train",
 }
 

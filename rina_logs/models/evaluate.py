@@ -20,6 +20,8 @@ import pandas as pd
 
 from rina_logs.datasets import Dataset
 from rina_logs.errors import ConfigError
+from rina_logs.models.adaptation import AdaptationConfig
+from rina_logs.models.adaptation_batch import adapt_batch
 from rina_logs.models.checkpoint import TrainedModel
 from rina_logs.run import FloatArray
 
@@ -64,9 +66,6 @@ def _predict(method: Method, x: FloatArray, y: FloatArray, adapt: np.ndarray, sc
     if method.kind == "mlp":
         return model.predict(x[score])
     if method.kind in ("rina-online", "rina-kalman"):
-        from rina_logs.replay.adaptation import AdaptationConfig  # lazy: replay sits downstream of models
-        from rina_logs.replay.adaptation_batch import adapt_batch
-
         rows_run = np.sort(np.concatenate([adapt, score]))
         law = "kalman" if method.kind == "rina-kalman" else "ls"
         yhat = adapt_batch(model.basis(x[rows_run]), y[rows_run], AdaptationConfig(law=law)).yhat

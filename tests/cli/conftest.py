@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rina_logs.cli import main
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.run import JOINT_NAMES
 
 T0_NS = 1_700_000_000_000_000_000

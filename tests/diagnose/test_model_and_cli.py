@@ -69,6 +69,7 @@ def test_params_json_errors_name_the_field(tmp_path: Path) -> None:
 
 
 def test_physics_compensator_inverts_the_motor_side_effects(tmp_path: Path) -> None:
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.controller import ControllerObs
 
@@ -76,7 +77,7 @@ def test_physics_compensator_inverts_the_motor_side_effects(tmp_path: Path) -> N
     _, params, _ = write_augmented(
         tmp_path, effects, base_model=default_model_path(), command_shift_s=0.0, payload=PayloadInfo()
     )
-    comp = make_compensator(f"physics:{params}")
+    comp = make_compensator(f"physics:{params}", compensator_factories())
     assert isinstance(comp, PhysicsCompensator)
     rng = np.random.default_rng(1)
     dq = rng.normal(0, 2.0, 12)
@@ -98,17 +99,18 @@ def test_physics_compensator_inverts_the_motor_side_effects(tmp_path: Path) -> N
     friction[:3] = 0.05 * dq[:3] + 0.3 * np.tanh(dq[:3] / 0.02)
     assert np.allclose(scale * command + bias - friction, a_ex, atol=1e-12)
     with pytest.raises(ConfigError, match="needs the params JSON"):
-        make_compensator("physics")
+        make_compensator("physics", compensator_factories())
 
 
 def test_physics_compensator_loads_only_the_legs_its_foot_sensors_see_in_stance(tmp_path: Path) -> None:
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.controller import ControllerObs
 
     _, params, _ = write_augmented(
         tmp_path, _effects()[:1], base_model=default_model_path(), command_shift_s=0.0, payload=PayloadInfo()
     )
-    comp = make_compensator(f"physics:{params}")
+    comp = make_compensator(f"physics:{params}", compensator_factories())
     assert isinstance(comp, PhysicsCompensator)
     q = np.tile([0.0, 0.8, -1.6], 4)  # all four feet at the same height: heights cannot tell stance from swing
     legs = {leg: slice(3 * i, 3 * i + 3) for i, leg in enumerate(("FR", "FL", "RR", "RL"))}
@@ -193,6 +195,7 @@ def test_cli_missing_run_is_a_one_line_error(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
+    from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
@@ -203,7 +206,7 @@ def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
     log = simulate(
         get_scenario("mount").with_overrides(profile="forward", twin="legacy"),
         duration=1.5,
-        compensator=make_compensator(f"physics:{params}"),
+        compensator=make_compensator(f"physics:{params}", compensator_factories()),
     )
     assert not log.fell and np.all(np.isfinite(log.yhat))
     walking = log.t > 0.6

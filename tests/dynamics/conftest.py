@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from rina_logs.estimation.orientation import normalize_quaternions, rotation_matrices
+from rina_logs.orientation import normalize_quaternions, rotation_matrices
 from rina_logs.robots.model import RobotModel, load_robot
 
 

@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from rina_logs.dynamics import actual_torque_sample, contact_free_residual_sample
 from rina_logs.dynamics_batch import BatchDynamics, actual_torques, base_blocks, stance_projection
-from rina_logs.estimation.kinematics import leg_kinematics
+from rina_logs.robots.kinematics import leg_kinematics
 from rina_logs.robots.model import RobotModel
 
 STAND = [0.0, 0.8, -1.6] * 4

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from rina_logs.dynamics_stage import dynamics_run, residual_base_wrench
-from rina_logs.estimation.orientation import rotation_matrices
 from rina_logs.estimation.pipeline import estimate_run
+from rina_logs.orientation import rotation_matrices
 from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 from rina_logs.run import Run
 

@@ -7,11 +7,11 @@ import pytest
 
 from rina_logs.dynamics_batch import BatchDynamics, stance_projection
 from rina_logs.errors import ModelError, RinaLogsError
-from rina_logs.estimation.jit import compile_stats, kernel
 from rina_logs.estimation.kalman import FilterInputs, KalmanConfig, contact_trust
 from rina_logs.estimation.kalman_banded import run_banded
-from rina_logs.estimation.kinematics import foot_measurements, leg_kinematics
-from rina_logs.estimation.orientation import normalize_quaternions, rotate, rotation_matrices
+from rina_logs.jit import compile_stats, kernel
+from rina_logs.orientation import normalize_quaternions, rotate, rotation_matrices
+from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel
 
 

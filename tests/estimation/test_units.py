@@ -11,8 +11,8 @@ from rina_logs.estimation.contacts import force_from_torque, hysteresis
 from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
-from rina_logs.estimation.kinematics import _leg_kinematics_pinocchio, leg_kinematics
-from rina_logs.estimation.orientation import integrate_gyro, rotation_matrices, tilt_from_gravity
+from rina_logs.orientation import integrate_gyro, rotation_matrices, tilt_from_gravity
+from rina_logs.robots.kinematics import _leg_kinematics_pinocchio, leg_kinematics
 from rina_logs.robots.model import RobotModel
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 from rina_logs.run import (
     JOINT_NAMES,
     GapInfo,

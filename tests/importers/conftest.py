@@ -13,7 +13,7 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
 from rina_logs.importers.presets import bundled_msg_types
-from rina_logs.importers.writers import LogStreams
+from rina_logs.replay.twin.writers import LogStreams
 from rina_logs.run import JOINT_NAMES
 
 T0_NS = 1_700_000_000_000_000_000

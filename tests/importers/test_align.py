@@ -10,7 +10,7 @@ import pytest
 from rina_logs.importers.align import clean_stamps, find_gaps, quat_rotate, resample
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.run import read_run, write_run
 
 

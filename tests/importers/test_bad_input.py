@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rina_logs.cli import main
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 
 
 def run_cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:

@@ -15,7 +15,7 @@ import pytest
 
 from rina_logs.importers.pipeline import import_to_file, summarize_log
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 from rina_logs.run import read_run
 
 ROS2 = get_preset("ros2-standard")

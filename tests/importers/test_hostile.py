@@ -19,7 +19,7 @@ from rina_logs.errors import ConfigError, CorruptLog, RinaLogsError, SchemaError
 from rina_logs.importers.pipeline import import_log, summarize_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.importers.topicmap import load_topic_map
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 from rina_logs.run import PARQUET_META_KEY, read_run, write_run
 
 ROS2 = get_preset("ros2-standard")

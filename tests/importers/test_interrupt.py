@@ -15,7 +15,7 @@ import pytest
 from rina_logs.files import clean_stale_temps
 from rina_logs.importers.pipeline import import_to_file
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 from rina_logs.run import read_run
 
 

@@ -12,11 +12,10 @@ import pytest
 from rina_logs.cli import main
 from rina_logs.errors import ConfigError, CorruptLog, DamagedLogWarning, MissingTopic, UnsupportedFormat
 from rina_logs.importers.base import detect_importer
-from rina_logs.importers.lcm_reader import type_registry
-from rina_logs.importers.lcm_schema import MessageCodec, TypeRegistry, parse_lcm
+from rina_logs.importers.lcm_schema import MessageCodec, TypeRegistry, parse_lcm, type_registry
 from rina_logs.importers.pipeline import import_log, summarize_log
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 from rina_logs.run import Run, read_run
 
 from .conftest import synthetic_streams

@@ -13,12 +13,12 @@ from ruamel.yaml import YAML
 
 from rina_logs.errors import MissingField, MissingTopic
 from rina_logs.files import sha256_file
-from rina_logs.importers.align import quat_rotate
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.importers.topicmap import parse_topic_map
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.run import JOINT_NAMES, read_run, write_run
+from rina_logs.spatial import quat_rotate
 
 FORMATS = [
     ("log.mcap", None), ("log.db3", None), ("log.bag", None), ("log.csv", None), ("bag_mcap", "ros2-mcap"),

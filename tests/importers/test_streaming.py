@@ -20,7 +20,7 @@ from rina_logs.errors import CorruptLog, OutputExists, SchemaError
 from rina_logs.importers.base import SpilledGroup
 from rina_logs.importers.pipeline import import_log, import_to_file
 from rina_logs.importers.presets import get_preset
-from rina_logs.importers.writers import LogStreams, write_log
+from rina_logs.replay.twin.writers import LogStreams, write_log
 from rina_logs.robots.model import load_robot
 from rina_logs.run import RunMeta, RunWriter, read_run, write_run
 

@@ -7,7 +7,7 @@ import pytest
 
 from rina_logs.datasets import build_features
 from rina_logs.errors import ConfigError, MissingField
-from rina_logs.models.features import FEATURES, feature_sources, feature_spec, paper_features_one, quat_to_matrix
+from rina_logs.features import FEATURES, feature_sources, feature_spec, paper_features_one, quat_to_matrix
 from rina_logs.run import JOINT_NAMES, Run, RunMeta, columns, make_run
 
 

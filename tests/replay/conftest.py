@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import save as st_save
 
-from rina_logs.models.features import feature_spec
+from rina_logs.features import feature_spec
 from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.run import JOINT_NAMES, Run, write_run
 

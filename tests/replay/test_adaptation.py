@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rina_logs.errors import ConfigError
-from rina_logs.replay.adaptation import AdaptationConfig, OnlineAdapter, adapt_kalman, adapt_reference
-from rina_logs.replay.adaptation_batch import adapt_batch, blend_recurrence
+from rina_logs.models.adaptation import AdaptationConfig, OnlineAdapter, adapt_kalman, adapt_reference
+from rina_logs.models.adaptation_batch import adapt_batch, blend_recurrence
 
 
 def _data(n: int = 1203, b: int = 16, j: int = 12, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,8 @@ import pytest
 
 from rina_logs.errors import ConfigError
 from rina_logs.models import build_features, load_model
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
+from rina_logs.plugins import compensator_factories
 from rina_logs.replay.closed_loop import RecordingCompensator, RinaCompensator, features_from_obs
 from rina_logs.replay.twin.compensator import make_compensator
 
@@ -76,14 +77,14 @@ def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_file
 
 
 def test_registry_builds_replay_compensators(replay_files: dict[str, Path]) -> None:
-    comp = make_compensator(f"rina:{replay_files['rina']}")
+    comp = make_compensator(f"rina:{replay_files['rina']}", compensator_factories())
     assert isinstance(comp, RinaCompensator) and comp.name == "rina:rina_tiny" and comp.config.law == "ls"
-    kf = make_compensator(f"rina-kalman:{replay_files['rina']}")
+    kf = make_compensator(f"rina-kalman:{replay_files['rina']}", compensator_factories())
     assert isinstance(kf, RinaCompensator) and kf.config.law == "kalman"
     with pytest.raises(ConfigError, match="needs a rina model"):
-        make_compensator(f"rina:{replay_files['mlp']}")
+        make_compensator(f"rina:{replay_files['mlp']}", compensator_factories())
     with pytest.raises(ConfigError, match="needs a model"):
-        make_compensator("mlp")
+        make_compensator("mlp", compensator_factories())
 
 
 def test_short_twin_run_with_rina_in_the_loop(replay_files: dict[str, Path]) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rina_logs.models import build_features, load_model
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.closed_loop import MlpCompensator, RecordingCompensator, RinaCompensator, run_meta_from_twin
 
 

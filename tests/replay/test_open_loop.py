@@ -12,7 +12,7 @@ from rina_logs.cli import main
 from rina_logs.errors import ConfigError, MissingField, ModelError
 from rina_logs.files import sha256_file
 from rina_logs.models import load_model
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.open_loop import Method, compensated_run, methods_for, replay_run
 from rina_logs.run import Run, read_run
 

@@ -96,58 +96,79 @@ def test_bad_extension_through_a_subprocess(tmp_path: Path) -> None:
     assert proc.stderr.startswith("error: ") and ".txt" in proc.stderr and "Traceback" not in proc.stderr
 
 
-class _Constant:
+_PLUGIN = """
+import numpy as np
+
+
+class Constant:
     name = "constant"
 
-    def __init__(self, value: float) -> None:
+    def __init__(self, value):
         self.value = value
 
-    def reset(self) -> None:
+    def reset(self):
         pass
 
-    def update(self, obs: object, a_ex: np.ndarray, y_prev: np.ndarray | None) -> np.ndarray:
+    def update(self, obs, a_ex, y_prev):
         return np.full(12, self.value)
 
 
-def test_registry_toml_and_plant_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from rina_logs.replay.twin.compensator import COMPENSATORS, register_compensator
+def make(arg):
+    return Constant(float(arg or 0.0))
+"""
+
+
+def _install_plugin(folder: Path) -> None:
+    """Write a distribution that adds the compensator ``constant`` through the entry-point group."""
+    (folder / "rl_constplug.py").write_text(_PLUGIN)
+    info = folder / "rl_constplug-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rl-constplug\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[rina_logs.compensators]\nconstant = rl_constplug:make\n")
+
+
+def test_registry_toml_and_plant_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     from rina_logs.robots.model import default_model_path
 
-    register_compensator("constant", lambda arg: _Constant(float(arg or 0.0)))
-    try:
-        toml = tmp_path / "s.toml"
-        toml.write_text('[scenario.mine]\npayload = "5lb-L"\nprofile = "stand"\n')
-        plant = tmp_path / "heavy.xml"
-        plant.write_text(default_model_path().read_text().replace('mass="5.204"', 'mass="6.204"'))
-        out = tmp_path / "c.csv"
-        assert (
-            main(
-                [
-                    "twin",
-                    "run",
-                    "--scenarios",
-                    str(toml),
-                    "--scenario",
-                    "mine",
-                    "--compensator",
-                    "constant:0.25",
-                    "--plant",
-                    str(plant),
-                    "--duration",
-                    "0.6",
-                    "--no-progress",
-                    "--out",
-                    str(out),
-                ]
-            )
-            == 0
+    plugins = tmp_path / "plugins"
+    plugins.mkdir()
+    _install_plugin(plugins)
+    monkeypatch.syspath_prepend(str(plugins))  # the plugin is installed: the CLI finds it by its entry point
+    assert main(["twin", "list"]) == 0
+    assert "constant" in capsys.readouterr().out.split("compensators: ")[1]
+    toml = tmp_path / "s.toml"
+    toml.write_text('[scenario.mine]\npayload = "5lb-L"\nprofile = "stand"\n')
+    plant = tmp_path / "heavy.xml"
+    plant.write_text(default_model_path().read_text().replace('mass="5.204"', 'mass="6.204"'))
+    out = tmp_path / "c.csv"
+    assert (
+        main(
+            [
+                "twin",
+                "run",
+                "--scenarios",
+                str(toml),
+                "--scenario",
+                "mine",
+                "--compensator",
+                "constant:0.25",
+                "--plant",
+                str(plant),
+                "--duration",
+                "0.6",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
         )
-        assert capsys.readouterr().out.startswith("mine: 0.60 s simulated, no fall")
-        run = import_log(out, get_preset("ros2-standard"))
-        assert run.meta.payload.label == "5lb-L"
-        notes = " ".join(run.meta.notes)
-        assert "'plant': 'heavy.xml'" in notes and "'compensator': 'constant'" in notes
-        weight = run.array("foot_force").sum(axis=1)[run.t > 0.4].mean()
-        assert weight == pytest.approx((12.743448 + 1.0 + 1.5 + 5 * 0.45359237) * 9.81, rel=0.05)  # the heavy plant
-    finally:
-        COMPENSATORS.pop("constant", None)
+        == 0
+    )
+    assert capsys.readouterr().out.startswith("mine: 0.60 s simulated, no fall")
+    run = import_log(out, get_preset("ros2-standard"))
+    assert run.meta.payload.label == "5lb-L"
+    notes = " ".join(run.meta.notes)
+    assert "'plant': 'heavy.xml'" in notes and "'compensator': 'constant'" in notes
+    weight = run.array("foot_force").sum(axis=1)[run.t > 0.4].mean()
+    assert weight == pytest.approx((12.743448 + 1.0 + 1.5 + 5 * 0.45359237) * 9.81, rel=0.05)  # the heavy plant

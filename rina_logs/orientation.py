@@ -7,7 +7,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from rina_logs.estimation.jit import kernel
+from rina_logs.jit import kernel
 from rina_logs.spatial import quat_to_matrix
 
 FloatArray = npt.NDArray[np.float64]

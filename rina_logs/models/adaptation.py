@@ -21,7 +21,8 @@ rank-one update and no window is ever inverted.
 
 This module holds the configuration, the plain step-by-step law (``OnlineAdapter``,
 used by the closed loop and as the reference) and the Kalman law; the vectorised
-replay over whole logs is in ``replay.adaptation_batch``.
+replay over whole logs is in ``models.adaptation_batch``. It sits with the models (below replay) because
+the residual evaluation scores the on-the-go methods with it too.
 """
 
 from __future__ import annotations

@@ -21,12 +21,11 @@ import lcm
 import numpy as np
 
 from rina_logs.errors import ConfigError
-from rina_logs.importers.lcm_reader import type_registry
-from rina_logs.importers.lcm_schema import MessageCodec
+from rina_logs.importers.lcm_schema import MessageCodec, type_registry
 from rina_logs.run import JOINT_NAMES
 
 if TYPE_CHECKING:
-    from rina_logs.importers.writers import LogStreams
+    from rina_logs.replay.twin.writers import LogStreams
 
 METADATA_CHANNEL = "rina_logs/metadata"
 Event = tuple[int, str, dict[str, Any]]  # (t_ns, channel, message)

@@ -8,7 +8,7 @@ importers as a robot's. Formats, chosen by ``fmt`` or by the path's extension:
 - ``ros2-mcap`` (a path without extension): a ROS 2 bag folder with MCAP storage.
 - ``db3`` (``.db3``): a bare ROS 2 sqlite3 storage file; ``ros2-sqlite3``: a bag folder with it.
 - ``bag`` (``.bag``): a ROS 1 bag (``bag-bz2`` / ``bag-lz4`` for compressed chunks).
-- ``lcm`` (``.lcm``): an LCM event log in the cheetah-lcm layout (importers/lcm_writer.py).
+- ``lcm`` (``.lcm``): an LCM event log in the cheetah-lcm layout (replay/twin/lcm_writer.py).
 - ``csv`` (``.csv``): one wide CSV on the joint-state clock whose columns are the Run's
   column names, first line ``# rina_logs: {json metadata}``.
 
@@ -37,8 +37,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from rina_logs.errors import ConfigError, OutputExists
-from rina_logs.importers.csv_writer import write_csv
-from rina_logs.importers.lcm_writer import write_lcm
+from rina_logs.replay.twin.csv_writer import write_csv
+from rina_logs.replay.twin.lcm_writer import write_lcm
 from rina_logs.run import JSONValue
 
 FORMATS: dict[str, str] = {

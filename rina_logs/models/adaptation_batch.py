@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rina_logs.errors import ConfigError, SchemaError
-from rina_logs.replay.adaptation import AdaptationConfig, FloatArray, adapt_kalman, solve_mstar_one
+from rina_logs.models.adaptation import AdaptationConfig, FloatArray, adapt_kalman, solve_mstar_one
 
 CHUNK_BLOCKS = 1024  # M updates per chunk: keeps every intermediate array in L2 cache
 SUB = 32  # sub-block length of the Toeplitz form of the β recurrence

@@ -10,11 +10,11 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.errors import ConfigError
-from rina_logs.importers.align import quat_rotate
 from rina_logs.run import CMD_FIELDS, JOINT_NAMES, LEGS, WXYZ, XYZ, columns
+from rina_logs.spatial import quat_rotate
 
 if TYPE_CHECKING:
-    from rina_logs.importers.writers import LogStreams
+    from rina_logs.replay.twin.writers import LogStreams
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]

@@ -1,4 +1,4 @@
-"""Edits of an MJCF tree that write a fitted effect into the robot model (used by the effect registry)."""
+"""Edits of an MJCF tree that write a physical effect into the robot model (for the diagnosis and the twin)."""
 
 from __future__ import annotations
 

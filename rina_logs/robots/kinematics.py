@@ -17,7 +17,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from rina_logs.errors import ModelError
-from rina_logs.estimation.jit import kernel
+from rina_logs.jit import kernel
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS
 
