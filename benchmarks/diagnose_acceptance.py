@@ -1,6 +1,6 @@
 """Print JSON: issue 7 §5 figures of `rina-logs diagnose` on twin logs with undeclared effects.
 
-For each case of rina_logs.diagnose.cases (default: the five §5 cases; --all adds two-effect combinations and
+For each case of tests.fixtures.diagnose_cases (default: the five §5 cases; --all adds two-effect combinations and
 other magnitudes/joints): the effects found, each parameter next to the truth with its relative error, and the
 held-out joint RMSE of r before and after (through the written augmented MJCF).
 Run: .venv/bin/python benchmarks/diagnose_acceptance.py [--all]
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,18 +18,20 @@ from pathlib import Path
 import numpy as np
 
 from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
-from rina_logs.diagnose.cases import ACCEPTANCE, CASES, case_run
 from rina_logs.diagnose.pipeline import diagnose_run
 from rina_logs.robots.model import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.fixtures
+from tests.fixtures.diagnose_cases import ACCEPTANCE, CASES, case_run
 
 
 def closed_loop(folder: Path, payload: tuple[float, tuple[float, float, float]], params: Path) -> dict[str, object]:
     """Return tracking RMSE and trunk height of 12 s indoor driving, uncompensated vs physics compensator."""
-    from rina_logs.diagnose.cases import payload_plant
     from rina_logs.plugins import compensator_factories
     from rina_logs.replay.twin.compensator import make_compensator
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
+    from tests.fixtures.diagnose_cases import payload_plant
 
     plant = payload_plant(folder, *payload)
     scenario = get_scenario("mount").with_overrides(profile="indoor")

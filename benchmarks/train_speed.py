@@ -1,7 +1,7 @@
 """Training speed and the paper-protocol acceptance on residual Runs; prints one JSON object.
 
 Train on 0/5/10 lb centred (``--train-min`` minutes in all, split evenly), test on 5 and 7.5 lb at F/L/FL.
-Runs come from the synthetic generator (rina_logs.models.synthetic), or with ``--twin`` from the MuJoCo twin:
+Runs come from the synthetic generator (tests.fixtures.model_synthetic), or with ``--twin`` from the MuJoCo twin:
 `rina-logs twin run` (realistic sensors, indoor operator mix + forward/lateral/yaw profiles, several seeds),
 `rina-logs import` and `rina-logs estimate`, cached under OUT/twin/{train,ood}/.
 
@@ -22,9 +22,11 @@ import torch
 from rina_logs.datasets import DatasetOptions, build_dataset
 from rina_logs.models.checkpoint import load_model, save_model
 from rina_logs.models.evaluate import evaluate, summary_table, to_markdown
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.models.train import TrainConfig, train
 from rina_logs.run import Run, read_run, write_run
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.fixtures
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 TRAIN = ("0lb_C", "5lb_C", "10lb_C")
 TEST = ("5lb_F", "5lb_L", "5lb_FL", "7.5lb_F", "7.5lb_L", "7.5lb_FL")

@@ -24,9 +24,11 @@ from pathlib import Path
 import torch
 
 from rina_logs.datasets import DatasetOptions, build_dataset
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.models.threads import resolve_threads, usable_cpus
 from rina_logs.models.train import TrainConfig, train
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.fixtures
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 BUSY = "import sys, time\nend = time.monotonic() + float(sys.argv[1])\nwhile time.monotonic() < end:\n    pass\n"
 

@@ -20,8 +20,10 @@ from safetensors.numpy import save_file
 
 from rina_logs.datasets import DatasetOptions, build_dataset
 from rina_logs.models.checkpoint import load_model, save_model
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.models.train import TrainConfig, train
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.fixtures
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"

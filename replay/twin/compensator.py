@@ -79,9 +79,9 @@ def make_compensator(spec: str | None, factories: Factories | None = None) -> Co
 
     ``factories`` (name -> ``factory(arg)``) are the compensators besides the built-in ``none``.
     """
+    known = _all(factories)  # a bad registry is an error whatever the spec
     if spec is None or spec == "none":
         return None
-    known = _all(factories)
     name, sep, arg = spec.partition(":")
     if name not in known:
         raise ConfigError(f"unknown compensator {name!r}; known: {', '.join(sorted(known))}")

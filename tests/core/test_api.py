@@ -74,8 +74,8 @@ def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 
 
 def test_estimate_robot_rule_shared_with_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
     from rina_logs.robots.model import load_robot
+    from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
     run = synthetic_residual_run("5lb_C", SyntheticOptions(duration_s=2.0, rate_hz=100.0), load_robot())
     assert robot_path_for(run) == default_model_path()
@@ -94,8 +94,8 @@ def test_estimate_robot_rule_shared_with_cli(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_library_errors_name_no_flag(tmp_path: Path) -> None:
-    from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
     from rina_logs.robots.model import load_robot
+    from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
     run = synthetic_residual_run("0lb_C", SyntheticOptions(duration_s=2.0, rate_hz=100.0), load_robot())
     target = write_run(run, tmp_path / "r.parquet")

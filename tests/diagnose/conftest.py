@@ -1,6 +1,6 @@
 """Shared fixtures for the diagnosis tests: the nominal robot and twin logs with undeclared effects, diagnosed.
 
-Twin logs go through the real path: closed-loop simulation -> .mcap -> importer -> Run (rina_logs.diagnose.cases:
+Twin logs go through the real path: closed-loop simulation -> .mcap -> importer -> Run (tests.fixtures.diagnose_cases:
 6 s of the indoor profile, the mount declared, the effects not). Each is built and diagnosed once per session.
 The undeclared off-centre payload is a rigid body in a plant MJCF: the twin's own ``payload`` effect is not used
 because it leaves the body's COM at the trunk origin (MuJoCo's body_sameframe is fixed at compile time).
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from rina_logs.diagnose.cases import CASES, case_run
 from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis, diagnose_run
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import Run
+from tests.fixtures.diagnose_cases import CASES, case_run
 
 
 @pytest.fixture(scope="session")

@@ -221,7 +221,7 @@ def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
 def test_cli_run_without_commanded_torque_or_base_state(
     tmp_path: Path, robot: RobotModel, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from rina_logs.diagnose.synthetic import synthetic_run
+    from tests.fixtures.diagnose_synthetic import synthetic_run
 
     run = synthetic_run(duration=0.5, robot=robot)
     no_tau = write_run(

@@ -1,4 +1,4 @@
-"""Recovery of every registered effect on physically exact synthetic data (rina_logs.diagnose.synthetic).
+"""Recovery of every registered effect on physically exact synthetic data (tests.fixtures.diagnose_synthetic).
 
 The synthetic plant solves M v̇ + h = Sᵀ τ + J_cᵀ f for a smooth crawl trajectory with the true effects, so the
 nominal residual is exactly the effects plus acceleration noise. Magnitudes, joints and combinations here differ
@@ -12,9 +12,9 @@ import pytest
 
 from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis, diagnose_run
 from rina_logs.diagnose.regressors import stance_projector
-from rina_logs.diagnose.synthetic import TruePlant, synthetic_run
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JOINT_NAMES
+from tests.fixtures.diagnose_synthetic import TruePlant, synthetic_run
 
 CONFIG = DiagnoseConfig(zero_order_hold=False)  # the synthetic command acts at its own time stamp
 

@@ -11,12 +11,12 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from rina_logs.diagnose.cases import CASES
 from rina_logs.diagnose.motion import motion_from_run
 from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis, diagnose_run
 from rina_logs.estimation.pipeline import estimate_run
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run
+from tests.fixtures.diagnose_cases import CASES
 
 Maker = Callable[[str], tuple[Run, RunDiagnosis]]
 

@@ -10,10 +10,10 @@ import torch
 
 from rina_logs.datasets import Dataset, DatasetOptions, build_dataset
 from rina_logs.models.checkpoint import TrainedModel, load_model, save_model
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.models.train import TrainConfig, train
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import PayloadInfo, Run, read_run, write_run
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 TRAIN_LABELS = ("0lb_C", "5lb_C", "10lb_C")
 SMALL = SyntheticOptions(duration_s=16.0, rate_hz=100.0)

@@ -12,9 +12,9 @@ import pytest
 from rina_logs.datasets import DatasetOptions, build_dataset
 from rina_logs.models.checkpoint import load_model, save_model
 from rina_logs.models.evaluate import evaluate, summary_table
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.models.train import TrainConfig, train
 from rina_logs.robots.model import load_robot
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 TRAIN = ("0lb_C", "5lb_C", "10lb_C")
 TEST = ("5lb_F", "5lb_L", "5lb_FL", "7.5lb_F", "7.5lb_L", "7.5lb_FL")

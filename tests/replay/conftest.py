@@ -11,8 +11,8 @@ import pytest
 from safetensors.numpy import save as st_save
 
 from rina_logs.features import feature_spec
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.run import JOINT_NAMES, Run, write_run
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 
 def write_tiny_model(folder: Path, run: Run, kind: str, *, seed: int = 0, robot_name: str | None = None) -> Path:

@@ -172,3 +172,29 @@ def test_registry_toml_and_plant_options(
     assert "'plant': 'heavy.xml'" in notes and "'compensator': 'constant'" in notes
     weight = run.array("foot_force").sum(axis=1)[run.t > 0.4].mean()
     assert weight == pytest.approx((12.743448 + 1.0 + 1.5 + 5 * 0.45359237) * 9.81, rel=0.05)  # the heavy plant
+
+
+def test_the_twin_knows_only_the_compensators_it_is_passed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rina_logs.errors import ConfigError
+    from rina_logs.plugins import compensator_factories
+    from rina_logs.replay.twin.compensator import NoCompensation, known_compensators, make_compensator
+
+    assert known_compensators() == ["none"]
+    with pytest.raises(ConfigError, match=r"unknown compensator 'rina'; known: none$"):
+        make_compensator("rina:model")
+    with pytest.raises(ConfigError, match="must be non-empty and contain no ':'"):
+        make_compensator("none", {"a:b": lambda arg: NoCompensation()})
+    with pytest.raises(ConfigError, match="'none' is built in"):
+        known_compensators({"none": lambda arg: NoCompensation()})
+    assert set(known_compensators(compensator_factories())) >= {"none", "rina", "rina-kalman", "mlp", "physics"}
+
+    # an installed plugin whose module is gone: one error naming it, when a spec uses it (listing still works)
+    info = tmp_path / "rl_broken-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rl-broken\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[rina_logs.compensators]\nbroken = rl_missing_module:make\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    factories = compensator_factories()
+    assert "broken" in known_compensators(factories)
+    with pytest.raises(ConfigError, match=r"compensator plugin 'broken' \(rl_missing_module:make\) does not load"):
+        make_compensator("broken:1", factories)
