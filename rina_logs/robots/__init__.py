@@ -1,1 +1,1 @@
-"""Robot models: one folder per robot; Go1 is the default."""
+"""Robot models: one folder per robot (Go1 is the default), the model loader, leg kinematics and MJCF edits."""

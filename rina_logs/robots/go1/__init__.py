@@ -1,1 +1,1 @@
-"""Unitree Go1 model files (go1.xml, SOURCES.md)."""
+"""Unitree Go1: its model files (go1.xml, SOURCES.md) and its joint and leg names (``joints``)."""
