@@ -52,6 +52,7 @@ Factories = Mapping[str, CompensatorFactory]
 
 
 def _no_compensation(arg: str | None) -> Compensator:
+    """Return the uncompensated controller's compensator (module-level: it pickles to a worker)."""
     return NoCompensation()
 
 

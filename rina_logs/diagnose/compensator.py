@@ -117,6 +117,7 @@ class PhysicsCompensator:
 
 
 def _factory(arg: str | None) -> PhysicsCompensator:
+    """Return the physics compensator of the diagnosis params JSON ``arg``."""
     if not arg:
         raise ConfigError("compensator 'physics' needs the params JSON of a diagnosis: physics:PATH/params.json")
     return PhysicsCompensator(arg)
