@@ -30,6 +30,7 @@ import numpy as np
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
 from rina_logs.replay.open_loop import ResidualModel
+from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
 from rina_logs.spatial import quat_to_matrix
 
@@ -126,6 +127,7 @@ class RecordingCompensator:
     inner: Compensator | None = None
     name: str = "record"
     rows: list[tuple[float, FloatArray]] = field(default_factory=list)
+    twin: str = DEFAULT_PRESET  # the twin preset of the loop it records (its twin_version goes into the Run)
 
     def reset(self) -> None:
         """Clear the record and reset the wrapped compensator."""
@@ -174,7 +176,7 @@ class RecordingCompensator:
         from rina_logs.replay.twin.twinlog import twin_version
 
         meta.stages.append(StageInfo("twin-record", {"note": "features and residual as the closed loop saw them",
-                                                     "twin_version": twin_version()}))  # fmt: skip
+                                                     "twin_version": twin_version(self.twin)}))  # fmt: skip
         meta.sample_rate_hz = 1.0 / float(np.median(np.diff(t)))
         return make_run(np.round(t[:n] * 1e9).astype(np.int64), values, meta)
 

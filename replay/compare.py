@@ -174,7 +174,9 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         realism=trial.realism,
         seed=trial.seed,
     )
-    rec = RecordingCompensator(inner=trial.method.build(config, trial.condition), name=trial.method.spec)
+    rec = RecordingCompensator(
+        inner=trial.method.build(config, trial.condition), name=trial.method.spec, twin=scenario.twin
+    )
     controller = None
     if trial.method.kind == "oracle":
         from rina_logs.replay.twin.oracle import oracle_controller
@@ -371,7 +373,7 @@ def run_drop_trial(
         seed=seed,
         payload_events=(PayloadEvent(t_drop, "drop"),),
     )
-    rec = RecordingCompensator(inner=method.build(config, payload), name=method.spec)
+    rec = RecordingCompensator(inner=method.build(config, payload), name=method.spec, twin=scenario.twin)
     log = simulate(scenario, duration=duration, compensator=rec, seed=seed)
     if log.fell:
         return {"method": method.spec, "label": method.label, "fell_at": log.fell_at, "recovery_s": None}

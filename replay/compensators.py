@@ -60,14 +60,18 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     return comp
 
 
-def stale_twin_models(specs: list[str]) -> list[str]:
+def stale_twin_models(specs: list[str], twin: str | None = None) -> list[str]:
     """Return one warning per model in ``specs`` that was trained on data recorded by another twin than this one.
 
-    Models trained on field logs (no recorded twin version) are never flagged.
+    ``twin``: the preset of the loop the models go into (default: the default preset); a model trained on another
+    preset's data (``legacy`` against ``go1``) or on older twin code is flagged. Models trained on field logs (no
+    recorded twin version) are never flagged.
     """
+    from rina_logs.replay.twin.presets import DEFAULT_PRESET
     from rina_logs.replay.twin.twinlog import twin_version
 
-    current = twin_version()
+    preset = DEFAULT_PRESET if twin is None else twin
+    current = twin_version(preset)
     out: list[str] = []
     for spec in specs:
         kind, _, path = spec.partition(":")
@@ -76,7 +80,7 @@ def stale_twin_models(specs: list[str]) -> list[str]:
         versions = getattr(_load(str(Path(path))), "config", {}).get("twin_versions") or []
         if versions and current not in versions:
             out.append(f"{path}: trained on twin data recorded by twin {', '.join(versions)}, but this twin is "
-                       f"{current} (controller, probe or plant changed); re-record and retrain for numbers that "
+                       f"{current} ({preset!r} preset; controller, probe, plant or preset changed); re-record and retrain for numbers that "
                        "hold")  # fmt: skip
     return out
 

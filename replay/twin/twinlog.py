@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple, cast
@@ -16,7 +17,7 @@ import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.files import sha256_file
-from rina_logs.replay.twin.presets import get_preset
+from rina_logs.replay.twin.presets import DEFAULT_PRESET, get_preset
 from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
 from rina_logs.replay.twin.terrain import get_terrain
 from rina_logs.replay.twin.writers import LogStreams, write_log
@@ -32,17 +33,25 @@ CMD_VEL_EVERY = 10  # /cmd_vel is written at 1/10 of the control rate (50 Hz), a
 
 
 @functools.cache
-def twin_version() -> str:
-    """Return a short hash of the twin's code (replay/twin/*.py and the closed loop's recording, closed_loop.py).
-
-    Training data recorded in the twin carries it, so a model trained on data from another twin (other controller,
-    probe or plant) can be told apart from one that matches the loop it is put in.
-    """
+def _twin_code_digest() -> bytes:
+    """Return the sha256 of the twin's code (replay/twin/*.py and the closed loop's recording, closed_loop.py)."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted([*here.glob("*.py"), here.parent / "closed_loop.py"]):
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()[:12]
+    return digest.digest()
+
+
+@functools.cache
+def twin_version(preset: str = DEFAULT_PRESET) -> str:
+    """Return a short hash of the twin that records with preset ``preset``: its code and the preset's settings.
+
+    Training data recorded in the twin carries it, so a model trained on data from another twin (other controller,
+    probe or plant code, or another preset of the same code: ``legacy`` against ``go1``) can be told apart from one
+    that matches the loop it is put in.
+    """
+    settings = json.dumps(get_preset(preset).as_dict(), sort_keys=True).encode()
+    return hashlib.sha256(_twin_code_digest() + b"\0" + settings).hexdigest()[:12]
 
 
 class TrackingRMSE(NamedTuple):
@@ -282,7 +291,7 @@ def twin_metadata(
             "fell_at_s": fell_at, "fall_reason": fall_reason, "mujoco_warnings": dict(warnings or {}),
         },
         "gt_contact_threshold_n": contact_threshold,
-        "twin_version": twin_version(),
+        "twin_version": twin_version(scenario.twin),
     }  # fmt: skip
     if scenario.declare_payload:
         meta["payload"] = declared

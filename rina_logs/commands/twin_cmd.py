@@ -145,7 +145,7 @@ def run_sim(args: argparse.Namespace) -> int:
     if compensator is not None:
         from rina_logs.replay.compensators import stale_twin_models
 
-        for warning in stale_twin_models([args.compensator]):
+        for warning in stale_twin_models([args.compensator], scenario.twin):
             print(f"warning: {warning}", file=sys.stderr)
     if args.duration is not None and not 0 < args.duration <= 3600:
         raise ConfigError(f"--duration {args.duration!r} must be in (0, 3600] s")

@@ -72,3 +72,23 @@ def test_compare_shows_the_oracle_and_warns_of_a_stale_model(replay_files: dict[
     report = (out / "report.md").read_text()
     assert "Oracle lin (m/s)" in report and "the same controller with the true payload" in report
     assert "**Warning:**" in report and "0123456789ab" in report
+
+
+def test_the_preset_is_part_of_the_twin_version() -> None:
+    assert twin_version("legacy") != twin_version("go1")
+    assert twin_version() == twin_version("go1")  # go1 is the default preset
+
+
+def test_a_model_trained_on_the_legacy_twin_is_flagged_in_the_go1_loop(tmp_path: Path) -> None:
+    rec = RecordingCompensator(twin="legacy")
+    scenario = Scenario("rec-legacy", payload="5lb", profile="stand", twin="legacy")
+    log = simulate(scenario, duration=1.0, compensator=rec)
+    assert log.metadata["twin_version"] == twin_version("legacy")
+    path = write_run(rec.to_run(run_meta_from_twin(log.metadata)), tmp_path / "rec.parquet")
+    assert recorded_twin_version(read_run(path)) == twin_version("legacy")
+    ds = build_dataset_from_paths([path], tmp_path / "ds", DatasetOptions(features="paper", block_s=0.25))
+    res = train(ds, TrainConfig(kind="mlp", steps=2, batch=64, device="cpu"), progress=False)
+    model = save_model(res, ds, tmp_path / "model")
+    assert stale_twin_models([f"mlp:{model}"], "legacy") == []
+    (warning,) = stale_twin_models([f"mlp:{model}"], "go1")
+    assert twin_version("legacy") in warning and twin_version("go1") in warning and "'go1' preset" in warning
