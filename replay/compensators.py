@@ -80,8 +80,8 @@ def stale_twin_models(specs: list[str], twin: str | None = None) -> list[str]:
         versions = getattr(_load(str(Path(path))), "config", {}).get("twin_versions") or []
         if versions and current not in versions:
             out.append(f"{path}: trained on twin data recorded by twin {', '.join(versions)}, but this twin is "
-                       f"{current} ({preset!r} preset; controller, probe, plant or preset changed); re-record and retrain for numbers that "
-                       "hold")  # fmt: skip
+                       f"{current} ({preset!r} preset; controller, probe, plant or preset changed); re-record "
+                       "and retrain for numbers that hold")  # fmt: skip
     return out
 
 
