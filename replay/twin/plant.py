@@ -40,6 +40,7 @@ class Plant:
     path: Path
     plates_body: int
     plates_inertial: tuple[float, np.ndarray, np.ndarray]  # mass, COM (body frame), 3x3 inertia when attached
+    _flat_height: float | None = None  # the floor's height when it is a plane fixed to the world (set by reset)
 
     def set_plates(self, attached: bool) -> None:
         """Attach (full mass) or drop (zero mass) the payload plates; the mount stays."""
@@ -64,14 +65,22 @@ class Plant:
             self.data.qpos[2] = STAND_HEIGHT
             self.data.qpos[self.index.qadr] = STAND_Q
         mujoco.mj_forward(self.model, self.data)
-        if self.model.geom_type[self.index.floor_geom] == mujoco.mjtGeom.mjGEOM_HFIELD:
+        floor = self.index.floor_geom
+        self._flat_height = None
+        if floor >= 0 and self.model.geom_type[floor] == mujoco.mjtGeom.mjGEOM_HFIELD:
             self.lift_clear_of_ground()
+        elif floor >= 0 and self.model.geom_bodyid[floor] == 0:  # on the world body: it cannot move
+            self._flat_height = float(self.data.geom_xpos[floor, 2])
 
     def ground_height(self, x: float, y: float) -> float:
         """Return the height of the ground (floor plane or heightfield) under the world point (x, y)."""
         m, d, floor = self.model, self.data, self.index.floor_geom
-        base = float(d.geom_xpos[floor, 2]) if floor >= 0 else 0.0
-        if floor < 0 or m.geom_type[floor] != mujoco.mjtGeom.mjGEOM_HFIELD:
+        if floor < 0:
+            return 0.0
+        if self._flat_height is not None:  # a static plane: its height never changes (checked every control step)
+            return self._flat_height
+        base = float(d.geom_xpos[floor, 2])
+        if m.geom_type[floor] != mujoco.mjtGeom.mjGEOM_HFIELD:
             return base
         top = base + float(m.hfield_size[m.geom_dataid[floor]][2]) + 1.0
         dist = mujoco.mj_rayHfield(m, d, floor, np.array([x, y, top]), _DOWN)

@@ -35,6 +35,7 @@ class JointDrive:
         self.tau_max = np.asarray(tau_max, dtype=float)
         self.w_max = None if preset.no_load_speed is None else np.tile(np.asarray(preset.no_load_speed, float), 4)
         self.knee = float(preset.full_torque_speed)
+        self._inv_span = 1.0 / (1.0 - self.knee)
         self.active = self.kp > 0 or self.kd > 0 or self.w_max is not None
 
     def torque(
@@ -44,10 +45,10 @@ class JointDrive:
         tau = tau_ff.copy()
         if q_des is not None and dq_des is not None and (self.kp or self.kd):
             tau += self.kp * (q_des - q) + self.kd * (dq_des - dq)
-        if self.w_max is not None:
-            frac = np.clip((1.0 - np.abs(dq) / self.w_max) / (1.0 - self.knee), 0.0, 1.0)
+        if self.w_max is not None:  # np.minimum/maximum: np.clip's dispatch costs more than the maths at 12 values
+            frac = np.minimum(np.maximum((1.0 - np.abs(dq) / self.w_max) * self._inv_span, 0.0), 1.0)
             limit = np.where(tau * dq > 0, self.tau_max * frac, self.tau_max)
-            tau = np.clip(tau, -limit, limit)
+            tau = np.minimum(np.maximum(tau, -limit), limit)
         return tau
 
 

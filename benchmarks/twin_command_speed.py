@@ -1,0 +1,115 @@
+"""Print JSON: real-time factor of a whole ``rina-logs twin run`` command (start-up included) on one core, per preset.
+
+    .venv/bin/python benchmarks/twin_command_speed.py [--duration 60] [--presets legacy go1] [--repeat 1]
+
+Runs ``rina-logs twin run --scenario mount --twin PRESET --duration D --out RUN.mcap`` as a child process pinned to
+one CPU with one BLAS thread, for each preset, and reports its wall time and its CPU time (user + system of the
+child, from ``wait4``). On a shared machine the wall clock includes waiting for the core; the CPU time is what the
+wall clock would read on an idle one, so ``real_time_factor_cpu`` (simulated s / child CPU s) is the figure to
+compare with the goal (>= 3) and ``ratio_cpu_vs_legacy`` the ratio against the ``legacy`` preset run in the same
+process. ``--cprofile N`` adds, per preset, the N functions with the most own time of an in-process run of
+``--cprofile-s`` simulated seconds (Pinocchio's Boost.Python calls are counted in their callers' own time).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # one core means one thread (the child inherits it)
+
+import argparse  # noqa: E402
+import cProfile  # noqa: E402
+import io  # noqa: E402
+import json  # noqa: E402
+import pstats  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+
+def run_command(preset: str, duration: float, out_dir: Path, cpu: int) -> dict[str, float]:
+    """Return wall and CPU seconds of one ``twin run`` child process pinned to ``cpu``."""
+    out = out_dir / f"{preset}.mcap"
+    cmd = [sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount", "--twin", preset,
+           "--duration", str(duration), "--out", str(out), "--no-progress", "--force"]  # fmt: skip
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=lambda: os.sched_setaffinity(0, {cpu})
+    )
+    assert proc.stderr is not None
+    err = proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f"error: {' '.join(cmd)} exited {proc.returncode}: {err.decode(errors='replace')[-400:]}")
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime}
+
+
+def hot_spots(preset: str, seconds: float, top: int) -> list[dict[str, object]]:
+    """Return the ``top`` functions by own time of an in-process closed-loop run of ``seconds`` under cProfile."""
+    from rina_logs.replay.twin.scenarios import get_scenario
+    from rina_logs.replay.twin.sim import simulate
+
+    scenario = get_scenario("mount").with_overrides(twin=preset)
+    simulate(scenario, duration=0.2)  # imports and first compilations out of the profile
+    prof = cProfile.Profile()
+    prof.enable()
+    simulate(scenario, duration=seconds)
+    prof.disable()
+    stats = pstats.Stats(prof, stream=io.StringIO())
+    total = sum(v[2] for v in stats.stats.values())  # type: ignore[attr-defined]
+    rows = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:top]  # type: ignore[attr-defined]
+    return [
+        {
+            "function": f"{Path(file).name}:{line}({name})",
+            "calls": int(v[1]),
+            "own_s": round(v[2], 3),
+            "share": round(v[2] / total, 3),
+        }
+        for (file, line, name), v in rows
+    ]
+
+
+def main() -> None:
+    """Run the benchmark and print its JSON."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per command (default 60)")
+    parser.add_argument("--presets", nargs="+", default=["legacy", "go1"])
+    parser.add_argument("--repeat", type=int, default=1, help="runs per preset; the least CPU time is kept")
+    parser.add_argument("--cprofile", type=int, default=0, metavar="N", help="also list N hot spots per preset")
+    parser.add_argument("--cprofile-s", type=float, default=5.0, help="simulated seconds of the profiled run")
+    args = parser.parse_args()
+    cpu = sorted(os.sched_getaffinity(0))[-1]
+    results: dict[str, dict[str, object]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for preset in args.presets:
+            runs = [run_command(preset, args.duration, Path(tmp), cpu) for _ in range(args.repeat)]
+            best = min(runs, key=lambda r: r["cpu_s"])
+            results[preset] = {
+                "wall_s": round(best["wall_s"], 2),
+                "cpu_s": round(best["cpu_s"], 2),
+                "real_time_factor": round(args.duration / best["wall_s"], 2),
+                "real_time_factor_cpu": round(args.duration / best["cpu_s"], 2),
+            }
+    if "legacy" in results:
+        base = float(results["legacy"]["cpu_s"])  # type: ignore[arg-type]
+        for r in results.values():
+            r["ratio_cpu_vs_legacy"] = round(float(r["cpu_s"]) / base, 3)  # type: ignore[arg-type]
+    if args.cprofile:
+        for preset in args.presets:
+            results[preset]["hot_spots"] = hot_spots(preset, args.cprofile_s, args.cprofile)
+    print(json.dumps({
+        "benchmark": "twin_command_speed",
+        "command": "rina-logs twin run --scenario mount --twin PRESET --duration D --out RUN.mcap",
+        "simulated_s": args.duration, "cpus": 1, "goal_real_time_factor": 3.0,
+        "load_average_1min": round(os.getloadavg()[0], 2),
+        "presets": results,
+    }, indent=2))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
