@@ -8,7 +8,8 @@ errors (linear over x, y, z in the world frame, angular over roll, pitch, yaw ra
 mean squared errors after the first second) against the truth and against the robot's own estimate, the
 commanded-axes figures ((vx, vy) and yaw rate, base frame), whether and when it fell, the cost over 0 lb, and the
 Table I WBIC figures. The targets (issue 16): 0 lb linear 0.07-0.12 m/s, three-axis angular 0.3-0.5 rad/s,
-7.5 lb FL linear cost +30-60 %, 10 lb off-centre failing or nearly so. ``--md`` also writes the Markdown table.
+7.5 lb FL linear cost +30-60 % (judged against the truth and, as the real robot could only measure itself,
+against its estimate), 10 lb off-centre failing or nearly so. ``--md`` also writes the Markdown table.
 """
 
 from __future__ import annotations
@@ -117,6 +118,8 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
     for r in out:
         if base is not None:
             r["cost_linear"] = float(r["linear"]) / float(base["linear"]) - 1.0  # type: ignore[arg-type]
+            # against the robot's own estimate: what the real robot's Table I could measure (no motion capture)
+            r["cost_linear_est"] = float(r["linear_est"]) / float(base["linear_est"]) - 1.0  # type: ignore[arg-type]
             if r["paper_linear"] is not None:
                 r["paper_cost_linear"] = float(r["paper_linear"]) / TABLE_I_WBIC["0lb"][0] - 1.0  # type: ignore[arg-type]
     return out
@@ -137,6 +140,8 @@ def verdicts(table: list[dict[str, object]]) -> list[str]:
         check("0 lb three-axis angular", float(by["0lb"]["angular"]), *TARGETS["ang0"], " rad/s")  # type: ignore[arg-type]
     if "7.5lb-FL" in by and "cost_linear" in by["7.5lb-FL"]:
         check("7.5 lb FL linear cost", float(by["7.5lb-FL"]["cost_linear"]), *TARGETS["cost_fl"], "")  # type: ignore[arg-type]
+        est = float(by["7.5lb-FL"]["cost_linear_est"])  # type: ignore[arg-type]
+        check("7.5 lb FL linear cost vs the robot's estimate", est, *TARGETS["cost_fl"], "")
     if "10lb-FL" in by:
         r = by["10lb-FL"]
         lines.append(
@@ -162,16 +167,16 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
         f"{meta['seeds']}); three-axis errors (paper's definition) vs truth / vs the robot's estimate; "
         "Table I = real Go1 under WBIC.",
         "",
-        "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost | Table I lin "
-        "| Table I ang | Table I cost |",
-        "|" + "---|" * 11,
+        "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost (truth) "
+        "| lin cost (est) | Table I lin | Table I ang | Table I cost |",
+        "|" + "---|" * 12,
     ]
     for r in table:
         out.append(
             f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
             f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
-            f"{f(r.get('cost_linear'), True)} | {f(r['paper_linear'])} | {f(r['paper_angular'])} | "
-            f"{f(r.get('paper_cost_linear'), True)} |"
+            f"{f(r.get('cost_linear'), True)} | {f(r.get('cost_linear_est'), True)} | {f(r['paper_linear'])} | "
+            f"{f(r['paper_angular'])} | {f(r.get('paper_cost_linear'), True)} |"
         )
     return "\n".join([*out, "", *(f"- {line}" for line in lines), ""])
 

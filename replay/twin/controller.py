@@ -28,7 +28,7 @@ from rina_logs.replay.twin.controller_config import ControllerConfig, vec
 from rina_logs.replay.twin.footstep import raibert_footstep
 from rina_logs.replay.twin.force_qp import srb_forces
 from rina_logs.replay.twin.gait import GaitState, TrotScheduler
-from rina_logs.replay.twin.mpc import ConvexMPC, mpc_problem
+from rina_logs.replay.twin.mpc import ConvexMPC, mass_scaled_alpha, mpc_problem
 from rina_logs.replay.twin.swing import swing_reference
 from rina_logs.replay.twin.wbic import Task, prioritised_accelerations, relax_and_solve
 from rina_logs.robots.model import RobotModel, load_robot
@@ -118,6 +118,7 @@ class WBICController:
                 self._inertia_body,
                 horizon=cfg.mpc_horizon,
                 dt=cfg.mpc_dt,
+                alpha=mass_scaled_alpha(self._mass) if cfg.mpc_alpha is None else cfg.mpc_alpha,
                 mu=cfg.mu,
                 fz_max=cfg.fz_max,
                 gravity=GRAVITY,

@@ -58,6 +58,8 @@ class ControllerConfig:
     hold_xy_position: bool = True  # track an integrated xy position target (integral action on velocity)
     mpc_horizon: int = 10  # MPC steps
     mpc_dt: float = 0.03  # s, one MPC step; the plan is re-solved once per step
+    # MPC force regularisation; None: Cheetah-Software's 4e-5 scaled to the model's mass (mpc.mass_scaled_alpha)
+    mpc_alpha: float | None = None
     armature: tuple[float, float, float] = (0.0, 0.0, 0.0)  # kg·m² hip, thigh, calf the controller's model knows
 
     def __post_init__(self) -> None:
@@ -71,6 +73,11 @@ class ControllerConfig:
         horizon = self.mpc_horizon
         if isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 40:
             raise ConfigError(f"controller config mpc_horizon must be an integer in 1..40, got {horizon!r}")
+        alpha = self.mpc_alpha
+        if alpha is not None and (
+            isinstance(alpha, bool) or not isinstance(alpha, int | float) or not math.isfinite(alpha) or alpha <= 0
+        ):
+            raise ConfigError(f"controller config mpc_alpha must be a positive number or null, got {alpha!r}")
         try:
             arm = np.asarray(self.armature, dtype=float)
         except (TypeError, ValueError):
@@ -83,6 +90,7 @@ class ControllerConfig:
                 "force_planner",
                 "hold_xy_position",
                 "mpc_horizon",
+                "mpc_alpha",
                 "armature",
             ):
                 continue

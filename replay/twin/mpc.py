@@ -30,10 +30,20 @@ Mat = npt.NDArray[np.float64]
 NX = 12
 # Di Carlo et al. 2018's weights for the MIT Mini Cheetah: soft roll/pitch, strong yaw and height.
 DEFAULT_WEIGHTS = (0.25, 0.25, 10.0, 2.0, 2.0, 50.0, 0.0, 0.0, 0.3, 0.2, 0.2, 0.1)
-# Force regularisation. The Mini Cheetah's 4e-5 is too strong here: the last steps' forces barely move the
-# weighted states, so the regulariser sags them and the plan front-loads the weight (standing, the first step
-# asked for 110 % of mg); at 1e-6 the first step is within 0.1 % of mg (tests/twin/test_go1_preset.py).
+# Force regularisation of ConvexMPC when none is given: at 1e-6 a standing plan's first step carries mg within
+# 0.1 % (tests/twin/test_go1_preset.py). It makes the plan stiff: state errors cost far more than forces.
 DEFAULT_ALPHA = 1e-6
+# The real controller's regularisation: Cheetah-Software's ConvexMPCLocomotion uses alpha = 4e-5 with these weights
+# for the 9 kg Mini Cheetah (Katz et al. 2019). Forces scale with the mass and the cost is quadratic in them, so the
+# same balance of force effort against state error on a robot of mass m is 4e-5 (9 / m)²: 2.0e-5 for the Go1's
+# 12.7 kg. With it the last steps of a horizon carry little force and the first step a little more than mg
+# (standing: 106 %), as in the real controller; only the first step is ever applied.
+CHEETAH_ALPHA, CHEETAH_MASS = 4e-5, 9.0
+
+
+def mass_scaled_alpha(mass: float) -> float:
+    """Return Cheetah-Software's MPC force regularisation scaled to a robot of ``mass`` kg: 4e-5 (9 / mass)²."""
+    return CHEETAH_ALPHA * (CHEETAH_MASS / float(mass)) ** 2
 
 
 @dataclass(frozen=True)

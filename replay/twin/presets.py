@@ -3,10 +3,12 @@
 ``legacy`` is the twin as it was before the go1 preset (SRB force fit, integrated xy position target, ideal motors,
 true base velocity), kept so that earlier results reproduce. ``go1`` aims at the real Go1 under the MIT-style
 stack (paper Table I, WBIC column): a velocity loop without xy integral action and real-robot-like gains, stance
-forces from a convex MPC over the gait schedule, a 1 kHz joint PD on the whole-body step's joint targets, a plant
-with the geared motors' reflected rotor inertia (armature), joint friction and a torque-speed limit, and a
-controller that runs on a base-velocity estimate with lag, correlated noise and yaw drift. The controller's model
-knows the armature (Pinocchio ``model.armature``), as the real controller's model does; it never knows the payload.
+forces from a convex MPC over the gait schedule (the real controller's weights and force regularisation, the
+latter scaled from the Mini Cheetah's mass to the Go1's: ``mpc.mass_scaled_alpha``), a 1 kHz joint PD on the
+whole-body step's joint targets, a plant with the geared motors' reflected rotor inertia (armature), joint
+friction and a torque-speed limit, and a controller that runs on a base-velocity estimate with lag, correlated
+noise and yaw drift. The controller's model knows the armature (Pinocchio ``model.armature``), as the real
+controller's model does; it never knows the payload.
 """
 
 from __future__ import annotations
@@ -83,8 +85,9 @@ TWIN_PRESETS: dict[str, TwinPreset] = {
     ),
     "go1": TwinPreset(
         "go1",
-        "MPC forces + WBIC, no xy integral, armature 0.01/0.01/0.02 kg·m², friction, torque-speed limit, "
-        "joint PD, velocity estimate with 20 ms lag, 0.04 m/s correlated noise, yaw drift",
+        "MPC forces (Cheetah-Software's regularisation scaled to the Go1's mass) + WBIC, no xy integral, "
+        "armature 0.01/0.01/0.02 kg·m², friction, torque-speed limit, joint PD, velocity estimate with 20 ms lag, "
+        "0.04 m/s correlated noise, yaw drift",
         controller={
             "force_planner": "mpc",
             "hold_xy_position": False,

@@ -46,6 +46,23 @@ def test_mpc_holds_the_weight_standing_and_pushes_towards_a_commanded_velocity()
     assert mpc.solves == 2
 
 
+def test_go1_mpc_regularisation_is_the_cheetah_value_scaled_to_the_mass() -> None:
+    from rina_logs.replay.twin.mpc import mass_scaled_alpha
+
+    assert mass_scaled_alpha(9.0) == pytest.approx(4e-5) and mass_scaled_alpha(18.0) == pytest.approx(1e-5)
+    ctl = WBICController(config=controller_config("go1"))
+    assert ctl.mpc is not None and ctl.mpc.alpha == pytest.approx(4e-5 * (9.0 / ctl._mass) ** 2)
+    assert 1.9e-5 < ctl.mpc.alpha < 2.1e-5  # the Go1's 12.7 kg
+    fixed = WBICController(config=ControllerConfig(force_planner="mpc", mpc_alpha=1e-6))
+    assert fixed.mpc is not None and fixed.mpc.alpha == 1e-6  # the earlier go1 value stays reachable
+    # the real controller's plan carries a little more than mg in its first step standing and little at the end
+    f = ConvexMPC(MASS, INERTIA, alpha=mass_scaled_alpha(MASS)).solve(_standing_problem())
+    assert 1.0 < f[0, :, 2].sum() / (MASS * 9.81) < 1.1 and f[-1, :, 2].sum() < 0.5 * MASS * 9.81
+    for bad in (0.0, -1e-5, float("nan"), True, "1e-5"):
+        with pytest.raises(ConfigError, match="mpc_alpha must be a positive number or null"):
+            ControllerConfig(mpc_alpha=bad)  # type: ignore[arg-type]
+
+
 def test_mpc_gives_swing_legs_no_force() -> None:
     prob = _standing_problem()
     stance = np.ones((10, 4), dtype=bool)

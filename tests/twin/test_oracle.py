@@ -39,13 +39,16 @@ def test_aware_model_adds_the_payload_mass_and_moves_the_com() -> None:
 
 def test_oracle_holds_the_body_height_a_nominal_controller_loses() -> None:
     scenario = Scenario("stand-10lb", payload="10lb", profile="stand")
+    unloaded = simulate(Scenario("stand-mount", payload="mount", profile="stand"), duration=2.0)
     nominal = simulate(scenario, duration=2.0)
     aware = simulate(scenario, duration=2.0, controller=oracle_controller(scenario))
     keep = nominal.t > 1.5
-    target = 0.28  # ControllerConfig.body_height on flat ground
+    # the height the controller holds without a payload: its MPC's force regularisation (go1 preset) stands the
+    # body a little off ControllerConfig.body_height, with or without a payload it knows of
+    target = float(np.mean(unloaded.gt_pos[keep, 2]))
     sag_nominal = target - float(np.mean(nominal.gt_pos[keep, 2]))
     sag_aware = target - float(np.mean(aware.gt_pos[keep, 2]))
-    # 6 kg the controller does not know pull the body ~2 cm below its target; knowing them removes most of it
+    # 4.5 kg the controller does not know pull the body centimetres down; knowing them removes most of it
     assert sag_nominal > 0.01
     assert abs(sag_aware) < 0.3 * sag_nominal
 
