@@ -272,3 +272,40 @@ def test_compare_tables_average_the_paper_metric_against_truth_and_estimate() ->
     assert ood["RINA"]["paper_linear_est"] == pytest.approx(0.098)
     md = table_markdown(results, ["7.5lb-FL"], ["WBIC", "RINA"])
     assert "The paper's definition" in md and "20.00%" in md and "robot's own estimate" in md
+
+
+def test_mpc_fed_compensation_stays_with_what_the_stance_feet_can_do() -> None:
+    """rina-mpc's path: ŷ on stance legs becomes a base wrench for the MPC, whose forces respect the contacts."""
+    import pinocchio as pin
+
+    from rina_logs.replay.twin.controller import LWA, ControllerObs
+
+    def standing_controller() -> WBICController:
+        ctl = WBICController(config=controller_config("go1"))
+        obs = ControllerObs(0.0, np.array([0.0, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                            np.tile([0.0, 0.8, -1.6], 4), np.zeros(12))  # fmt: skip
+        ctl.reset(obs)
+        return ctl
+
+    obs = ControllerObs(0.002, np.array([0.0, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                        np.tile([0.0, 0.8, -1.6], 4), np.zeros(12))  # fmt: skip
+    plain = standing_controller().step(obs, np.zeros(6))
+    ctl = standing_controller()
+    # a residual that is 15 N more load on each front foot (what a front payload does), as joint torques
+    df = np.array([0.0, 0.0, 15.0])
+    yhat = np.zeros(12)
+    for leg in (0, 1):
+        cols = 6 + ctl._joint_cols[3 * leg : 3 * leg + 3]
+        jac = pin.getFrameJacobian(ctl.model, ctl.data, ctl._foot_ids[leg], LWA)[:3, cols]
+        yhat[3 * leg : 3 * leg + 3] = jac.T @ df
+    stance = np.ones(4, dtype=bool)  # the settle: four feet down
+    ctl.disturbance = ctl.stance_wrench(yhat, stance)
+    assert ctl.disturbance[2] == pytest.approx(-30.0, abs=1e-6)  # the feet carry 30 N the model does not know
+    fed = ctl.step(obs, np.zeros(6))
+    f_plain, f_fed = plain.foot_forces, fed.foot_forces
+    # the extra load is planned as more normal force, mostly on the front feet that carry it
+    assert f_fed[:, 2].sum() - f_plain[:, 2].sum() == pytest.approx(30.0, rel=0.15)
+    assert (f_fed[:2, 2] - f_plain[:2, 2]).sum() > (f_fed[2:, 2] - f_plain[2:, 2]).sum()
+    mu = controller_config("go1").mu
+    assert np.all(np.abs(f_fed[:, :2]) <= mu * f_fed[:, 2:3] + 1e-6)  # inside the friction pyramid
+    assert np.all(f_fed[:, 2] >= 0.0)  # feet only push
