@@ -6,10 +6,11 @@ Runs the uncompensated controller of a twin preset (default ``go1``) on the indo
 ``--duration`` seconds) for each payload condition and seed, and prints JSON: per condition the paper's three-axis
 errors (linear over x, y, z in the world frame, angular over roll, pitch, yaw rates; sqrt of the summed per-axis
 mean squared errors after the first second) against the truth and against the robot's own estimate, the
-commanded-axes figures ((vx, vy) and yaw rate, base frame), whether and when it fell, the cost over 0 lb, and the
-Table I WBIC figures. The targets (issue 16): 0 lb linear 0.07-0.12 m/s, three-axis angular 0.3-0.5 rad/s,
-7.5 lb FL linear cost +30-60 % (judged against the truth and, as the real robot could only measure itself,
-against its estimate), 10 lb off-centre failing or nearly so. ``--md`` also writes the Markdown table.
+commanded-axes figures ((vx, vy) and yaw rate, base frame), per run the per-axis figures, whether and when it
+fell, the cost over 0 lb, and the Table I WBIC figures. The targets (issue 16): 0 lb linear 0.07-0.12 m/s,
+three-axis angular 0.3-0.5 rad/s, 7.5 lb FL linear cost +30-60 % (judged against the truth and, as the real robot
+could only measure itself, against its estimate), 10 lb off-centre failing or nearly so. ``--md`` also writes the
+Markdown table.
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float
         Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration, seed=seed
     )
     truth, est, cmd = log.paper_rmse(reference="truth"), log.paper_rmse(reference="estimate"), log.tracking_rmse()
+    lin_axes, ang_axes = log.paper_axis_rmse(reference="truth")
     return {
         "condition": condition,
         "seed": seed,
@@ -93,6 +95,8 @@ def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float
         "angular_est": est.angular,
         "linear_cmd_axes": cmd.linear,
         "yaw_rate_cmd_axis": cmd.angular,
+        "linear_xyz": [round(float(v), 5) for v in lin_axes],  # per axis, against the truth
+        "angular_rpy": [round(float(v), 5) for v in ang_axes],
         "wall_s": time.perf_counter() - start,
     }
 

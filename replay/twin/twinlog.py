@@ -185,24 +185,32 @@ class TwinLog:
     def paper_rmse(self, skip_s: float = 1.0, reference: str = "truth") -> TrackingRMSE:
         """Return the paper's three-axis errors: RMS of |v − v_cmd| (x, y, z, world) and |ω − ω_cmd| (roll, pitch, yaw).
 
-        That is sqrt(Σ_axis mean_t(err²)). The command (vx, vy, wz, base frame) is turned into the world frame with
-        the heading it is compared in. ``reference="truth"``: the true velocity and heading; ``"estimate"``: what the
-        robot measured itself by (its velocity estimate and estimated heading, the gyro), as on a real robot.
+        That is sqrt(Σ_axis mean_t(err²)): the norm of :meth:`paper_axis_rmse`'s per-axis figures.
+        """
+        lin, ang = self.paper_axis_rmse(skip_s, reference)
+        return TrackingRMSE(float(np.sqrt(np.sum(lin**2))), float(np.sqrt(np.sum(ang**2))))
+
+    def paper_axis_rmse(self, skip_s: float = 1.0, reference: str = "truth") -> tuple[np.ndarray, np.ndarray]:
+        """Return the per-axis RMS errors (x, y, z world; roll, pitch, yaw rates) behind :meth:`paper_rmse`.
+
+        The command (vx, vy, wz, base frame) is turned into the world frame with the heading it is compared in.
+        ``reference="truth"``: the true velocity and heading; ``"estimate"``: what the robot measured itself by (its
+        velocity estimate and estimated heading, the gyro), as on a real robot. NaN when nothing is past ``skip_s``.
         """
         if reference not in ("truth", "estimate"):
             raise ConfigError(f"reference={reference!r} must be 'truth' or 'estimate'")
         keep = self.t >= skip_s
         if not np.any(keep):
-            return TrackingRMSE(float("nan"), float("nan"))
+            return np.full(3, np.nan), np.full(3, np.nan)
         use_est = reference == "estimate" and len(self.est_linvel) == len(self.t)
         quat = self.imu_quat if use_est else self.gt_quat
         vel = self.est_linvel if use_est else self.gt_linvel
         omega = self.imu_gyro if reference == "estimate" else self.gt_angvel
         rot = quat_to_matrix(quat[keep])
         cmd_world = rot[:, :, 0] * self.b_ex[keep, 0:1] + rot[:, :, 1] * self.b_ex[keep, 1:2]
-        lin = np.sqrt(np.sum(np.mean((vel[keep] - cmd_world) ** 2, axis=0)))
-        ang = np.sqrt(np.sum(np.mean((omega[keep] - self.b_ex[keep, 3:6]) ** 2, axis=0)))
-        return TrackingRMSE(float(lin), float(ang))
+        lin = np.sqrt(np.mean((vel[keep] - cmd_world) ** 2, axis=0))
+        ang = np.sqrt(np.mean((omega[keep] - self.b_ex[keep, 3:6]) ** 2, axis=0))
+        return lin, ang
 
     def summary(self) -> str:
         """Return one line: scenario, duration, fell or not, tracking RMSE."""

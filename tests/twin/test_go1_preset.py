@@ -160,6 +160,8 @@ def test_paper_metric_is_the_norm_over_three_axes_in_the_world_frame() -> None:
     log.gt_angvel[:, 2] = 0.0  # yaw rate error 0.4
     r = log.paper_rmse()
     assert r.linear == pytest.approx(math.hypot(0.1, 0.2)) and r.angular == pytest.approx(0.5)
+    lin, ang = log.paper_axis_rmse()
+    assert lin == pytest.approx([0.1, 0.0, 0.2], abs=1e-12) and ang == pytest.approx([0.3, 0.0, 0.4], abs=1e-12)
     with pytest.raises(ConfigError, match="reference='odom'"):
         log.paper_rmse(reference="odom")
 
