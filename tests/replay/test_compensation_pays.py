@@ -26,7 +26,7 @@ from safetensors.numpy import load as st_load
 from safetensors.numpy import save as st_save
 
 from rina_logs.models import load_model
-from rina_logs.replay.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.closed_loop import RecordingCompensator, RinaCompensator
 from rina_logs.replay.twin.effects import parse_effect
 from rina_logs.replay.twin.scenarios import Scenario
