@@ -69,3 +69,11 @@ class RinaLogsWarning(UserWarning):
 
 class DamagedLogWarning(RinaLogsWarning):
     """A damaged log was read as far as it is readable (what was lost is in the message and the Run's notes)."""
+
+
+# mypy: ImportError.path (a module's file) and RinaLogsError.path (a data file) differ in type; both stay None here
+class MissingExtra(RinaLogsError, ImportError):  # type: ignore[misc]
+    """A feature needs a package of an optional extra that is not installed (the message names the pip command).
+
+    Also an :class:`ImportError`, so code that probes for an optional feature with ``except ImportError`` still works.
+    """

@@ -12,11 +12,14 @@ import fnmatch
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError
 from rina_logs.run import JOINT_NAMES, LEGS, JSONValue
+
+with requires_extra("twin"):
+    import mujoco
 
 ParamValue = float | str
 

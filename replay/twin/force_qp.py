@@ -11,7 +11,11 @@ import functools
 
 import numpy as np
 import numpy.typing as npt
-import quadprog
+
+from rina_logs._optional import requires_extra
+
+with requires_extra("twin"):
+    import quadprog
 
 Mat = npt.NDArray[np.float64]
 

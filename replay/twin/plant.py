@@ -12,15 +12,18 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ModelError
 from rina_logs.replay.twin.effects import MODEL_KINDS, PlantIndex, apply_model_effects, box_inertia, set_body_inertia
 from rina_logs.replay.twin.scenarios import PayloadSpec, Scenario
 from rina_logs.replay.twin.terrain import apply_terrain_xml, fill_heightfield, get_terrain
 from rina_logs.robots.model import default_model_path
 from rina_logs.run import JOINT_NAMES, LEGS, model_joint_name
+
+with requires_extra("twin"):
+    import mujoco
 
 MOUNT_BODY, PLATES_BODY, EXTRA_BODY = "rina_mount", "rina_plates", "rina_extra"
 STAND_Q = np.array([0.0, 0.8, -1.6] * 4)  # the MJCF's "stand" keyframe, used when a plant has none

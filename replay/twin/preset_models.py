@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
+from rina_logs._optional import requires_extra
 from rina_logs.replay.twin.effects import PlantIndex
 from rina_logs.replay.twin.presets import EstimateError, TwinPreset
+
+with requires_extra("twin"):
+    import mujoco
 
 
 def apply_plant_preset(model: mujoco.MjModel, index: PlantIndex, preset: TwinPreset) -> None:

@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-import mujoco
 import numpy as np
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError
 from rina_logs.replay.twin.compensator import Compensator
 from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
@@ -29,6 +29,9 @@ from rina_logs.replay.twin.presets import controller_config, get_preset
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
+
+with requires_extra("twin"):
+    import mujoco
 
 FALL_HEIGHT = 0.15  # m, trunk height above the ground under it below which the robot has fallen (~half standing)
 FALL_TILT = 1.0  # rad, |roll| or |pitch| above which the robot has fallen at once

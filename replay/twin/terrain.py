@@ -11,10 +11,13 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError
+
+with requires_extra("twin"):
+    import mujoco
 
 HFIELD_NAME = "rina_terrain"
 

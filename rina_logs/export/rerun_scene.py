@@ -13,12 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import rerun as rr
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError, SchemaError
 from rina_logs.export.robot_geometry import GeomShape, LinkPoses, link_poses, model_geoms, quat_apply
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS, XYZ, Run
+
+with requires_extra("view"):
+    import rerun as rr
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -27,9 +27,8 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import rerun as rr
-import rerun.blueprint as rrb
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError, ModelError, OutputExists
 from rina_logs.export.rerun_scene import (
     EPOCH_2000_NS,
@@ -45,6 +44,10 @@ from rina_logs.export.robot_geometry import base_body, quat_apply
 from rina_logs.files import atomic_write
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS, Run
+
+with requires_extra("view"):
+    import rerun as rr
+    import rerun.blueprint as rrb
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -10,15 +10,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
+from rina_logs._optional import requires_extra
 from rina_logs.errors import ModelError, SchemaError
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import LEGS
+
+with requires_extra("view"):
+    import mujoco
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -16,17 +16,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from safetensors import SafetensorError
-from safetensors.numpy import load as st_load
-from safetensors.numpy import save as st_save
-from safetensors.torch import save as st_save_torch
 
+from rina_logs._optional import requires_extra
 from rina_logs._version import __version__
 from rina_logs.datasets import Dataset, DatasetMeta
 from rina_logs.errors import ModelError, OutputExists
 from rina_logs.files import atomic_write_bytes
 from rina_logs.models.train import TrainResult
 from rina_logs.run import FloatArray, Run, RunMeta
+
+with requires_extra("train"):
+    from safetensors import SafetensorError
+    from safetensors.numpy import load as st_load
+    from safetensors.numpy import save as st_save
+    from safetensors.torch import save as st_save_torch
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import torch
-from torch import nn
+from rina_logs._optional import requires_extra
+
+with requires_extra("train"):
+    import torch
+    from torch import nn
 
 
 def _mlp(d_in: int, hidden: Sequence[int], d_out: int) -> nn.Sequential:

@@ -51,7 +51,10 @@ def resolve_threads(requested: int | None = None) -> int:
 
 def apply_threads(requested: int | None = None) -> int:
     """Return the thread count torch now uses, after setting it from :func:`resolve_threads`."""
-    import torch
+    from rina_logs._optional import requires_extra
+
+    with requires_extra("train"):
+        import torch
 
     n = resolve_threads(requested)
     if n:

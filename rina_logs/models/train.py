@@ -35,10 +35,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import torch
-from torch import nn
 from tqdm import tqdm
 
+from rina_logs._optional import requires_extra
 from rina_logs.datasets import Dataset
 from rina_logs.errors import ConfigError
 from rina_logs.models.networks import (
@@ -49,6 +48,10 @@ from rina_logs.models.networks import (
     init_unit_scale,
     ridge_mixing,
 )  # fmt: skip
+
+with requires_extra("train"):
+    import torch
+    from torch import nn
 
 KINDS: tuple[str, ...] = ("rina", "mlp")
 ADAPT_SAMPLING: tuple[str, ...] = ("random", "window")
