@@ -203,7 +203,7 @@ class TypeRegistry:
     def add_dir(self, folder: Path) -> None:
         """Register every ``*.lcm`` file of a folder; ConfigError when it is not a folder or holds none."""
         if not folder.is_dir():
-            raise ConfigError("LCM type folder not found (--lcm-types)", path=folder)
+            raise ConfigError("LCM type folder not found", path=folder, parameter="lcm_types")
         files = sorted(folder.glob("*.lcm"))
         if not files:
             raise ConfigError("LCM type folder holds no .lcm files", path=folder)

@@ -365,7 +365,9 @@ def run_drop_trial(
     from rina_logs.replay.twin.sim import simulate
 
     if not 0 < t_drop < duration - 2.5:
-        raise ConfigError(f"--drop-at {t_drop} must leave > 2.5 s of the {duration} s run after the drop")
+        raise ConfigError(
+            f"a drop at {t_drop} s must leave > 2.5 s of the {duration} s run after it", parameter="drop_at"
+        )
     scenario = Scenario(
         f"{payload}-drop@{t_drop:g}",
         payload=payload,

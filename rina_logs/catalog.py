@@ -16,6 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rina_logs.effect_names import canonical
 from rina_logs.errors import ConfigError, SchemaError
 from rina_logs.run import PARQUET_META_KEY, RunMeta
 
@@ -63,7 +64,7 @@ def catalog_row(path: Path) -> dict[str, Any]:
         "duration_s": _time_span_s(md), "rate_hz": meta.sample_rate_hz, "payload_label": meta.payload.label,
         "payload_mass_kg": meta.payload.mass_kg, "terrain": meta.terrain, "stages": [s.name for s in meta.stages],
         "n_gaps": len(meta.gaps), "gap_samples": sum(g.missing_samples for g in meta.gaps),
-        "effects": [e.name for e in meta.effects], "diagnosis": None,
+        "effects": [canonical(e.name) for e in meta.effects], "diagnosis": None,
     }  # fmt: skip
 
 
@@ -117,12 +118,16 @@ def query(table: pa.Table, where: str, *, source: str = "the catalog") -> list[s
         try:
             statements = con.extract_statements(sql)
             if len(statements) != 1:
-                raise ConfigError(f"--where {where!r}: must be one SQL predicate, not several statements")
+                raise ConfigError(
+                    f"selection {where!r}: must be one SQL predicate, not several statements", parameter="where"
+                )
             rows = con.execute(sql).fetchall()
         except duckdb.Error as err:
             first = str(err).splitlines()[0]
             cols = ", ".join(SCHEMA.names)
-            raise ConfigError(f"--where {where!r} over {source}: {first} (columns: {cols})") from None
+            raise ConfigError(
+                f"selection {where!r} over {source}: {first} (columns: {cols})", parameter="where"
+            ) from None
     finally:
         con.close()
     return [str(r[0]) for r in rows]
@@ -149,7 +154,7 @@ def read_catalog(path: Path) -> pa.Table:
 def select_runs(runs: Sequence[Path], where: str | None, catalog: Path | None) -> list[Path]:
     """Return the Runs to process: ``runs`` (or all catalogued Runs) filtered by ``where``, in the given order."""
     if catalog is None and not runs:
-        raise ConfigError("give at least one RUN, or --catalog FILE")
+        raise ConfigError("no Runs given and no catalog to select them from", parameter="catalog")
     if where is None and catalog is None:
         return list(runs)
     unreadable: list[Path] = []

@@ -184,9 +184,9 @@ def _check_runs(runs: Sequence[Run]) -> dict[str, Any]:
     for run in runs:
         if not run.meta.payload.declared:
             raise ConfigError(
-                "payload is undeclared: a training condition needs a payload label (declare it at import, "
-                "e.g. `rina-logs import --payload 5lb_C`)",
+                "payload is undeclared: a training condition needs a payload label, declared at import",
                 path=run.path,
+                parameter="payload",
             )
         if run.joints != first.joints:
             raise SchemaError(f"joint names {run.joints} differ from {first.joints} of {first.path}", path=run.path)

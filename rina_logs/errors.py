@@ -1,7 +1,9 @@
 """One exception root for everything rina-logs raises about a user's data or setup.
 
 Library code raises these; only the CLI prints them (``error: ...``, exit code 2).
-Each message names the file, the field and the offending value where there is one.
+Each message names the file, the field and the offending value where there is one, in the library's terms;
+``parameter`` names the library argument (or setting) that changes the outcome, and the CLI maps it to its
+option (``rina_logs.commands.error_line``).
 """
 
 from __future__ import annotations
@@ -12,9 +14,10 @@ from pathlib import Path
 class RinaLogsError(Exception):
     """Root of all errors rina-logs raises for bad input, bad configuration or bad models."""
 
-    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+    def __init__(self, message: str, *, path: str | Path | None = None, parameter: str | None = None) -> None:
         self.path = None if path is None else Path(path)
         self.detail = message
+        self.parameter = parameter  # e.g. "adapt_s": the argument to change; the CLI says which option that is
         super().__init__(f"{self.path}: {message}" if self.path is not None else message)
 
 
@@ -71,7 +74,7 @@ class DamagedLogWarning(RinaLogsWarning):
     """A damaged log was read as far as it is readable (what was lost is in the message and the Run's notes)."""
 
 
-# mypy: ImportError.path (a module's file) and RinaLogsError.path (a data file) differ in type; both stay None here
+# ImportError.path (a module's file) and RinaLogsError.path (a data file) differ in type: both stay None here
 class MissingExtra(RinaLogsError, ImportError):  # type: ignore[misc]
     """A feature needs a package of an optional extra that is not installed (the message names the pip command).
 

@@ -282,7 +282,7 @@ def run_tasks(
     """
     address = scheduler_address(scheduler)
     if jobs is not None and jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1, got {jobs}")
+        raise ConfigError(f"the number of workers must be >= 1, got {jobs}", parameter="jobs")
     n = len(tasks)
     names = [t.name for t in tasks]
     if len(set(names)) != n:

@@ -76,7 +76,7 @@ SAMPLES: tuple[Sample, ...] = (
         "mount_undeclared_friction.csv",
         "mount",
         "forward",
-        ("friction:joints=FR_*,coulomb=0.3,viscous=0.05",),
+        ("joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05",),
         undeclared=True,
         rate_hz=HALF_RATE_HZ,
     ),

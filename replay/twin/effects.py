@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rina_logs._optional import requires_extra
+from rina_logs.effect_names import check_registry, effect_name
 from rina_logs.errors import ConfigError
 from rina_logs.run import JOINT_NAMES, LEGS, JSONValue
 
@@ -36,7 +37,7 @@ class ParamSpec:
 
 # kind -> (description, parameters). Adding an effect kind = one entry here plus its application below.
 EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
-    "friction": (
+    "joint_friction": (
         "joint Coulomb + viscous friction (MuJoCo frictionloss, damping)",
         {
             "joints": ParamSpec("*", "joint glob(s) joined by '+', e.g. FR_* or *_calf"),
@@ -58,7 +59,7 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
             "bias": ParamSpec(0.0, "bias torque, N*m", -20.0, 20.0),
         },
     ),
-    "spring": (
+    "joint_spring": (
         "joint spring about a rest angle (MuJoCo stiffness, springref)",
         {
             "joints": ParamSpec("*", "joint glob(s)"),
@@ -66,7 +67,7 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
             "rest": ParamSpec(0.0, "rest angle, rad", -5.0, 5.0),
         },
     ),
-    "delay": (
+    "command_delay": (
         "command delay: the motors apply the command of `steps` control steps ago (2 ms each)",
         {
             "steps": ParamSpec(0.0, "delay in control steps (integer)", 0.0, 50.0),
@@ -124,8 +125,8 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
     ),
 }
 MODEL_KINDS = (
-    "friction",
-    "spring",
+    "joint_friction",
+    "joint_spring",
     "foot_friction",
     "link_mass",
     "payload",
@@ -133,7 +134,8 @@ MODEL_KINDS = (
     "foot_radius",
     "foot_contact",
 )
-MOTOR_KINDS = ("motor_scale", "torque_bias", "delay")
+MOTOR_KINDS = ("motor_scale", "torque_bias", "command_delay")
+check_registry(EFFECT_KINDS, "rina_logs.replay.twin.effects", "twin")
 
 
 def _known_kinds() -> str:
@@ -149,8 +151,8 @@ class EffectSpec:
     declared: bool = True
 
     def __post_init__(self) -> None:
-        if self.kind not in EFFECT_KINDS:
-            raise ConfigError(f"unknown effect {self.kind!r}; known: {_known_kinds()}")
+        # one set of names with diagnose (rina_logs.effect_names); an old twin name warns and is renamed
+        object.__setattr__(self, "kind", effect_name(self.kind, "twin", stacklevel=3))
         schema = EFFECT_KINDS[self.kind][1]
         full: dict[str, ParamValue] = {k: s.default for k, s in schema.items()}
         for key, value in self.params.items():
@@ -171,8 +173,8 @@ class EffectSpec:
             ):
                 raise ConfigError(f"effect {self.kind!r}: {key}={value!r} outside [{spec.low}, {spec.high}]")
             full[key] = number
-        if self.kind == "delay" and float(full["steps"]) != int(float(full["steps"])):
-            raise ConfigError(f"effect 'delay': steps={full['steps']!r} must be a whole number of control steps")
+        if self.kind == "command_delay" and float(full["steps"]) != int(float(full["steps"])):
+            raise ConfigError(f"effect 'command_delay': steps={full['steps']!r} must be a whole number of steps")
         if "joints" in full:
             match_joints(str(full["joints"]))
         if "legs" in full:
@@ -218,14 +220,14 @@ def match_legs(pattern: str) -> list[int]:
 
 
 def parse_effect(text: str, *, declared: bool = True) -> EffectSpec:
-    """Return the effect written as ``kind:key=value,key=value`` (the CLI's ``--effect``)."""
+    """Return the effect written as ``kind:key=value,key=value`` (also the CLI's ``--effect`` syntax)."""
     kind, _, rest = text.partition(":")
     kind = kind.strip()
     params: dict[str, ParamValue] = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, eq, value = item.partition("=")
         if not eq:
-            raise ConfigError(f"--effect {text!r}: {item!r} is not key=value")
+            raise ConfigError(f"effect {text!r}: {item!r} is not key=value", parameter="effect")
         params[key.strip()] = value.strip()
     return EffectSpec(kind, params, declared=declared)
 
@@ -399,7 +401,7 @@ def _link_mass(m: mujoco.MjModel, index: PlantIndex, e: EffectSpec) -> None:
 
 
 _MODEL_APPLY: dict[str, Callable[[mujoco.MjModel, PlantIndex, EffectSpec], None]] = {
-    "friction": _friction, "spring": _spring, "foot_friction": _foot_friction, "link_mass": _link_mass,
+    "joint_friction": _friction, "joint_spring": _spring, "foot_friction": _foot_friction, "link_mass": _link_mass,
     "calf_scale": _calf_scale, "foot_radius": _foot_radius, "foot_contact": _foot_contact,
 }  # fmt: skip
 
@@ -416,7 +418,7 @@ class MotorModel:
                 self.scale[match_joints(str(e.params["joints"]))] *= e.number("scale")
             elif e.kind == "torque_bias":
                 self.bias[match_joints(str(e.params["joints"]))] += e.number("bias")
-            elif e.kind == "delay":
+            elif e.kind == "command_delay":
                 self.delay += int(e.number("steps"))
         self._buffer = np.zeros((self.delay + 1, len(JOINT_NAMES)))
         self._k = 0

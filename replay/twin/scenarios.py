@@ -18,7 +18,7 @@ from TOML (``rina-logs twin run --scenarios FILE.toml --scenario NAME``)::
     declare_payload = false         # leave the payload out of the log's metadata
     payload_events = [{t = 5.0, action = "drop"}]
     [[scenario.hidden-friction.effects]]
-    kind = "friction"               # a kind from effects.EFFECT_KINDS, then its parameters
+    kind = "joint_friction"         # a kind from effects.EFFECT_KINDS, then its parameters
     joints = "FR_*"
     coulomb = 0.3
     declared = false
@@ -210,8 +210,8 @@ REALISM: dict[str, Realism] = {
         NoiseSpec(q=2e-4, dq=0.02, tau=0.05, gyro=0.005, acc=0.05, quat=0.002),
         # what a real robot has and nobody writes down: undeclared in the log's metadata
         (
-            EffectSpec("friction", {"joints": "*", "coulomb": 0.05, "viscous": 0.01}, declared=False),
-            EffectSpec("delay", {"steps": 1}, declared=False),
+            EffectSpec("joint_friction", {"joints": "*", "coulomb": 0.05, "viscous": 0.01}, declared=False),
+            EffectSpec("command_delay", {"steps": 1}, declared=False),
         ),
     ),
 }

@@ -124,8 +124,9 @@ def resolve_format(path: Path, fmt: str | None) -> str:
     found = _BY_SUFFIX.get(path.suffix.lower())
     if found is None:
         raise ConfigError(
-            f"cannot tell the log format from extension {path.suffix!r}; pass fmt= one of {', '.join(FORMATS)}",
+            f"cannot tell the log format from extension {path.suffix!r}; known: {', '.join(sorted(_BY_SUFFIX))}",
             path=path,
+            parameter="fmt",
         )
     return found
 

@@ -8,6 +8,10 @@ modules import their heavy dependencies (torch, mujoco, rerun, scipy) inside ``r
 
 from __future__ import annotations
 
+import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import NamedTuple
 
 # Exit codes of every subcommand: all done; some inputs failed (the rest were processed); bad input or usage.
@@ -52,15 +56,51 @@ def command_help(name: str) -> str:
     return COMMANDS[name].help
 
 
-def error_line(err: Exception) -> str:
-    """Return the text after ``error: `` for ``err``: the library's message plus the flag that fixes it, if any.
+@contextmanager
+def deprecation_notes() -> Iterator[None]:
+    """Return a context that prints each deprecation raised inside it once, as a ``note:`` line on stderr.
 
-    The library says what is wrong; only the CLI knows which of its options changes that.
+    Python hides DeprecationWarning outside ``__main__``; a user of an old option name (``--effect friction:...``)
+    should still read that it changed. Other warnings are shown as Python shows them.
     """
-    from rina_logs.errors import OutputExists, RobotModelMissing
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DeprecationWarning)
+        yield
+    seen: set[str] = set()
+    for w in caught:
+        if not issubclass(w.category, DeprecationWarning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        elif str(w.message) not in seen:
+            seen.add(str(w.message))
+            print(f"note: {w.message}", file=sys.stderr)
+
+
+# The library argument an error is about (RinaLogsError.parameter) -> what the CLI user changes instead.
+PARAMETER_OPTIONS: dict[str, str] = {
+    "names": "--name, once per Run",
+    "save": "--save FILE.rrd",
+    "adapt_s": "--adapt-s",
+    "jobs": "--jobs",
+    "threads": "--threads",
+    "where": "--where",
+    "catalog": "RUN paths or --catalog FILE",
+    "drop_at": "--drop-at",
+    "lcm_types": "--lcm-types",
+    "effect": "--effect",
+    "payload": "rina-logs import --payload LABEL",
+}
+
+
+def error_line(err: Exception) -> str:
+    """Return the text after ``error: `` for ``err``: the library's message plus the option that fixes it, if any.
+
+    The library says what is wrong (and which of its arguments changes that); only the CLI knows its options.
+    """
+    from rina_logs.errors import OutputExists, RinaLogsError, RobotModelMissing
 
     if isinstance(err, OutputExists) and err.replaceable:
         return f"{err}; pass --force to replace it"
     if isinstance(err, RobotModelMissing):
         return f"{err}; pass --robot PATH (MJCF or URDF)"
-    return str(err)
+    option = PARAMETER_OPTIONS.get(err.parameter or "") if isinstance(err, RinaLogsError) else None
+    return f"{err} ({option})" if option else str(err)

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
+from rina_logs.effect_names import canonical
 from rina_logs.errors import RinaLogsError
 from rina_logs.files import atomic_write_bytes
 from rina_logs.run import read_run
@@ -114,8 +115,9 @@ def _effects_of(run: Path) -> tuple[list[str], list[str]]:
         effects = read_run(run).meta.effects
     except (RinaLogsError, OSError):  # the report must not fail because a Run moved after the demo
         return [], []
-    declared = [e.name for e in effects if e.params.get("declared", True) and e.name != "payload"]
-    truth = [e.name + " " + ", ".join(f"{k} = {v}" for k, v in e.params.items() if k != "declared")
+    # a log written before the twin took diagnose's names says "friction": shown as the diagnosis names it
+    declared = [canonical(e.name) for e in effects if e.params.get("declared", True) and e.name != "payload"]
+    truth = [canonical(e.name) + " " + ", ".join(f"{k} = {v}" for k, v in e.params.items() if k != "declared")
              for e in effects if not e.params.get("declared", True)]  # fmt: skip
     return declared, truth
 

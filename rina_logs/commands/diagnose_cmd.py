@@ -9,7 +9,7 @@ from pathlib import Path
 
 from rina_logs._api import load_for_diagnosis
 from rina_logs.catalog import add_where_args, select_runs
-from rina_logs.commands import command_help, error_line
+from rina_logs.commands import command_help, deprecation_notes, error_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
@@ -91,13 +91,14 @@ def _config(args: argparse.Namespace) -> DiagnoseConfig:
     )
     if args.min_torque < 0:
         raise ConfigError(f"--min-torque {args.min_torque} must be >= 0")
-    return DiagnoseConfig(
-        effects=effects,
-        split=SplitConfig(args.blocks, args.test_every),
-        selection=selection,
-        zero_order_hold=not args.no_zoh,
-        command_period_s=args.command_period,
-    )
+    with deprecation_notes():  # --effects friction,delay: old names of joint_friction, command_delay
+        return DiagnoseConfig(
+            effects=effects,
+            split=SplitConfig(args.blocks, args.test_every),
+            selection=selection,
+            zero_order_hold=not args.no_zoh,
+            command_period_s=args.command_period,
+        )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rina_logs.commands import command_help
+from rina_logs.commands import command_help, deprecation_notes
 from rina_logs.commands.outputs import check_out_file
 from rina_logs.errors import ConfigError
 
@@ -19,8 +19,8 @@ EPILOG = """examples:
   rina-logs twin list
   rina-logs twin run --scenario 7.5lb-F --duration 20 --out runs/7.5lb-F.mcap
   rina-logs twin run --scenario mount --terrain gravel --profile outdoor --seed 3 --out runs/gravel.db3
-  rina-logs twin run --scenario mount --effect friction:joints=FR_*,coulomb=0.3,viscous=0.05 \\
-      --effect delay:steps=2 --undeclared --out runs/hidden.bag
+  rina-logs twin run --scenario mount --effect joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05 \\
+      --effect command_delay:steps=2 --undeclared --out runs/hidden.bag
 effect syntax: KIND:key=value,key=value (joint globs joined by '+'); `rina-logs twin list` shows every kind."""
 
 
@@ -128,13 +128,13 @@ def run_sim(args: argparse.Namespace) -> int:
 
     out: Path = args.out
     check_out_file(out, force=args.force, suffixes=OUT_SUFFIXES, flag="--out")
-    scenario = get_scenario(args.scenario, load_scenarios(args.scenarios) if args.scenarios else None)
+    with deprecation_notes():  # an effect under its old name (friction, delay, spring), on the line or in a TOML
+        scenario = get_scenario(args.scenario, load_scenarios(args.scenarios) if args.scenarios else None)
+        added = tuple(parse_effect(e, declared=not args.undeclared) for e in args.effect or ())
     overridable = ("payload", "terrain", "profile", "realism", "twin")
     changes: dict[str, object] = {k: getattr(args, k) for k in overridable if getattr(args, k) is not None}
-    if args.effect:
-        changes["effects"] = scenario.effects + tuple(
-            parse_effect(e, declared=not args.undeclared) for e in args.effect
-        )
+    if added:
+        changes["effects"] = scenario.effects + added
     if args.undeclared_payload:
         changes["declare_payload"] = False
     if args.seed is not None:

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.diagnose.regressors import DynamicsTerms
-from rina_logs.errors import ConfigError
+from rina_logs.effect_names import check_registry, effect_name
 from rina_logs.robots import mjcf
 from rina_logs.run import JOINT_NAMES, LEGS, model_joint_name
 
@@ -467,11 +467,12 @@ EFFECTS: dict[str, Effect] = {
 }
 
 
+check_registry(EFFECTS, "rina_logs.diagnose.effects", "diagnose", "dynamic")
+
+
 def get_effect(name: str) -> Effect:
-    """Return the registry entry ``name`` or raise ConfigError listing the known effects."""
-    if name not in EFFECTS:
-        raise ConfigError(f"unknown effect {name!r}; known: {', '.join(EFFECTS)}")
-    return EFFECTS[name]
+    """Return the registry entry ``name`` (an old name warns) or raise ConfigError listing the known effects."""
+    return EFFECTS[effect_name(name, "diagnose", "dynamic", stacklevel=3)]
 
 
 def conflicts(a: Candidate, b: Candidate) -> bool:

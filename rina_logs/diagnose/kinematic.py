@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rina_logs.effect_names import check_registry
 from rina_logs.errors import MissingField
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
 from rina_logs.estimation.kalman import contact_trust
@@ -38,6 +39,8 @@ MIN_SCALE_EFFECT = 0.01  # below 1 % a leg-odometry scale changes a 0.5 m/s trot
 MIN_BIAS_EFFECT = 0.05  # m/s²
 MIN_GAIN = 0.10  # share of the held-out error an effect must remove
 BLOCK_S = 2.0  # time blocks: every third one held out
+LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS = "leg_odometry_scale", "accelerometer_bias"
+check_registry((LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS), "rina_logs.diagnose.kinematic", "diagnose", "kinematic")
 
 
 @dataclass(frozen=True)
@@ -109,12 +112,12 @@ def diagnose_kinematics(run: Run, robot: RobotModel, foot_radius: float = 0.02) 
         before, after = cons["scale"]
         metric = "IMU-leg consistency residual (held-out), m/s"
     big = abs(fit.scale - 1.0) >= max(MIN_SCALE_EFFECT, 3 * fit.scale_std)
-    out.append(KinematicEffect("leg_odometry_scale", [fit.scale], [fit.scale_std], metric, before, after,
+    out.append(KinematicEffect(LEG_ODOMETRY_SCALE, [fit.scale], [fit.scale_std], metric, before, after,
                                bool(big and after <= (1 - MIN_GAIN) * before)))  # fmt: skip
     b_before, b_after = cons["bias"]
     norm = float(np.linalg.norm(fit.acc_bias))
     big_b = norm >= MIN_BIAS_EFFECT and np.any(np.abs(fit.acc_bias) > 3 * fit.acc_bias_std)
-    out.append(KinematicEffect("accelerometer_bias", [float(v) for v in fit.acc_bias],
+    out.append(KinematicEffect(ACCELEROMETER_BIAS, [float(v) for v in fit.acc_bias],
                                [float(v) for v in fit.acc_bias_std], "IMU-leg consistency residual (held-out), m/s",
                                b_before, b_after, bool(big_b and b_after <= (1 - MIN_GAIN) * b_before)))  # fmt: skip
     return out

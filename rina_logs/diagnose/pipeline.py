@@ -40,8 +40,8 @@ class DiagnoseConfig:
     transition_guard_s: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in self.effects:
-            get_effect(name)
+        # canonical names (rina_logs.effect_names): an old one warns and is recorded under its new name
+        object.__setattr__(self, "effects", tuple(get_effect(name).name for name in self.effects))
         if not self.effects:
             raise ConfigError("no effects to test; pick at least one of " + ", ".join(EFFECTS))
         if not 0.0 <= self.transition_guard_s <= 0.2 or not 0.0 < self.derivative_window_s <= 0.2:

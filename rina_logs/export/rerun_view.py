@@ -82,7 +82,7 @@ def source_names(runs: Sequence[Run], names: Sequence[str] | None = None) -> lis
     """Return one entity-path-safe, unique name per Run: ``names`` if given, else the file stems."""
     if names is not None:
         if len(names) != len(runs):
-            raise ConfigError(f"got {len(names)} name(s) for {len(runs)} Run(s); give one --name per Run")
+            raise ConfigError(f"got {len(names)} name(s) for {len(runs)} Run(s): one name per Run", parameter="names")
         cleaned = [_UNSAFE.sub("_", n).strip("_") for n in names]
         for raw, clean in zip(names, cleaned, strict=True):
             if not clean or clean in RESERVED_NAMES:
@@ -372,7 +372,7 @@ def spawn_view(
         rec.flush()
     except (RuntimeError, OSError) as err:
         first_line = (str(err).strip().splitlines() or [type(err).__name__])[0]
-        message = f"could not stream to a rerun viewer ({first_line}); write a file with --save instead"
-        raise ConfigError(message) from err
+        message = f"could not stream to a rerun viewer ({first_line}): write a .rrd file instead"
+        raise ConfigError(message, parameter="save") from err
     finally:
         rec.disconnect()

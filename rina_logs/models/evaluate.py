@@ -107,7 +107,8 @@ def evaluate(models: Sequence[TrainedModel], ds: Dataset, *, adapt_s: float = 1.
         if adapt.sum() < 2 or score.sum() < 1:
             raise ConfigError(
                 f"condition {label!r} ({split} split) has {int(adapt.sum())} adaptation and "
-                f"{int(score.sum())} scored samples; use longer Runs or a shorter --adapt-s"
+                f"{int(score.sum())} scored samples: use longer Runs or a shorter adaptation window",
+                parameter="adapt_s",
             )
         per_run = [(np.flatnonzero(adapt & (run == r)), np.flatnonzero(score & (run == r))) for r in np.unique(run)]
         for method in methods:

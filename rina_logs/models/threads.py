@@ -31,11 +31,11 @@ def resolve_threads(requested: int | None = None) -> int:
 
     A count above the usable CPUs is capped at them (more threads than cores only oversubscribe).
     """
-    source = "--threads"
+    source, parameter = "threads", "threads"
     if requested is None:
         env = os.environ.get(THREADS_ENV, "").strip()
         if env:
-            source = THREADS_ENV
+            source, parameter = THREADS_ENV, ""  # the environment names itself: no CLI option to point at
             try:
                 requested = int(env)
             except ValueError:
@@ -43,7 +43,7 @@ def resolve_threads(requested: int | None = None) -> int:
         else:
             requested = DEFAULT_THREADS
     if requested < 0:
-        raise ConfigError(f"{source} must be >= 0 (0: torch's default), got {requested}")
+        raise ConfigError(f"{source} must be >= 0 (0: torch's default), got {requested}", parameter=parameter or None)
     if requested == 0:
         return 0
     return min(requested, usable_cpus())

@@ -77,7 +77,7 @@ def test_report_opens_with_the_finding_and_its_before_after(tmp_path: Path) -> N
     assert "coulomb = 0.2734 ± 0.0071 N·m" in head and "viscous = 0.0513 ± 0.0041 N·m·s/rad" in head
     assert "coulomb_velocity = 0.02 rad/s (fixed)" in head
     assert "0.250 → 0.050 N·m (-80 %)" in head  # held-out residual before → after
-    assert "friction coulomb = 0.25" in head and "declares no such effect" in head  # the twin's truth, undeclared
+    assert "joint_friction coulomb = 0.25" in head and "declares no such effect" in head  # the twin's truth, undeclared
     assert "No significant effect in `clean_walk`" in head
     assert "1.500 → 0.600 N·m (-60 %)" in head  # open-loop compensation before → after
     _html, unresolved = render_checked(report)

@@ -30,7 +30,7 @@ def test_readme_walkthrough_runs_on_a_twin_bag(tmp_path: Path, monkeypatch: pyte
     monkeypatch.setenv("RERUN_ANALYTICS", "0")
     # the legacy twin: a plant with only the injected friction (go1 adds armature and friction on every joint)
     assert main(["twin", "run", "--scenario", "mount", "--twin", "legacy", "--profile", "forward", "--duration", "4",
-                 "--rate", "250", "--effect", "friction:joints=FR_*,coulomb=0.3,viscous=0.05", "--undeclared",
+                 "--rate", "250", "--effect", "joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05", "--undeclared",
                  "--no-progress", "--out", "my_robot.bag"]) == 0  # fmt: skip
     commands = walkthrough_commands(ROOT / "README.md")
     assert [c[0] for c in commands] == ["inspect", "import", "inspect", "estimate", "diagnose", "view"]

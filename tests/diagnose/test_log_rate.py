@@ -91,7 +91,7 @@ def test_command_delay_at_250hz(twin_folder: Path, robot: RobotModel) -> None:
     from rina_logs.replay.twin.scenarios import get_scenario
     from rina_logs.replay.twin.sim import simulate
 
-    delay = parse_effect("delay:steps=2", declared=False)  # two 2 ms control steps
+    delay = parse_effect("command_delay:steps=2", declared=False)  # two 2 ms control steps
     sc = get_scenario("mount").with_overrides(profile="lateral", effects=(delay,), twin="legacy")
     path = simulate(sc, duration=3.0, seed=0).write(twin_folder / "delay_250hz.mcap", overwrite=True, rate_hz=250.0)
     run = import_log(path, get_preset("ros2-standard"))

@@ -27,4 +27,7 @@ def test_estimate_where_selects_runs(tmp_path: Path, capsys) -> None:
                  str(tmp_path / "b"), "--jobs", "1"]) == 0  # fmt: skip
     assert "no Run matches" in capsys.readouterr().err and not (tmp_path / "b").exists()
     assert main(["estimate", "--out", str(tmp_path / "c")]) == 2
-    assert capsys.readouterr().err.strip() == "error: give at least one RUN, or --catalog FILE"
+    assert (
+        capsys.readouterr().err.strip()
+        == "error: no Runs given and no catalog to select them from (RUN paths or --catalog FILE)"
+    )

@@ -112,6 +112,6 @@ def test_spawn_failure_is_one_line(run_file: Path, monkeypatch: pytest.MonkeyPat
     assert main(["view", str(run_file), "--spawn"]) == 2
     err = capsys.readouterr().err
     assert err == (
-        "error: could not stream to a rerun viewer (Failed to find Rerun Viewer executable in PATH.); "
-        "write a file with --save instead\n"
+        "error: could not stream to a rerun viewer (Failed to find Rerun Viewer executable in PATH.): "
+        "write a .rrd file instead (--save FILE.rrd)\n"
     )

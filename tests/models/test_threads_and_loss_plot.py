@@ -34,14 +34,14 @@ def test_bad_thread_counts_are_one_line_errors(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setenv(THREADS_ENV, "two")
     with pytest.raises(ConfigError, match=f"{THREADS_ENV} must be a whole number of threads, got 'two'"):
         resolve_threads(None)
-    with pytest.raises(ConfigError, match=r"--threads must be >= 0 \(0: torch's default\), got -1"):
+    with pytest.raises(ConfigError, match=r"^threads must be >= 0 \(0: torch's default\), got -1$"):
         resolve_threads(-1)
 
 
 def test_train_cli_rejects_a_negative_thread_count(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "mlp", "nowhere", "--out", "nowhere_model", "--threads", "-3"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--threads must be >= 0" in err and "Traceback" not in err
+    assert err == "error: threads must be >= 0 (0: torch's default), got -3 (--threads)\n"
 
 
 def test_loss_curve_has_many_points_plain_ticks_and_a_legend_of_its_own_kind(

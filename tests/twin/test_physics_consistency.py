@@ -46,7 +46,7 @@ def test_swing_leg_torques_match_the_nominal_model() -> None:
 
 def test_injected_friction_shows_in_the_swing_leg_residual() -> None:
     """FR friction (Coulomb 0.3 N*m, viscous 0.05 N*m*s/rad): tau_meas − nominal ID on the swinging FR leg fits it."""
-    effect = parse_effect("friction:joints=FR_*,coulomb=0.3,viscous=0.05")
+    effect = parse_effect("joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05")
     log = simulate(
         get_scenario("mount").with_overrides(profile="forward", effects=(effect,), twin="legacy"), duration=2.5
     )

@@ -36,7 +36,7 @@ def test_payload_mass_and_position() -> None:
 
 def test_model_effects_land_in_the_model() -> None:
     effects = tuple(parse_effect(s) for s in (
-        "friction:joints=FR_*,coulomb=0.3,viscous=0.05", "spring:joints=RL_thigh,stiffness=5,rest=0.7",
+        "joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05", "joint_spring:joints=RL_thigh,stiffness=5,rest=0.7",
         "foot_friction:legs=RR,mu=0.3", "link_mass:link=FL_calf,mass=0.2", "payload:mass=2,x=0.06,z=0.1",
     ))  # fmt: skip
     plant = build_plant(get_scenario("mount").with_overrides(effects=effects))

@@ -11,6 +11,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+from rina_logs.effect_names import canonical
 from rina_logs.files import sha256_file
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
@@ -56,7 +57,8 @@ def test_a_fresh_run_reproduces_the_committed_log(gen: ModuleType, index: int) -
 def test_undeclared_effect_is_ground_truth_only(gen: ModuleType) -> None:
     run = import_log(gen.SAMPLE_DIR / "mount_undeclared_friction.csv", get_preset("ros2-standard"))
     assert run.meta.payload.label == "mount"
-    friction = [e for e in run.meta.effects if e.name == "friction"]
+    # committed before the twin took diagnose's effect names: the old name reads as the new one
+    friction = [e for e in run.meta.effects if canonical(e.name) == "joint_friction"]
     assert friction and friction[0].params["declared"] is False and friction[0].params["coulomb"] == 0.3
 
 

@@ -57,14 +57,14 @@ def test_profiles_have_the_paper_lengths_and_ramps() -> None:
     (lambda: get_terrain("sand"), r"known: concrete"),
     (lambda: NoiseSpec(q=-0.1), r"noise q=-0.1"),
     (lambda: CommandProfile("p", "", ((1.0, 5.0, 0.0, 0.0),)), r"segment 0 \(1.0, 5.0"),
-    (lambda: EffectSpec("warp"), r"unknown effect 'warp'; known: friction, motor_scale"),
-    (lambda: parse_effect("friction:joints=FR_*,colomb=0.3"), r"no parameter 'colomb'; it has joints, coulomb"),
-    (lambda: parse_effect("friction:coulomb=abc"), r"coulomb='abc' is not a number"),
+    (lambda: EffectSpec("warp"), r"unknown effect 'warp'; known: payload, joint_friction, joint_spring"),
+    (lambda: parse_effect("joint_friction:joints=FR_*,colomb=0.3"), r"no parameter 'colomb'; it has joints, coulomb"),
+    (lambda: parse_effect("joint_friction:coulomb=abc"), r"coulomb='abc' is not a number"),
     (lambda: parse_effect("motor_scale:scale=-1"), r"scale='-1' outside \[0.0, 3.0\]"),
-    (lambda: parse_effect("delay:steps=1.5"), r"steps=1.5 must be a whole number"),
-    (lambda: parse_effect("friction:joints=XX_*"), r"joints='XX_\*' matches no joint"),
+    (lambda: parse_effect("command_delay:steps=1.5"), r"steps=1.5 must be a whole number"),
+    (lambda: parse_effect("joint_friction:joints=XX_*"), r"joints='XX_\*' matches no joint"),
     (lambda: parse_effect("link_mass:link=FR_foot,mass=1"), r"unknown link 'FR_foot'"),
-    (lambda: parse_effect("friction:coulomb"), r"'coulomb' is not key=value"),
+    (lambda: parse_effect("joint_friction:coulomb"), r"'coulomb' is not key=value"),
 ])  # fmt: skip
 def test_bad_values_are_named(make: object, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
@@ -72,9 +72,9 @@ def test_bad_values_are_named(make: object, match: str) -> None:
 
 
 def test_effect_parsing_and_joint_globs() -> None:
-    e = parse_effect("friction:joints=FR_*+RL_calf,coulomb=0.3,viscous=0.05", declared=False)
+    e = parse_effect("joint_friction:joints=FR_*+RL_calf,coulomb=0.3,viscous=0.05", declared=False)
     assert e.params == {"joints": "FR_*+RL_calf", "coulomb": 0.3, "viscous": 0.05}
-    assert e.to_json() == {"name": "friction", "params": {**e.params, "declared": False}}
+    assert e.to_json() == {"name": "joint_friction", "params": {**e.params, "declared": False}}
     assert match_joints("FR_*+RL_calf") == [0, 1, 2, 11]
     assert match_joints("*_calf") == [2, 5, 8, 11]
 
@@ -82,7 +82,7 @@ def test_effect_parsing_and_joint_globs() -> None:
 def test_motor_model_delay_scale_bias() -> None:
     motor = MotorModel(
         [
-            parse_effect("delay:steps=2"),
+            parse_effect("command_delay:steps=2"),
             parse_effect("motor_scale:joints=FR_calf,scale=0.8"),
             parse_effect("torque_bias:joints=FL_*,bias=0.5"),
         ]
@@ -107,7 +107,7 @@ seed = 4
 declare_payload = false
 payload_events = [{t = 5.0, action = "drop"}]
 [[scenario.hidden-friction.effects]]
-kind = "friction"
+kind = "joint_friction"
 joints = "FR_*"
 coulomb = 0.3
 declared = false

@@ -26,7 +26,7 @@ ROBOT_MASS = 12.743448
 def test_motor_effects_act_between_command_and_joint(standing_pd: StandingPD) -> None:
     effects = tuple(
         parse_effect(s)
-        for s in ("delay:steps=2", "motor_scale:joints=FR_calf,scale=0.8", "torque_bias:joints=FL_hip,bias=0.5")
+        for s in ("command_delay:steps=2", "motor_scale:joints=FR_calf,scale=0.8", "torque_bias:joints=FL_hip,bias=0.5")
     )
     scenario = get_scenario("mount").with_overrides(profile="stand", effects=effects)
     log = simulate(scenario, duration=0.4, controller=standing_pd)
@@ -117,7 +117,7 @@ def test_compensator_in_the_loop_gets_the_nominal_residual(standing_pd: Standing
 
 
 def test_metadata_declares_only_what_the_scenario_declares(standing_pd: StandingPD) -> None:
-    hidden = (parse_effect("friction:joints=FR_*,coulomb=0.3", declared=False),)
+    hidden = (parse_effect("joint_friction:joints=FR_*,coulomb=0.3", declared=False),)
     s = get_scenario("7.5lb-F").with_overrides(profile="stand", effects=hidden)
     meta = simulate(s, duration=0.1, controller=standing_pd).metadata
     total = 1.5 + 7.5 * LB
@@ -129,7 +129,7 @@ def test_metadata_declares_only_what_the_scenario_declares(standing_pd: Standing
         "offset_m": pytest.approx(com, abs=1e-6),
     }
     effects = meta["effects"]
-    assert [e["name"] for e in effects] == ["payload", "friction"]  # type: ignore[index]
+    assert [e["name"] for e in effects] == ["payload", "joint_friction"]  # type: ignore[index]
     assert effects[1]["params"]["declared"] is False  # type: ignore[index]
     assert meta["terrain"] == "concrete" and meta["scenario"]["name"] == "7.5lb-F"  # type: ignore[index]
     meta = simulate(s.with_overrides(declare_payload=False), duration=0.1, controller=standing_pd).metadata
@@ -154,7 +154,7 @@ def test_sensor_noise_of_the_realistic_preset(standing_pd: StandingPD) -> None:
 
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
 def test_log_round_trip_through_the_importer(tmp_path: Path, suffix: str, standing_pd: StandingPD) -> None:
-    s = get_scenario("10lb").with_overrides(profile="forward", effects=(parse_effect("delay:steps=1"),))
+    s = get_scenario("10lb").with_overrides(profile="forward", effects=(parse_effect("command_delay:steps=1"),))
     log = simulate(s, duration=0.3, controller=standing_pd)
     path = log.write(tmp_path / f"twin{suffix}")
     run = import_log(path, get_preset("ros2-standard"))
@@ -165,7 +165,7 @@ def test_log_round_trip_through_the_importer(tmp_path: Path, suffix: str, standi
     np.testing.assert_allclose(run.array("gt_linvel"), log.gt_linvel, atol=1e-9)
     np.testing.assert_allclose(run.array("foot_force"), log.foot_force, atol=1e-9)
     assert run.meta.payload.label == "10lb" and run.meta.payload.mass_kg == pytest.approx(1.5 + 10 * LB)
-    assert [e.name for e in run.meta.effects] == ["payload", "delay"]
+    assert [e.name for e in run.meta.effects] == ["payload", "command_delay"]
 
 
 def test_foot_forces_match_mujoco_contact_force(standing_pd: StandingPD) -> None:

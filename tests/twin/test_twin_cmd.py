@@ -25,9 +25,9 @@ def test_list_shows_every_building_block(capsys: pytest.CaptureFixture[str]) -> 
         "indoor",
         "63.0 s",
         "realistic",
-        "friction",
+        "joint_friction",
         "motor_scale",
-        "delay",
+        "command_delay",
         "link_mass",
     ):
         assert needle in out
@@ -47,7 +47,7 @@ def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixtur
             "--duration",
             "3",
             "--effect",
-            "friction:joints=FR_*,coulomb=0.2",
+            "joint_friction:joints=FR_*,coulomb=0.2",
             "--undeclared",
             "--undeclared-payload",
             "--no-progress",
@@ -60,7 +60,7 @@ def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert line.startswith("7.5lb-F: 3.00 s simulated, no fall, tracking RMSE linear") and "wrote" in line
     run = import_log(out, get_preset("ros2-standard"))
     assert not run.meta.payload.declared
-    assert [(e.name, e.params["declared"]) for e in run.meta.effects] == [("payload", False), ("friction", False)]
+    assert [(e.name, e.params["declared"]) for e in run.meta.effects] == [("payload", False), ("joint_friction", False)]
     vx = run.table["gt_linvel_x"].to_numpy()
     assert np.mean(vx[run.t > 2.0]) > 0.3  # it walks forward at about the commanded 0.5 m/s
     assert main(["twin", "run", "--scenario", "mount", "--duration", "1", "--out", str(out)]) == 2
