@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export RERUN_ANALYTICS := 0
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test test-slow test-latest upgrade lint bench acceptance clean
+.PHONY: setup demo test test-acceptance test-slow test-latest upgrade lint bench acceptance clean
 
 LOCK := requirements.lock
 # the CPU torch wheel lies on these machines' disk (/opt/wheels); pip finds it there by its exact version
@@ -48,8 +48,12 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/rina-logs demo --out outputs/demo
 
+# tiers (pyproject.toml, tests/conftest.py): unit + integration here; acceptance and slow apart
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+test-acceptance: $(STAMP)
+	$(BIN)/python -m pytest -q -m "acceptance and not slow"
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

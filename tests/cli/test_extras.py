@@ -64,33 +64,51 @@ def _blocked(blocked: tuple[str, ...], runs: list[list[str]], cwd: Path) -> tupl
     return result, [line for line in proc.stderr.splitlines() if line.startswith(("error", "internal error"))]
 
 
+EXTRA_LINES = [
+    "error: the twin needs mujoco: pip install 'rina-logs[twin]'",
+    "error: training and trained models need torch: pip install 'rina-logs[train]'",
+    "error: the viewer needs mujoco: pip install 'rina-logs[view]'",
+]
+
+
+def _extras_argv(tmp_path: Path, dataset: Path, run: Path) -> list[list[str]]:
+    return [
+        ["twin", "run", "--scenario", "mount", "--duration", "1", "--out", str(tmp_path / "twin.mcap")],
+        ["train", "rina", str(dataset), "--out", str(tmp_path / "model")],
+        ["view", str(run), "--save", str(tmp_path / "view.rrd")],
+    ]
+
+
+def _nothing_written(tmp_path: Path) -> bool:
+    return not any((tmp_path / name).exists() for name in ("twin.mcap", "model", "view.rrd"))
+
+
+def test_without_extras_import_and_inspect_work_and_each_extra_is_named(raw_log: Path, tmp_path: Path) -> None:
+    run = tmp_path / "runs" / "walk.parquet"
+    runs = [["import", str(raw_log), "--out", str(run.parent)], ["inspect", str(run)]]
+    result, errors = _blocked(ALL, runs + _extras_argv(tmp_path, tmp_path / "no_dataset", run), tmp_path)
+    assert result["codes"] == [0, 0, 2, 2, 2], errors
+    assert errors == EXTRA_LINES
+    assert run.is_file() and _nothing_written(tmp_path)
+
+
+@pytest.mark.acceptance  # the fast variant above stops before estimate (~15 s here for its compiled kernels)
 def test_base_install_imports_estimates_and_builds_datasets_and_each_extra_is_named(tmp_path: Path) -> None:
     meta = {"payload": {"label": "5lb"}, "terrain": "flat", "scenario": "extras-test"}
     raw_log = write_log(tmp_path / "logs" / "walk.mcap", dataclasses.replace(streams(seconds=2.0), metadata=meta))
     runs, est, ds = tmp_path / "runs", tmp_path / "est", tmp_path / "ds"
     run = est / "walk.parquet"
-    result, errors = _blocked(
-        ALL,
-        [
-            ["import", str(raw_log), "--out", str(runs)],
-            ["estimate", str(runs), "--out", str(est)],
-            ["inspect", str(run)],
-            ["dataset", "build", str(est), "--out", str(ds)],
-            ["twin", "run", "--scenario", "mount", "--duration", "1", "--out", str(tmp_path / "twin.mcap")],
-            ["train", str(ds), "--out", str(tmp_path / "model")],
-            ["view", str(run), "--save", str(tmp_path / "view.rrd")],
-        ],
-        tmp_path,
-    )
-    assert result["codes"] == [0, 0, 0, 0, 2, 2, 2], errors
-    assert errors == [
-        "error: the twin needs mujoco: pip install 'rina-logs[twin]'",
-        "error: training and trained models need torch: pip install 'rina-logs[train]'",
-        "error: the viewer needs mujoco: pip install 'rina-logs[view]'",
+    chain = [
+        ["import", str(raw_log), "--out", str(runs)],
+        ["estimate", str(runs), "--out", str(est)],
+        ["inspect", str(run)],
+        ["dataset", "build", str(est), "--out", str(ds)],
     ]
+    result, errors = _blocked(ALL, chain + _extras_argv(tmp_path, ds, run), tmp_path)
+    assert result["codes"] == [0, 0, 0, 0, 2, 2, 2], errors
+    assert errors == EXTRA_LINES
     assert run.is_file() and (ds / "dataset.json").is_file()
-    assert not (tmp_path / "twin.mcap").exists() and not (tmp_path / "model").exists()
-    assert not (tmp_path / "view.rrd").exists()
+    assert _nothing_written(tmp_path)
 
 
 def test_view_with_mujoco_but_without_rerun_names_rerun_sdk(run_file: Path, tmp_path: Path) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import inspect
 import json
 import re
 import subprocess
@@ -54,6 +57,30 @@ def _readme_block() -> str:
     return match.group(1)
 
 
+def test_readme_example_is_short_and_calls_the_api_as_it_is() -> None:
+    # the fast variant of the run below: one import, <= 6 lines, every name in the API, every keyword accepted
+    code = _readme_block()
+    lines = [ln for ln in code.splitlines() if ln.strip()]
+    assert len(lines) <= 6 and sum(ln.startswith("import ") for ln in lines) == 1
+    calls = [n for n in ast.walk(ast.parse(code)) if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)]
+    api = [c for c in calls if isinstance(c.func.value, ast.Name) and c.func.value.id == "rl"]  # type: ignore[attr-defined]
+    assert {c.func.attr for c in api} >= {"import_log", "estimate", "train", "build_dataset", "replay"}  # type: ignore[attr-defined]
+    for call in api:
+        name = call.func.attr  # type: ignore[attr-defined]
+        assert name in rina_logs.__all__, name
+        params = inspect.signature(getattr(rina_logs, name)).parameters
+        named = set(params)
+        if name == "train":  # its **options are TrainConfig fields
+            from rina_logs.models.train import TrainConfig
+
+            named |= {f.name for f in dataclasses.fields(TrainConfig)}
+        for kw in call.keywords:
+            assert kw.arg in named, f"rl.{name} has no argument {kw.arg!r}"
+        positional = [p for p in params.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        assert len(call.args) <= len(positional), name
+
+
+@pytest.mark.acceptance  # ~40 s: three twin logs, two estimates, a training; the fast variant is above
 def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                              capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     from rina_logs.replay.twin.scenarios import get_scenario

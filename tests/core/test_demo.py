@@ -13,6 +13,8 @@ from rina_logs.cli import main
 from .conftest import render_checked
 
 
+# every stage on the five sample logs (~30 s); the report's structure is checked fast in test_demo_report.py
+@pytest.mark.acceptance
 def test_demo_runs_every_stage_on_the_sample_logs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--steps", "60"]) == 0

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from rina_logs.cli import main
+from rina_logs.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,6 +24,16 @@ def walkthrough_commands(readme: Path) -> list[list[str]]:
     return [shlex.split(line)[1:] for line in lines]
 
 
+def test_readme_walkthrough_commands_are_valid_cli() -> None:
+    # the fast variant of the run below: the six commands parse with the CLI's own parser, each to its verb
+    commands = walkthrough_commands(ROOT / "README.md")
+    assert [c[0] for c in commands] == ["inspect", "import", "inspect", "estimate", "diagnose", "view"]
+    for argv in commands:
+        args = build_parser(argv).parse_args(argv)
+        assert args.command == argv[0] and callable(args.func), argv
+
+
+@pytest.mark.acceptance  # a twin bag through all six commands (~30 s)
 def test_readme_walkthrough_runs_on_a_twin_bag(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     monkeypatch.chdir(tmp_path)  # the README's relative paths (my_robot.bag, work/...) land in tmp_path

@@ -7,6 +7,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 PROBE = """\
@@ -34,6 +36,9 @@ def test_config_keeps_missing_imports_for_third_party_only() -> None:
     assert (tree / "__init__.py").resolve() == ROOT / "rina_logs" / "__init__.py"
 
 
+# a cold mypy over the whole import graph (~40 s); `make lint` type-checks every module (an unresolved first-party
+# import fails it), and the fast variant is the configuration check above
+@pytest.mark.acceptance
 def test_mypy_resolves_importers_and_replay(tmp_path: Path) -> None:
     probe = tmp_path / "probe.py"
     probe.write_text(PROBE)
