@@ -38,7 +38,16 @@ def estimated(diagnose_twin: Maker, robot: RobotModel) -> Callable[[str], tuple[
     return make
 
 
-@pytest.mark.parametrize("case", ["payload", "friction_FR", "motor_RL_thigh", "delay_4ms"])
+# make test keeps the demo's effect (friction on one leg) through estimate; the other cases, each a twin log
+# estimated and diagnosed (~10 s apiece), are the acceptance tier (test_twin_acceptance.py finds all of them fast
+# from the twin's ground-truth state)
+LATER = pytest.mark.acceptance
+
+
+@pytest.mark.parametrize(
+    "case", [pytest.param("payload", marks=LATER), "friction_FR", pytest.param("motor_RL_thigh", marks=LATER),
+             pytest.param("delay_4ms", marks=LATER)],
+)  # fmt: skip
 def test_effect_found_through_estimate(estimated: Maker, case: str) -> None:
     _, rd = estimated(case)
     assert rd.motion.sources["base_linvel"] == "est_linvel" and rd.motion.sources["contact"] == "contact"
@@ -52,6 +61,7 @@ def test_effect_found_through_estimate(estimated: Maker, case: str) -> None:
     assert after <= 0.5 * before, f"{case}: held-out joint RMSE {before:.4f} -> {after:.4f}"
 
 
+@LATER
 def test_clean_through_estimate(estimated: Maker) -> None:
     _, rd = estimated("clean")
     assert rd.diagnosis.found == []
@@ -60,7 +70,7 @@ def test_clean_through_estimate(estimated: Maker) -> None:
 
 def test_estimates_derivatives_are_taken_again_with_one_window(estimated: Maker) -> None:
     """estimate's ddq and base accelerations use its own wider windows: the diagnosis differentiates them alike."""
-    run, rd = estimated("clean")
+    run, rd = estimated("friction_FR")  # any estimated log: the one make test has already diagnosed
     assert rd.motion.sources["ddq"].startswith("d/dt dq")
     assert rd.motion.sources["base_linacc"] == "d/dt est_linvel"
     # a log that carries ddq itself (no estimate stage says it differentiated them) keeps it

@@ -49,8 +49,9 @@ def test_loss_curve_has_many_points_plain_ticks_and_a_legend_of_its_own_kind(
 ) -> None:
     opts = {**tiny, "eval_every": 0}
     for kind in ("rina", "mlp"):
-        result = train(dataset, TrainConfig(kind=kind, steps=100, **opts), progress=False)  # type: ignore[arg-type]
-        assert [row["step"] for row in result.curves] == [float(s) for s in range(2, 101, 2)]  # 50 points, not 1
+        # 50 steps (half the time of 100): the automatic interval is then 1 step, still 50 points, not 1
+        result = train(dataset, TrainConfig(kind=kind, steps=50, **opts), progress=False)  # type: ignore[arg-type]
+        assert [row["step"] for row in result.curves] == [float(s) for s in range(1, 51)]
         fig = loss_figure(result.curves, f"{kind} on ds", kind)
         fig.canvas.draw()
         ax = fig.axes[0]
@@ -60,3 +61,4 @@ def test_loss_curve_has_many_points_plain_ticks_and_a_legend_of_its_own_kind(
         assert any("M*" in s for s in legend) == (kind == "rina"), legend
         plt.close(fig)
     assert TrainConfig(steps=6000).eval_interval() == 100 and TrainConfig(steps=20).eval_interval() == 1
+    assert TrainConfig(steps=100).eval_interval() == 2
