@@ -40,7 +40,9 @@ def _rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
-@pytest.mark.parametrize("name", ["mount", "10lb", "realistic"])
+# the realistic twin (noise, friction, delay) is a log of its own that no other test here uses (~30 s): the
+# acceptance tier; the ideal-sensor cases hold the same bounds in make test
+@pytest.mark.parametrize("name", ["mount", "10lb", pytest.param("realistic", marks=pytest.mark.acceptance)])
 def test_base_velocity_and_contacts(twin_run: TwinRun, robot: RobotModel, name: str) -> None:
     out = residuals(twin_run, name, robot)
     keep = _keep(out)
