@@ -18,7 +18,7 @@ import pytest
 
 from rina_logs._optional import DISTRIBUTION, EXTRAS, requires_extra
 from rina_logs.errors import MissingExtra, RinaLogsError
-from rina_logs.importers.writers import write_log
+from rina_logs.replay.twin.writers import write_log
 
 from .conftest import streams
 
