@@ -9,9 +9,9 @@ O=${1:-outputs/diagnose_through_estimate}
 declare -A EFFECT=(
   [clean]=""
   [payload]="--effect payload:mass=2.0,x=0.06,y=0.0,z=0.09"
-  [friction_FR]="--effect friction:joints=FR_*,coulomb=0.3,viscous=0.05"
+  [friction_FR]="--effect joint_friction:joints=FR_*,coulomb=0.3,viscous=0.05"
   [motor_RL_thigh]="--effect motor_scale:joints=RL_thigh,scale=0.8"
-  [delay_4ms]="--effect delay:steps=2"
+  [delay_4ms]="--effect command_delay:steps=2"
 )
 CASES="clean payload friction_FR motor_RL_thigh delay_4ms"
 for c in $CASES; do
