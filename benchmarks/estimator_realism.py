@@ -4,7 +4,8 @@ Cases, each trotting the indoor profile (or ``--duration`` seconds of it) on the
 clean plant; calves 6 % longer than the model; a μ = 0.35 floor (feet slip); the clean plant written with a real
 robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts). For each, the
 base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
-(``calibrate=False``, the baseline in the same process), the path-length ratio and the fitted leg-odometry scale.
+(``calibrate=False, slip_gate=False``, the baseline in the same process), the path-length ratio and the fitted
+leg-odometry scale.
 The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
 (an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
 
@@ -25,8 +26,9 @@ import numpy as np
 
 from rina_logs.estimation.calibration import leg_velocity
 from rina_logs.estimation.config import EstimateConfig
-from rina_logs.estimation.kalman import contact_trust
+from rina_logs.estimation.kalman import KalmanConfig, contact_trust
 from rina_logs.estimation.pipeline import contact_point_offset, estimate_run
+from rina_logs.estimation.slip import filter_weights
 from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.orientation import rotation_matrices
@@ -60,7 +62,8 @@ def leg_odometry(robot: RobotModel, log: TwinLog) -> tuple[np.ndarray, np.ndarra
     ours = {int(v): i for i, v in enumerate(robot.v_index)}
     cols = np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols])
     _, vel = foot_measurements(rot, kin, log.dq[:, cols], log.gt_angvel)
-    return leg_velocity(vel, contact_trust(log.contact, float(log.t[1] - log.t[0]), 0.02))
+    trust = contact_trust(log.contact, float(log.t[1] - log.t[0]), 0.02)
+    return leg_velocity(vel, filter_weights(trust, KalmanConfig().swing_scale))  # weighed as the filter does
 
 
 def true_scale(log: TwinLog, scale: float, folder: Path, nominal: RobotModel) -> float:
@@ -76,7 +79,8 @@ def true_scale(log: TwinLog, scale: float, folder: Path, nominal: RobotModel) ->
 def figures(run: Run, robot: RobotModel, calibrate: bool) -> dict[str, object]:
     """Return RMSE (smoothed, causal), path-length ratio and the calibration record of one estimate."""
     start = time.perf_counter()
-    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate))
+    # without the states: neither the calibration nor the slip gate (the estimator as it was before issue 15)
+    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate, slip_gate=calibrate))
     wall = time.perf_counter() - start
     keep = out.t >= SKIP_S
     keep[-2:] = False

@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from rina_logs.importers.topicmap import TopicMap
 from rina_logs.run import LEGS
@@ -105,6 +104,9 @@ def cartesian_torque(model_path: str, q: FloatArray, f_cart: FloatArray) -> Floa
     rows = np.flatnonzero(~bad & np.any(f_cart != 0.0, axis=1))
     if not len(rows):
         return out
+    # pinocchio only here: importing it at module top made every `inspect` of a raw log load it (issue 15)
+    import pinocchio as pin
+
     robot = _robot(str(Path(model_path)) if model_path else "")
     model, data = robot.model, robot.new_data()
     frames = [robot.foot_frames[leg] for leg in LEGS]

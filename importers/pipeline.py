@@ -41,10 +41,19 @@ DEFAULT_CONTACT_THRESHOLD_N = 1.0
 WINDOW_ROWS = 4096  # clock samples aligned and written at a time by import_to_file (one Parquet row group)
 
 
-def summarize_log(path: str | Path) -> LogSummary:
-    """Return what a raw log holds (topics, types, counts, rates, duration)."""
+def summarize_log(path: str | Path, *, lcm_types: list[str] | None = None) -> LogSummary:
+    """Return what a raw log holds (topics, types, counts, rates, duration).
+
+    ``lcm_types``: folders of extra ``.lcm`` type files an LCM log's channels are matched against (by fingerprint,
+    besides the bundled ones); other formats ignore them.
+    """
     p = Path(path)
-    return get_importer(detect_importer(p)).summarize(p)
+    name = detect_importer(p)
+    if name == "lcm" and lcm_types:
+        from rina_logs.importers.lcm_reader import LcmLogReader
+
+        return LcmLogReader().summarize(p, list(lcm_types))
+    return get_importer(name).summarize(p)
 
 
 def import_log(

@@ -28,6 +28,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("path", type=Path, metavar="PATH", help="a log or a Run (.parquet)")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
+    p.add_argument(
+        "--lcm-types",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder of .lcm type files an LCM log's channels are matched against by fingerprint (repeatable; "
+        "the bundled Cheetah-software types are always known), as for import",
+    )
     p.set_defaults(func=run)
 
 
@@ -136,7 +145,12 @@ def run(args: argparse.Namespace) -> int:
         listing = run_listing(read_run(path))
         printer = _print_run
     else:
-        summary = summarize_log(path)
+        dirs = [str(d) for d in args.lcm_types]
+        if dirs:
+            from rina_logs.importers.lcm_reader import type_registry
+
+            type_registry(dirs)  # a bad type file or folder is one error naming it, whatever the log
+        summary = summarize_log(path, lcm_types=dirs)
         if not summary.topics or not any(t.count for t in summary.topics):
             listed = ", ".join(t.topic for t in summary.topics) or "none"
             raise CorruptLog(f"log holds no messages (topics listed: {listed})", path=path)

@@ -46,6 +46,13 @@ PRIOR_BIAS_STD = 0.5
 #: and 3 std from 0; otherwise the nominal value stays (a clean log is estimated as without the states)
 MIN_SCALE_EFFECT = 0.01
 MIN_BIAS_EFFECT = 0.02  # m/s²
+#: ... and only where it predicts windows it was not fitted on: the leave-one-window-out residual sum of squares
+#: with the scale must be at least this share below the one with the scale held at 1
+MIN_CV_GAIN = 0.05
+#: ... and not before this many windows with data (a cluster-robust spread needs several clusters)
+MIN_CAUSAL_WINDOWS = 3
+#: ... and a causal model is taken up only after it has predicted this many windows better than the simpler ones
+MIN_PREDICTED_WINDOWS = 2
 #: the causal filter takes the fit up once its scale / bias standard deviations are below these
 CAUSAL_SCALE_STD = 0.005
 CAUSAL_BIAS_STD = 0.02
@@ -65,13 +72,21 @@ class LegImuFit:
     windows: int
     residual_rms: float  # m/s, leg odometry minus the fitted IMU velocity, after the fit
     residual_rms_unscaled: float  # m/s, the same with scale 1 and no bias (start velocities refitted)
+    cv_rss: float = float("nan")  # leave-one-window-out residual sum of squares, joint fit
+    cv_rss_unscaled: float = float("nan")  # the same with the scale held at 1
     causal_scale: FloatArray = field(default_factory=lambda: np.ones(0))  # (N,) the value known at each sample
     causal_bias: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # (N, 3)
 
     @property
     def applied_scale(self) -> float:
         """Return the scale the filter uses: the fit where significant (see MIN_SCALE_EFFECT), else 1."""
-        return self.scale if abs(self.scale - 1.0) >= max(MIN_SCALE_EFFECT, 3 * self.scale_std) else 1.0
+        big = abs(self.scale - 1.0) >= max(MIN_SCALE_EFFECT, 3 * self.scale_std)
+        return self.scale if big and self.scale_predicts else 1.0
+
+    @property
+    def scale_predicts(self) -> bool:
+        """Return whether the scale lowers the held-out (leave-one-window-out) residual by at least MIN_CV_GAIN."""
+        return bool(self.cv_rss <= (1.0 - MIN_CV_GAIN) * self.cv_rss_unscaled)
 
     @property
     def applied_bias(self) -> FloatArray:
@@ -94,6 +109,8 @@ class LegImuFit:
                 "acc_bias_std": [round(float(v), 6) for v in self.acc_bias_std], "windows": self.windows,
                 "leg_imu_residual_rms": round(self.residual_rms, 6),
                 "leg_imu_residual_rms_uncalibrated": round(self.residual_rms_unscaled, 6),
+                "leg_scale_cv_gain": round(1.0 - self.cv_rss / self.cv_rss_unscaled, 4)
+                    if np.isfinite(self.cv_rss) and self.cv_rss_unscaled > 0 else None,
                 "causal_final_leg_scale":
                     round(float(self.causal_scale[-1]), 6) if self.causal_scale.size else None}  # fmt: skip
 
@@ -169,6 +186,8 @@ def fit_leg_imu(acc_world: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: B
     g_w = np.zeros((nwin, 4))
     np.add.at(a_w, rows_win, x[:, :, None] * x[:, None, :])
     np.add.at(g_w, rows_win, x * y[:, None])
+    yy_w = np.bincount(rows_win, weights=y * y, minlength=nwin).astype(np.float64)
+    cv, cv_unscaled = _cross_validated(a_w, g_w, yy_w, prior_prec, prior_mean)
     hess = a_w.sum(axis=0) + prior_prec
     theta = np.linalg.solve(hess, g_w.sum(axis=0) + prior_prec @ prior_mean)
     resid = y - x @ theta
@@ -189,31 +208,112 @@ def fit_leg_imu(acc_world: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: B
     cov_sb = jac @ cov @ jac.T
     ones = np.array([1.0, 0.0, 0.0, 0.0])
     unscaled = float(np.sqrt(np.mean((y - x @ ones) ** 2))) if y.size else float("nan")
-    causal_k, causal_beta = _causal(a_w, g_w, prior_prec, prior_mean, LEG_NOISE**2 * dt / smooth_s)
+    causal_k, causal_beta = _causal(a_w, g_w, yy_w, prior_prec, prior_mean, LEG_NOISE**2 * dt / smooth_s)
     per_sample = np.clip(np.arange(n) // window - 1, -1, None)  # last window completed before each sample
     ck = np.where(per_sample >= 0, causal_k[np.maximum(per_sample, 0)], prior_mean[0])
     cb = np.where(per_sample[:, None] >= 0, causal_beta[np.maximum(per_sample, 0)], 0.0)
     return LegImuFit(scale=scale, scale_std=float(np.sqrt(max(cov_sb[0, 0], 0.0))), acc_bias=bias,
                      acc_bias_std=np.sqrt(np.maximum(np.diag(cov_sb)[1:], 0.0)), windows=int(np.sum(a_w[:, 0, 0] > 0)),
                      residual_rms=float(np.sqrt(np.mean(resid**2))) if resid.size else float("nan"),
-                     residual_rms_unscaled=unscaled, causal_scale=1.0 / ck, causal_bias=cb / ck[:, None])  # fmt: skip
+                     residual_rms_unscaled=unscaled, cv_rss=cv, cv_rss_unscaled=cv_unscaled,
+                     causal_scale=1.0 / ck, causal_bias=cb / ck[:, None])  # fmt: skip
 
 
-def _causal(a_w: FloatArray, g_w: FloatArray, prior_prec: FloatArray, prior_mean: FloatArray,
-            noise_var: float) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """Return k and β (per window) from the normal equations of the windows up to and including each one.
+def _window_rss(theta: FloatArray, a: FloatArray, g: FloatArray, yy: FloatArray) -> FloatArray:
+    """Return the residual sum of squares (W,) of each window's rows at ``theta`` (W, p) from its normal equations."""
+    return np.asarray(yy - 2 * np.einsum("wi,wi->w", theta, g) + np.einsum("wi,wij,wj->w", theta, a, theta),
+                      dtype=np.float64)  # fmt: skip
 
-    A window's estimate is used only once it is settled (standard deviation of the scale below CAUSAL_SCALE_STD
-    and of each bias below CAUSAL_BIAS_STD); until then the prior holds: a causal filter fed a half-learned
-    bias does worse than one fed none.
+
+def _cross_validated(a_w: FloatArray, g_w: FloatArray, yy_w: FloatArray, prior_prec: FloatArray,
+                     prior_mean: FloatArray) -> tuple[float, float]:  # fmt: skip
+    """Return the leave-one-window-out residual sum of squares of the joint fit and of the fit with the scale held at 1.
+
+    Each window is predicted by the fit of all the others: a scale that only explains the log on average (a few
+    windows' touchdown transients, a slip) and not each start, stop and turn on its own does not lower it.
     """
-    hess = np.cumsum(a_w, axis=0) + prior_prec
-    rhs = np.cumsum(g_w, axis=0) + prior_prec @ prior_mean
+    if not np.any(a_w[:, 0, 0] > 0):
+        return float("nan"), float("nan")
+    hess = a_w.sum(axis=0)[None] + prior_prec - a_w
+    rhs = g_w.sum(axis=0)[None] + prior_prec @ prior_mean - g_w
     theta = np.linalg.solve(hess, rhs[..., None])[..., 0]
-    var = np.diagonal(np.linalg.inv(hess), axis1=1, axis2=2) * noise_var
-    settled = (np.sqrt(var[:, 0]) < CAUSAL_SCALE_STD) & np.all(np.sqrt(var[:, 1:]) < CAUSAL_BIAS_STD, axis=1)
-    out = np.asarray(np.where(settled[:, None], theta, prior_mean), dtype=np.float64)
+    # scale held at 1 (k = 1): the target becomes y − x₀, the unknowns β alone
+    a1, g1 = a_w[:, 1:, 1:], g_w[:, 1:] - a_w[:, 1:, 0]
+    yy1 = yy_w - 2 * g_w[:, 0] + a_w[:, 0, 0]
+    hess1 = a1.sum(axis=0)[None] + prior_prec[1:, 1:] - a1
+    beta = np.linalg.solve(hess1, (g1.sum(axis=0)[None] - g1)[..., None])[..., 0]
+    return float(np.sum(_window_rss(theta, a_w, g_w, yy_w))), float(np.sum(_window_rss(beta, a1, g1, yy1)))
+
+
+def _causal(a_w: FloatArray, g_w: FloatArray, yy_w: FloatArray, prior_prec: FloatArray, prior_mean: FloatArray,
+            noise_var: float) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """Return k and β (per window) the causal filter uses after each window: a prequential choice among models.
+
+    Three models are fitted on the windows up to and including each one: nominal (k = 1, β = 0), bias only
+    (k = 1) and the joint scale + bias fit. Each window is first predicted by every model as fitted on the windows
+    before it; the causal filter then uses the model whose accumulated one-window-ahead residual is lowest, a
+    richer model only where it beats the simpler by MIN_CV_GAIN (Dawid's prequential test: a state that does not
+    predict the next stretch of the log better is not taken up, however small its formal standard deviation).
+    A fitted model is used only once it is settled (standard deviation of the scale below CAUSAL_SCALE_STD and of
+    each bias below CAUSAL_BIAS_STD); until then the prior holds: a causal filter fed a half-learned bias does
+    worse than one fed none.
+    """
+    nwin = a_w.shape[0]
+    hess = np.cumsum(a_w, axis=0) + prior_prec
+    theta = np.asarray(
+        np.linalg.solve(hess, (np.cumsum(g_w, axis=0) + prior_prec @ prior_mean)[..., None])[..., 0], np.float64
+    )
+    std = np.maximum(_running_sandwich_std(a_w, g_w, hess, theta), np.sqrt(np.diagonal(np.linalg.inv(hess),
+                     axis1=1, axis2=2) * noise_var))  # fmt: skip
+    settled = (std[:, 0] < CAUSAL_SCALE_STD) & np.all(std[:, 1:] < CAUSAL_BIAS_STD, axis=1)
+    # the offline rule too: a scale that is not a real effect (MIN_SCALE_EFFECT, 3 std) is no candidate
+    settled &= np.abs(theta[:, 0] - 1.0) >= np.maximum(MIN_SCALE_EFFECT, 3 * std[:, 0])
+    full = np.where(settled[:, None], theta, prior_mean)
+    # bias only: k = 1, the target y − x₀
+    a1, g1 = a_w[:, 1:, 1:], g_w[:, 1:] - a_w[:, 1:, 0]
+    hess1 = np.cumsum(a1, axis=0) + prior_prec[1:, 1:]
+    beta = np.asarray(np.linalg.solve(hess1, np.cumsum(g1, axis=0)[..., None])[..., 0], np.float64)
+    std1 = np.maximum(_running_sandwich_std(a1, g1, hess1, beta), np.sqrt(np.diagonal(np.linalg.inv(hess1),
+                      axis1=1, axis2=2) * noise_var))  # fmt: skip
+    settled1 = np.all(std1 < CAUSAL_BIAS_STD, axis=1)
+    settled1 &= np.any(np.abs(beta) >= np.maximum(MIN_BIAS_EFFECT, 3 * std1), axis=1)
+    bias_only = np.concatenate([np.ones((nwin, 1)), np.where(settled1[:, None], beta, 0.0)], axis=1)
+    models = np.stack([np.broadcast_to(prior_mean, (nwin, 4)), bias_only, full])  # (3, W, 4)
+    # window w predicted by each model as known after window w − 1 (the prior for the first)
+    before = np.concatenate([models[:, :1] * 0 + prior_mean, models[:, :-1]], axis=1)
+    pred = np.stack([_window_rss(before[m], a_w, g_w, yy_w) for m in range(3)])  # (3, W)
+    # a model is judged on the windows it predicted as a settled fit, against each simpler model on those windows
+    active = np.stack([np.ones(nwin, bool), np.concatenate([[False], settled1[:-1]]),
+                       np.concatenate([[False], settled[:-1]])])  # fmt: skip
+    pick = np.zeros(nwin, dtype=np.int64)
+    for m in (1, 2):
+        own = np.cumsum(np.where(active[m], pred[m], 0.0))
+        beats = np.cumsum(active[m]) >= MIN_PREDICTED_WINDOWS
+        for simpler in range(m):
+            beats &= own <= (1.0 - MIN_CV_GAIN) * np.cumsum(np.where(active[m], pred[simpler], 0.0))
+        pick = np.where(beats & settled if m == 2 else beats & settled1, m, pick)
+    out = models[pick, np.arange(nwin)]
     return out[:, 0], out[:, 1:]
+
+
+def _running_sandwich_std(a_w: FloatArray, g_w: FloatArray, hess: FloatArray, theta: FloatArray) -> FloatArray:
+    """Return the cluster-robust standard deviations (W, p) of the fits over windows 0..w (``hess``, ``theta`` per w).
+
+    The naive ``H⁻¹ σ²`` trusts every gait-averaged sample as independent; two windows of steady trot then "settle"
+    a scale the next start contradicts. Fewer than MIN_CAUSAL_WINDOWS informative windows are never settled.
+    """
+    nwin, p = g_w.shape
+    out = np.full((nwin, p), np.inf)
+    informative = np.cumsum(a_w[:, 0, 0] > 0)
+    h_inv = np.linalg.inv(hess)
+    for w in range(nwin):
+        m = int(informative[w])
+        if m < MIN_CAUSAL_WINDOWS:
+            continue
+        u = g_w[: w + 1] - np.einsum("wij,j->wi", a_w[: w + 1], theta[w])  # per-window scores
+        cov = h_inv[w] @ (u.T @ u) @ h_inv[w] * m / (m - 1)
+        out[w] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return out
 
 
 def standing(contact: BoolArray, dq: FloatArray, dt: float, *, still_rad_s: float = 0.1,

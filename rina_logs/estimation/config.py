@@ -33,6 +33,8 @@ class EstimateConfig:
         from it are still zero-phase derivatives.
     calibrate: learn a leg-odometry scale, accelerometer bias and gyro bias from the log itself
         (:mod:`.calibration`; whole log for the smoother, windows so far for the causal filter).
+    slip_gate: leave stance feet whose implied velocity departs from the IMU / other-feet reference out of the
+        filter's velocity updates and the calibration (:mod:`.slip`).
     calib_window_s: window of that fit (each window has its own unknown start velocity).
     attitude_time_constant_s: gravity correction of the gyro + accelerometer attitude filter used when
         the log has no IMU orientation.
@@ -52,6 +54,7 @@ class EstimateConfig:
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     causal_only: bool = False
     calibrate: bool = True
+    slip_gate: bool = True
     calib_window_s: float = 2.0
     attitude_time_constant_s: float = 2.0
     count_on: float = 0.3

@@ -31,6 +31,7 @@ from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
 from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
+from rina_logs.estimation.slip import filter_weights, slipping
 from rina_logs.orientation import (
     normalize_quaternions,
     rotate,
@@ -220,6 +221,13 @@ class Estimator:
         info["gyro_bias_source"] = bias_src
         foot_rel, foot_vel = foot_measurements(rot, kin, dq_leg, gyro)
         acc = rotate(rot, f_imu) - np.array([0.0, 0.0, GRAVITY])
+        if cfg.slip_gate:
+            # a sliding stance foot is no velocity measurement: the filter and the fit treat it as in swing
+            slip, gate = slipping(foot_vel, filter_weights(trust, cfg.kalman.swing_scale), acc, dt)
+            trust = np.where(slip, 0.0, trust)
+            stance = np.maximum(np.count_nonzero(contact, axis=0), 1)
+            info["slip_share"] = [round(float(v), 4) for v in np.count_nonzero(slip, axis=0) / stance]
+            info["slip_gate_mps"] = [round(float(v), 4) for v in gate]
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         if cfg.calibrate:
             fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True)
@@ -250,7 +258,8 @@ class Estimator:
         for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample)."""
         gravity = np.array([0.0, 0.0, GRAVITY])
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
-        v_leg, ok = leg_velocity(foot_vel, trust)
+        # the fit weighs each foot as the filter does (a touching-down foot counts for almost nothing)
+        v_leg, ok = leg_velocity(foot_vel, filter_weights(trust, self.config.kalman.swing_scale))
         fit = fit_leg_imu(rotate(rot, f_imu) - gravity, rot, v_leg, ok, dt, self.config.calib_window_s)
         scale, bias = fit.applied_scale, fit.applied_bias
         result = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - bias) - gravity,

@@ -184,6 +184,44 @@ def test_longer_calves_scale_learned_and_velocity_better(robot: RobotModel, tmp_
     assert _rmse(with_states, "est_linvel_causal") <= _rmse(without, "est_linvel_causal") + 0.002
 
 
+def test_slipping_floor_states_do_no_harm(robot: RobotModel, tmp_path: Path) -> None:
+    """μ = 0.35: feet slide at touchdown; the fit weighs feet as the filter does, so no spurious scale is applied."""
+    run = imported(twin_log("foot_friction:mu=0.35"), tmp_path, real=False)
+    with_states = estimate_run(run, robot)
+    without = estimate_run(run, robot, EstimateConfig(calibrate=False, slip_gate=False))
+    calib = calibration(with_states)
+    print("slip:", {g: (_rmse(with_states, g), _rmse(without, g)) for g in ("est_linvel", "est_linvel_causal")}, calib)
+    assert calib["leg_scale_applied"] == 1.0 and abs(calib["leg_scale"] - 1.0) < 0.01
+    for group in ("est_linvel", "est_linvel_causal"):
+        assert _rmse(with_states, group) <= 1.05 * _rmse(without, group) + 2e-4
+
+
+def test_slipping_stance_foot_is_gated_and_a_scale_is_not_slip() -> None:
+    from rina_logs.estimation.slip import filter_weights, slipping
+
+    rng = np.random.default_rng(3)
+    n, dt = 6000, 0.002
+    t = np.arange(n) * dt
+    v = np.stack([0.5 * np.clip(np.sin(0.5 * t) * 3, -1, 1), 0.1 * np.sin(0.9 * t), 0.0 * t], axis=1)
+    acc = np.gradient(v, dt, axis=0) + rng.normal(0, 0.3, v.shape)
+    phase = (np.arange(n) // 100) % 2
+    contact = np.stack([phase, 1 - phase, 1 - phase, phase], axis=1).astype(bool)  # a trot, 0.2 s stances
+    weight = filter_weights(np.where(contact, 1.0, 0.0), 1e6)
+    foot_vel = v[:, None, :] + rng.normal(0, 0.02, (n, 4, 3))
+    slide = np.zeros((n, 4), bool)
+    for start in range(300, n, 1000):  # FR slides 0.3 m/s for 60 ms in one stance every 2 s
+        s0 = start + int(np.argmax(contact[start:, 0]))
+        slide[s0 + 20 : s0 + 50, 0] = True
+    foot_vel[slide[:, 0], 0, 0] -= 0.3
+    found, gate = slipping(foot_vel, weight, acc, dt)
+    assert np.mean(found[slide]) > 0.9  # the slides are found
+    assert np.mean(found[contact & ~slide]) < 0.005  # and almost nothing else
+    assert np.all(gate < 0.2)
+    # a leg odometry that under-reads by a quarter moves the consensus with it: not slip
+    found, _ = slipping(0.75 * foot_vel, weight, acc, dt)
+    assert np.mean(found[contact & ~slide]) < 0.005
+
+
 def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path: Path) -> None:
     log = twin_log("calf_scale:scale=1.06")
     run = imported(log, tmp_path, real=True)
@@ -199,6 +237,8 @@ def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path:
     assert calib["gyro_bias_fit"][2] == pytest.approx(0.002, abs=0.001)  # the twin's yaw-rate bias
     assert any("sample-and-held" in n for n in out.meta.notes) and any("counts" in n for n in out.meta.notes)
     assert _rmse(out, "est_linvel") <= 0.05
+    without = estimate_run(run, robot, EstimateConfig(calibrate=False, slip_gate=False))
+    assert _rmse(out, "est_linvel_causal") <= _rmse(without, "est_linvel_causal") + 2e-4  # the causal states do no harm
     gt_contact = log.foot_force > 1.0
     agree = np.mean((out.array("contact") > 0.5)[250:] == gt_contact[250:])
     assert agree > 0.95
@@ -217,12 +257,11 @@ def test_indoor_profile_acceptance() -> None:
     assert calf["with_states"]["rmse_mps"] <= 0.03
     assert abs(calf["with_states"]["path_ratio"] - 1.0) <= 0.02
     assert abs(calf["with_states"]["calibration"]["leg_scale"] / calf["true_leg_scale"] - 1.0) <= 0.02
-    if slip["with_states"]["rmse_mps"] > slip["without_states"]["rmse_mps"] + 1e-3:
-        # known open point (issue 15): on the μ = 0.35 floor the fit finds a leg scale of ~1.02 that the
-        # reference does not support (20 s: 0.0072 m/s with the states against 0.0019 without)
-        pytest.xfail(
-            f"slip: {slip['with_states']['rmse_mps']} m/s with the states, {slip['without_states']['rmse_mps']} without"
-        )
+    # the μ = 0.35 floor: the states do no harm (no spurious scale from touchdown slides), smoothed and causal
+    for key in ("rmse_mps", "rmse_causal_mps"):
+        assert slip["with_states"][key] <= 1.05 * slip["without_states"][key] + 2e-4, (key, slip)
+        assert calf["with_states"][key] <= calf["without_states"][key] + 2e-4, (key, calf)
+    assert slip["with_states"]["calibration"]["leg_scale_applied"] == 1.0
 
 
 def test_kinematic_diagnosis_names_the_scale_on_longer_calves_and_nothing_on_a_clean_log(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import struct
 import warnings
 from pathlib import Path
@@ -286,6 +287,41 @@ def test_unknown_fingerprint_names_it_and_user_types_decode_it(
     np.testing.assert_array_equal(run.table["q_FL_hip"], [0.01 * k + 3 for k in range(50)])
     assert main(["import", str(log), "--out", str(tmp_path / "r3"), "--lcm-types", str(tmp_path / "nope")]) == 2
     assert "nope: LCM type folder not found (--lcm-types)" in capsys.readouterr().err
+
+
+def test_inspect_takes_lcm_types_like_import(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    types = tmp_path / "types"
+    types.mkdir()
+    (types / "my_imu_t.lcm").write_text("package lab;\nstruct my_imu_t { int64_t utime; float acc[3]; }\n")
+    reg = TypeRegistry()
+    reg.add_dir(types)
+    codec = MessageCodec(reg, reg.structs["lab.my_imu_t"])
+    events = [(1_000_000 + 4000 * k, "imu", codec.encode({"utime": k, "acc": [0.0, 0.0, 9.81]})) for k in range(30)]
+    log = write_events(tmp_path / "imu.lcm", events)
+    assert main(["inspect", str(log), "--json"]) == 0
+    (topic,) = json.loads(capsys.readouterr().out)["topics"]
+    assert topic["type"].startswith("(fingerprint 0x") and "unknown LCM fingerprint" in topic["skipped"]
+    assert main(["inspect", str(log), "--json", "--lcm-types", str(types)]) == 0
+    (topic,) = json.loads(capsys.readouterr().out)["topics"]
+    assert topic["type"] == "lab.my_imu_t" and topic["skipped"] is None and topic["count"] == 30
+    assert topic["rate_hz"] == pytest.approx(250.0, rel=1e-3)
+    assert main(["inspect", str(log), "--lcm-types", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nope: LCM type folder not found" in err
+
+
+def test_inspect_of_a_raw_log_does_not_load_pinocchio(tmp_path: Path) -> None:
+    """The cartesian-PD Jacobians import pinocchio only when a log needs them (inspect start-up, issue 15)."""
+    import subprocess
+    import sys
+
+    log = write_log(tmp_path / "a.lcm", synthetic_streams())
+    probe = ("import sys\nfrom rina_logs.cli import main\nassert main(['inspect', sys.argv[1]]) == 0\n"
+             "print('pinocchio' in sys.modules)")  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", probe, str(log)], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert out.stdout.strip().splitlines()[-1] == "False"
 
 
 def test_bad_lcm_types_flag_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
