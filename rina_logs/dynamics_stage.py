@@ -99,10 +99,17 @@ def dynamics_inputs(run: Run, robot: RobotModel, *, foot_radius_m: float | None 
         raise ConfigError(f"dynamics alignment {alignment!r} unknown; use one of {list(ALIGNMENTS)}")
     if stance_prior not in STANCE_PRIORS:
         raise ConfigError(f"dynamics stance_prior {stance_prior!r} unknown; use one of {list(STANCE_PRIORS)}")
+    est = run.meta.stage("estimate")
+    counts = est is not None and est.params.get("foot_force_unit") == "counts"  # not newtons: no force split
     if stance_prior == "auto":
-        est = run.meta.stage("estimate")
-        counts = est is not None and est.params.get("foot_force_unit") == "counts"  # not newtons: no force split
         stance_prior = "foot_force" if run.has("foot_force") and not counts else "none"
+    if stance_prior == "foot_force" and counts:
+        # raw counts are contact-only (see the estimate stage's foot_force_use): no newton value to split by
+        raise ConfigError(
+            "stance_prior='foot_force' but the Run's foot_force is raw sensor counts, not newtons (contacts only); "
+            "use stance_prior 'none' or 'auto'",
+            path=run.path,
+        )
     if stance_prior == "foot_force" and not run.has("foot_force"):
         raise MissingField("stance_prior='foot_force' but the Run has no foot_force columns", path=run.path)
     stage = run.meta.stage("estimate")

@@ -172,7 +172,8 @@ def observability_warnings(run: Run) -> list[str]:
     why = "its foot sensors are raw counts, not newtons" if counts else "the Run has no foot-force channel"
     source = est.params.get("contact_source", "?") if est is not None else "?"
     return [
-        f"stance force split not observable: {why}; contacts came from {source} and the stance forces only "
-        "from the base wrench (minimum norm), so an unmodelled payload or link mass can show up as other, "
-        "phantom effects: confidence lowered, found effects need confirming on a log with foot forces"
+        f"contacts not measured: {why}; they were inferred from {source}, so every stance was widened for the "
+        "diagnosis (a foot wrongly taken as in swing would put its ground force into the residual as phantom "
+        "link masses; taken as in stance it only costs information): effects on the legs near touchdown and "
+        "lift-off are less observable, found effects need confirming on a log with foot forces"
     ]

@@ -93,11 +93,38 @@ def _derived_by_estimate(run: Run, group: str) -> bool:
     return False
 
 
-def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_guard_s: float = 0.01) -> Motion:
+def contacts_measured(run: Run, contact_col: str) -> bool:
+    """Return whether the Run's contact flags come from foot-force sensors in newtons (or the twin's ground truth)."""
+    if contact_col != "contact":
+        return True
+    est = run.meta.stage("estimate")
+    if est is None:
+        return True  # contact columns the log itself carries
+    return est.params.get("contact_source") == "foot_force" and est.params.get("foot_force_unit") != "counts"
+
+
+def widen_stance(contact: npt.NDArray[np.bool_], samples: int) -> npt.NDArray[np.bool_]:
+    """Return ``contact`` (N, 4) with every stance stretched by ``samples`` on both sides."""
+    if samples <= 0:
+        return contact
+    kernel = np.ones(2 * samples + 1)
+    wide = [np.convolve(contact[:, leg].astype(np.float64), kernel, mode="same") > 0.5 for leg in range(4)]
+    return np.stack(wide, axis=1)
+
+
+def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_guard_s: float = 0.01,
+                    uncertain_contact_margin_s: float = 0.03) -> Motion:  # fmt: skip
     """Return the Motion of a Run, preferring estimated signals and falling back to ground truth.
 
     Samples within ``transition_guard_s`` of a contact change are marked invalid: an impact is an impulse
     that any derivative smears over its window, onto samples whose contact flags no longer hold it.
+
+    Contacts the estimator inferred (from torques, raw counts or foot heights, not from force sensors in
+    newtons) are widened by ``uncertain_contact_margin_s`` on both sides of every stance. The residual projects
+    the stance feet's Jacobians out, so the two mistakes are not alike: a swing foot taken as in stance only
+    removes information, a stance foot taken as in swing puts its whole ground force into the residual, where
+    it reads as phantom link masses (a 1.5 kg payload on a log without foot forces showed as four link masses
+    before; widened, as a 1.48 kg payload).
     """
     sources: dict[str, str] = {}
     for need in ("q", "tau_cmd"):
@@ -157,6 +184,9 @@ def motion_from_run(run: Run, *, derivative_window_s: float = 0.01, transition_g
     )
     valid = np.all(np.isfinite(stacked), axis=1)
     contact = np.nan_to_num(contact_raw) > 0.5
+    if not contacts_measured(run, contact_col) and uncertain_contact_margin_s > 0:
+        contact = widen_stance(contact, round(uncertain_contact_margin_s / dt))
+        sources["contact"] = f"{contact_col} (inferred: stance widened by ±{uncertain_contact_margin_s * 1000:g} ms)"
     valid &= ~near_contact_change(contact, dt, transition_guard_s)
     return Motion(
         t=t,

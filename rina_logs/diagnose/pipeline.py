@@ -38,6 +38,7 @@ class DiagnoseConfig:
     command_period_s: float | None = None  # how long the controller holds a command; None: fitted in (0, dt]
     derivative_window_s: float = 0.01
     transition_guard_s: float = 0.01
+    uncertain_contact_margin_s: float = 0.03  # inferred contacts (no force sensors in N): stance widened by this
 
     def __post_init__(self) -> None:
         for name in self.effects:
@@ -49,6 +50,8 @@ class DiagnoseConfig:
                 f"transition_guard_s={self.transition_guard_s} must be in [0, 0.2] and "
                 f"derivative_window_s={self.derivative_window_s} in (0, 0.2]"
             )
+        if not 0.0 <= self.uncertain_contact_margin_s <= 0.2:
+            raise ConfigError(f"uncertain_contact_margin_s={self.uncertain_contact_margin_s} must be in [0, 0.2] s")
         if self.command_period_s is not None and not 0.0 < self.command_period_s <= 0.1:
             raise ConfigError(f"command_period_s={self.command_period_s} must be in (0, 0.1] s")
 
@@ -69,6 +72,7 @@ class DiagnoseConfig:
             "command_period_s": self.command_period_s,
             "derivative_window_s": self.derivative_window_s,
             "transition_guard_s": self.transition_guard_s,
+            "uncertain_contact_margin_s": self.uncertain_contact_margin_s,
         }
 
 
@@ -132,7 +136,10 @@ def diagnose_run(run: Run, robot: RobotModel, config: DiagnoseConfig | None = No
     config = config or DiagnoseConfig()
     nominal = with_declared_payload(robot, run.meta.payload)
     motion = motion_from_run(
-        run, derivative_window_s=config.derivative_window_s, transition_guard_s=config.transition_guard_s
+        run,
+        derivative_window_s=config.derivative_window_s,
+        transition_guard_s=config.transition_guard_s,
+        uncertain_contact_margin_s=config.uncertain_contact_margin_s,
     )
     terms = compute_terms(nominal, motion, zero_order_hold=config.zero_order_hold)
     set_command_shift(terms, config)

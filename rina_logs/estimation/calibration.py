@@ -20,6 +20,13 @@ the IMU can check is always a pair's joint reading; per-leg scales inside a pair
 and the two pairs' scales (the same on a robot with four equal legs) only weakly. A global scale is what the data
 tell apart; :mod:`rina_logs.diagnose.kinematic` reports a per-pair fit as a check.
 
+Which samples speak: each foot counts as the filter weighs it (:func:`rina_logs.estimation.slip.filter_weights`:
+a touching-down foot almost not at all) and slipping stance feet not at all. When a scale is applied: it must be a
+real effect (MIN_SCALE_EFFECT, 3 cluster-robust std) and predict windows it was not fitted on (leave-one-window-out
+residual at least MIN_CV_GAIN below the fit with the scale held at 1), so a scale that only explains the log on
+average does not pass. The causal track chooses among nominal, bias-only and scale + bias by the same kind of
+evidence, causally (each window predicted by the fit of the windows before it).
+
 Accelerometer scale is not fitted: at the accelerations of walking (< 2 m/s²) it is indistinguishable from the bias
 on the gravity axis and below the noise on the others. Gyro bias: the mean rate over standing still (all feet down,
 joints still), else the difference between the gyro and the IMU's own orientation over short windows.

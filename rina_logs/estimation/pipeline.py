@@ -174,6 +174,9 @@ class Estimator:
                                      "calibration": list(infos)}  # fmt: skip
         if any(i.get("foot_force_unit") == "counts" for i in infos):
             params["foot_force_unit"] = "counts"
+            # counts are not converted to newtons: a per-leg gain fitted to m (g + a_z) is not separable within a
+            # trot's diagonal pair (the pair always shares the load), and wrong newtons would bias the force split
+            params["foot_force_use"] = "contacts only (raw counts; dynamics and diagnosis do not read them as newtons)"
         return Estimate(groups=groups, segments=segs, notes=notes, params=params)
 
     def _segment(self, run: Run, a: int, b: int, dt: float, has: dict[str, bool], source: str,
@@ -328,7 +331,8 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
     if any(i.get("foot_force_unit") == "counts" for i in infos):
         out.append(
             "foot_force is not in newtons (raw sensor counts, judged from the data): contacts from a "
-            "per-leg swing/stance split of each leg's own readings"
+            "per-leg swing/stance split of each leg's own readings; the counts are used for contacts only "
+            "(the dynamics stage splits stance forces by minimum norm, not by them)"
         )
     for i in infos:
         if "leg_scale" in i:

@@ -232,7 +232,13 @@ def test_real_sensor_set_estimates_within_5cm_per_s(robot: RobotModel, tmp_path:
     assert stage is not None
     params, calib = stage.params, calibration(out)
     print("real sensors:", _rmse(out, "est_linvel"), _rmse(out, "est_linvel_causal"), calib)
-    assert params["foot_force_unit"] == "counts"
+    assert params["foot_force_unit"] == "counts" and str(params["foot_force_use"]).startswith("contacts only")
+    from rina_logs.dynamics_stage import dynamics_run
+
+    with pytest.raises(ConfigError, match="raw sensor counts, not newtons"):
+        dynamics_run(out, robot, stance_prior="foot_force")
+    dyn = dynamics_run(out, robot)[0].meta.stage("dynamics")
+    assert dyn is not None and dyn.params["stance_prior"] == "none"  # auto: counts are not a force split
     assert calib["imu_held_interpolated"] and calib["imu_held_share"] == pytest.approx(0.5, abs=0.01)
     assert calib["gyro_bias_fit"][2] == pytest.approx(0.002, abs=0.001)  # the twin's yaw-rate bias
     assert any("sample-and-held" in n for n in out.meta.notes) and any("counts" in n for n in out.meta.notes)
@@ -291,7 +297,7 @@ def test_diagnosis_warns_when_the_stance_force_split_is_not_observable(robot: Ro
     bare = Run(table=run.table.drop(columns=[c for c in run.table.columns if c.startswith("foot_force")]),
                meta=run.meta, path=run.path)  # fmt: skip
     (warning,) = observability_warnings(estimate_run(bare, robot))
-    assert "stance force split not observable" in warning and "no foot-force channel" in warning
+    assert "contacts not measured" in warning and "no foot-force channel" in warning
     assert "torque" in warning  # where the contacts came from instead
 
 
