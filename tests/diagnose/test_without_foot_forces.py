@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from rina_logs.diagnose.cases import payload_plant, twin_run
 from rina_logs.diagnose.kinematic import observability_warnings
 from rina_logs.diagnose.pipeline import DiagnoseConfig, diagnose_run
 from rina_logs.errors import ConfigError
 from rina_logs.estimation.pipeline import estimate_run
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run
+from tests.fixtures.diagnose_cases import payload_plant, twin_run
 
 MASS, COM = 1.5, (0.03, 0.0, 0.08)
 
