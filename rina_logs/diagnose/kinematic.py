@@ -26,8 +26,9 @@ import numpy.typing as npt
 
 from rina_logs.errors import MissingField
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
-from rina_logs.estimation.kalman import contact_trust
+from rina_logs.estimation.kalman import KalmanConfig, contact_trust
 from rina_logs.estimation.pipeline import GRAVITY, contact_point_offset
+from rina_logs.estimation.slip import filter_weights
 from rina_logs.orientation import normalize_quaternions, rotate, rotation_matrices
 from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel
@@ -72,7 +73,8 @@ def _inputs(run: Run, robot: RobotModel, foot_radius: float) -> tuple[FloatArray
     _, foot_vel = foot_measurements(rot, kin, dq[:, cols], run.array("est_angvel"))
     dt = float(np.median(np.diff(run.t)))
     trust = contact_trust(run.array("contact") > 0.5, dt, 0.02)
-    v_leg, ok = leg_velocity(foot_vel, trust)
+    # feet weighed as the estimator's filter weighs them: a touching-down foot (sliding on impact) almost not at all
+    v_leg, ok = leg_velocity(foot_vel, filter_weights(trust, KalmanConfig().swing_scale))
     acc = rotate(rot, run.array("imu_acc")) - np.array([0.0, 0.0, GRAVITY])
     return rot, v_leg, ok.astype(np.float64), acc, np.array([dt])
 

@@ -194,6 +194,10 @@ def test_slipping_floor_states_do_no_harm(robot: RobotModel, tmp_path: Path) -> 
     assert calib["leg_scale_applied"] == 1.0 and abs(calib["leg_scale"] - 1.0) < 0.01
     for group in ("est_linvel", "est_linvel_causal"):
         assert _rmse(with_states, group) <= 1.05 * _rmse(without, group) + 2e-4
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+
+    # nor does the diagnosis name a leg-odometry effect that is not there (it weighs the feet like the filter)
+    assert not any(e.found for e in diagnose_kinematics(with_states, robot))
 
 
 def test_slipping_stance_foot_is_gated_and_a_scale_is_not_slip() -> None:
