@@ -27,8 +27,9 @@ import numpy.typing as npt
 from rina_logs.effect_names import check_registry
 from rina_logs.errors import MissingField
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
-from rina_logs.estimation.kalman import contact_trust
+from rina_logs.estimation.kalman import KalmanConfig, contact_trust
 from rina_logs.estimation.pipeline import GRAVITY, contact_point_offset
+from rina_logs.estimation.slip import filter_weights
 from rina_logs.orientation import normalize_quaternions, rotate, rotation_matrices
 from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
 from rina_logs.robots.model import RobotModel
@@ -75,7 +76,8 @@ def _inputs(run: Run, robot: RobotModel, foot_radius: float) -> tuple[FloatArray
     _, foot_vel = foot_measurements(rot, kin, dq[:, cols], run.array("est_angvel"))
     dt = float(np.median(np.diff(run.t)))
     trust = contact_trust(run.array("contact") > 0.5, dt, 0.02)
-    v_leg, ok = leg_velocity(foot_vel, trust)
+    # feet weighed as the estimator's filter weighs them: a touching-down foot (sliding on impact) almost not at all
+    v_leg, ok = leg_velocity(foot_vel, filter_weights(trust, KalmanConfig().swing_scale))
     acc = rotate(rot, run.array("imu_acc")) - np.array([0.0, 0.0, GRAVITY])
     return rot, v_leg, ok.astype(np.float64), acc, np.array([dt])
 
@@ -175,7 +177,8 @@ def observability_warnings(run: Run) -> list[str]:
     why = "its foot sensors are raw counts, not newtons" if counts else "the Run has no foot-force channel"
     source = est.params.get("contact_source", "?") if est is not None else "?"
     return [
-        f"stance force split not observable: {why}; contacts came from {source} and the stance forces only "
-        "from the base wrench (minimum norm), so an unmodelled payload or link mass can show up as other, "
-        "phantom effects: confidence lowered, found effects need confirming on a log with foot forces"
+        f"contacts not measured: {why}; they were inferred from {source}, so every stance was widened for the "
+        "diagnosis (a foot wrongly taken as in swing would put its ground force into the residual as phantom "
+        "link masses; taken as in stance it only costs information): effects on the legs near touchdown and "
+        "lift-off are less observable, found effects need confirming on a log with foot forces"
     ]
