@@ -3,22 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shlex
 import sys
 from pathlib import Path
+from typing import Any, cast
 
+from rina_logs import __version__, execution
 from rina_logs._api import load_for_diagnosis
 from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.commands import command_help, deprecation_notes, error_line
-from rina_logs.commands.outputs import check_out_folder
+from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
-from rina_logs.diagnose.output import check_output_folder, diagnose_to_folder, run_names, write_summary
+from rina_logs.diagnose.output import check_output_folder, diagnose_into_folder, read_summary, run_names, write_summary
 from rina_logs.diagnose.pipeline import DiagnoseConfig
-from rina_logs.diagnose.report import RunReport
 from rina_logs.errors import ConfigError, RinaLogsError
 from rina_logs.robots.model import RobotModel, load_robot, robot_for
+from rina_logs.run import JSONValue
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -72,7 +75,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="seconds the controller holds each torque command (e.g. 0.002 for 500 Hz); default: fitted "
         "on the training blocks between 0 and the log's sample period",
     )
-    p.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing report in DIR (a rerun with the same Runs and options resumes: the "
+                   "Runs whose folders are current are not diagnosed again)")  # fmt: skip
+    execution.add_execution_args(p)
     add_where_args(p)
     p.set_defaults(func=run)
 
@@ -101,8 +107,17 @@ def _config(args: argparse.Namespace) -> DiagnoseConfig:
         )
 
 
+_ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): a model is loaded once
+
+
+def diagnose_one(path: Path, name: str, robot: Path | None, config: DiagnoseConfig, folder: Path) -> dict[str, Any]:
+    """Return one Run's diagnosis summary after writing its folder (the task a worker runs; a path in, a path out)."""
+    run_ = load_for_diagnosis(path)
+    return diagnose_into_folder(run_, robot_for(run_, robot, _ROBOTS), config, folder, name=name, source=str(path))
+
+
 def run(args: argparse.Namespace) -> int:
-    """Diagnose every RUN into --out; return 0, or 1 when some Runs failed."""
+    """Diagnose every RUN into --out through the execution layer; return 0, 1 when some Runs failed, 2 when all did."""
     if args.list_effects:
         return _list_effects()
     if (not args.runs and args.catalog is None) or args.out is None:
@@ -112,39 +127,54 @@ def run(args: argparse.Namespace) -> int:
         print("diagnose: no Run matches --where", file=sys.stderr)
         return 0
     out: Path = args.out
-    check_out_folder(out, force=True, inputs=args.runs)  # a file, or an input, as --out; then an old report
-    check_output_folder(out, args.force)
+    check_out_folder(out, force=True, inputs=args.runs)  # a file, or an input, as --out
     config = _config(args)
     if args.robot is not None:
         load_robot(args.robot)  # a bad --robot fails before any Run is read
-    cache: dict[str, RobotModel] = {}
-    command = reproducing_command(args)
-    reports: list[RunReport] = []
-    failures: list[str] = []
-    for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True):
-        try:
-            run_ = load_for_diagnosis(path)
-            rep = diagnose_to_folder(
-                run_,
-                robot_for(run_, args.robot, cache),
-                config,
-                out / name,
-                name=name,
-                source=str(path),
-                overwrite=args.force,
-            )
-        except RinaLogsError as err:
-            if len(args.runs) == 1:
-                raise
-            failures.append(error_line(err) if err.path is not None else f"{path}: {error_line(err)}")
-            print(f"error: {failures[-1]}", file=sys.stderr)
-            continue
-        reports.append(rep)
-        found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
-        print(f"{path}: {found}; held-out joint RMSE {rep.joint_rmse(False):.4f} -> {rep.joint_rmse(True):.4f} N*m")
-    write_summary(out, reports, failures, config, command, overwrite=args.force)
+    tasks = diagnose_tasks(args, config)
+    if not args.force and any(_stale(t) for t in tasks):
+        check_output_folder(out, args.force)  # an old report from other inputs or options needs --force
+    with removed_if_empty(out):
+        batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="diagnose",
+                                    on_outcome=_echo)  # fmt: skip
+        execution.report(batch, verb="diagnose")
+        summaries = [read_summary(t.output) if o.skipped and t.output else o.value
+                     for t, o in zip(tasks, batch.outcomes, strict=True) if o.error is None]  # fmt: skip
+        if not summaries:
+            return batch.exit_code()
+        failures = [str(o.error) for o in batch.failed]
+        write_summary(out, summaries, failures, config, reproducing_command(args), overwrite=True)
     print(f"report: {out / 'report.md'}")
-    return 1 if failures else 0
+    return batch.exit_code()
+
+
+def diagnose_tasks(args: argparse.Namespace, config: DiagnoseConfig) -> list[execution.Task]:
+    """Return one task per Run: it carries the Run's path, its folder and the options, never the data."""
+    config_json = cast("JSONValue", config.to_json())
+    params: dict[str, JSONValue] = {"stage": "diagnose", "version": __version__, "config": config_json,
+                                    "robot": str(args.robot)}  # fmt: skip
+    return [
+        execution.Task(str(path), diagnose_one, (path, name, args.robot, config, args.out / name),
+                       output=args.out / name, inputs=(path, *([args.robot] if args.robot else [])),
+                       params={**params, "name": name}, force=args.force, describe=error_line)
+        for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True)
+    ]  # fmt: skip
+
+
+def _echo(outcome: execution.Outcome) -> None:
+    """Print a finished Run's summary line, or its error."""
+    done = outcome.error is None and not outcome.skipped
+    execution.echo(dataclasses.replace(outcome, value=outcome.value["line"]) if done else outcome)
+
+
+def _stale(task: execution.Task) -> bool:
+    """Return whether the task's output exists but was not made from these inputs and options."""
+    if task.output is None or not task.output.exists():
+        return False
+    try:
+        return not execution.is_current(task)
+    except (RinaLogsError, OSError):  # an unreadable input: its task reports it by name
+        return False
 
 
 def reproducing_command(args: argparse.Namespace) -> str:

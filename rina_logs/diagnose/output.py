@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
 from rina_logs.diagnose.kinematic import KinematicEffect, diagnose_kinematics, observability_warnings
 from rina_logs.diagnose.pipeline import DiagnoseConfig, diagnose_run
-from rina_logs.diagnose.report import RunReport, report_markdown, write_plots
+from rina_logs.diagnose.report import RunReport, report_markdown, run_section, write_plots
 from rina_logs.errors import OutputExists, RinaLogsError
-from rina_logs.files import atomic_write_bytes
+from rina_logs.files import atomic_write_bytes, temp_prefix
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run, run_filename
+
+RECORD_FILE = "diagnosis.json"  # per Run folder: its results.json record, report section and summary line
 
 
 def diagnose_to_folder(
@@ -27,8 +33,13 @@ def diagnose_to_folder(
     name: str,
     source: str,
     overwrite: bool = False,
+    cli_dir: Path | None = None,
 ) -> RunReport:
-    """Return the report of one Run after writing its augmented model, params JSON and plots into ``out_dir``."""
+    """Return the report of one Run after writing its augmented model, params JSON and plots into ``out_dir``.
+
+    ``cli_dir`` is the folder the report's suggested commands name (default ``out_dir``; another one when
+    ``out_dir`` is a temporary folder that is renamed onto it afterwards).
+    """
     rd = diagnose_run(run, robot, config)
     effects = model_effects(rd.diagnosis.found)
     xml_path, json_path, edits = write_augmented(
@@ -59,8 +70,8 @@ def diagnose_to_folder(
             "augmented_model": f"{name}/{xml_path.name}",
             "params": f"{name}/{json_path.name}",
             # the commands the report suggests are run from the user's cwd, not from the report's
-            "augmented_model_cli": str(xml_path),
-            "params_cli": str(json_path),
+            "augmented_model_cli": str((cli_dir or out_dir) / xml_path.name),
+            "params_cli": str((cli_dir or out_dir) / json_path.name),
         },
         edits=edits,
         kinematic=_kinematic(run, robot),
@@ -72,9 +83,63 @@ def diagnose_to_folder(
     return rep
 
 
+def diagnose_into_folder(
+    run: Run, robot: RobotModel, config: DiagnoseConfig, folder: Path, *, name: str, source: str
+) -> dict[str, Any]:
+    """Return the Run's summary (``record``, ``section``, ``line``) after writing ``folder`` whole, atomically.
+
+    Everything is written into a temporary folder beside ``folder`` (named as ``temp_prefix`` names temp files,
+    so a killed writer's leftovers are swept), which then replaces ``folder``: a reader never sees half a Run's
+    outputs. The summary is small (a results.json record and some text); it is also kept in the folder as
+    ``RECORD_FILE`` so that a resumed batch reads it back instead of diagnosing the Run again.
+    """
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(folder), dir=folder.parent))
+    try:
+        rep = diagnose_to_folder(run, robot, config, tmp, name=name, source=source, overwrite=True, cli_dir=folder)
+        found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
+        summary: dict[str, Any] = {
+            # through JSON once, so that a fresh summary and one read back from RECORD_FILE are equal
+            "record": json.loads(json.dumps(rep.to_json(), default=float)),
+            "section": run_section(rep),
+            "line": f"{source}: {found}; held-out joint RMSE {rep.joint_rmse(False):.4f} -> "
+            f"{rep.joint_rmse(True):.4f} N*m",
+        }
+        atomic_write_bytes(tmp / RECORD_FILE, json.dumps(summary, indent=1).encode())
+        _replace_folder(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summary
+
+
+def _replace_folder(new: Path, folder: Path) -> None:
+    """Rename ``new`` onto ``folder``; an old ``folder`` is first renamed aside (a rename cannot replace a folder)."""
+    old: Path | None = None
+    if folder.exists():
+        old = folder.parent / f"{temp_prefix(folder)}old"
+        os.replace(folder, old)
+    os.replace(new, folder)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def read_summary(folder: Path) -> dict[str, Any]:
+    """Return the summary a finished ``diagnose_into_folder`` kept in ``folder``."""
+    path = folder / RECORD_FILE
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise OutputExists(f"not a finished diagnosis folder: {err}", path=folder) from None
+    if not isinstance(doc, dict) or not {"record", "section", "line"} <= doc.keys():
+        raise OutputExists(f"{RECORD_FILE} lacks 'record', 'section' or 'line'", path=folder)
+    return doc
+
+
 def _kinematic(run: Run, robot: RobotModel) -> list[KinematicEffect]:
     """Return the estimation-effect candidates of ``run`` (none when it carries no estimate to judge them on)."""
-    if not (run.has("est_quat") and run.has("contact") and run.has("dq")):
+    # the groups diagnose_kinematics reads: a Run without IMU or estimate is diagnosed for the dynamic effects alone
+    if not all(run.has(g) for g in ("est_quat", "contact", "dq", "imu_acc", "est_angvel", "q")):
         return []
     return diagnose_kinematics(run, robot)
 
@@ -92,12 +157,20 @@ def run_names(sources: Sequence[str]) -> list[str]:
 
 
 def write_summary(
-    out: Path, reports: list[RunReport], failures: list[str], config: DiagnoseConfig, command: str, *, overwrite: bool
+    out: Path,
+    summaries: Sequence[dict[str, Any]],
+    failures: list[str],
+    config: DiagnoseConfig,
+    command: str,
+    *,
+    overwrite: bool,
 ) -> None:
-    """Write report.md and results.json at the top of ``out``."""
-    doc = {"command": command, "config": config.to_json(), "runs": [r.to_json() for r in reports], "failures": failures}
+    """Write report.md and results.json at the top of ``out`` from the Runs' summaries (``diagnose_into_folder``)."""
+    runs = [s["record"] for s in summaries]
+    doc = {"command": command, "config": config.to_json(), "runs": runs, "failures": failures}
     atomic_write_bytes(out / "results.json", json.dumps(doc, indent=2, default=float).encode(), overwrite=overwrite)
-    atomic_write_bytes(out / "report.md", report_markdown(reports, command, failures).encode(), overwrite=overwrite)
+    text = report_markdown([str(s["section"]) for s in summaries], command, failures)
+    atomic_write_bytes(out / "report.md", text.encode(), overwrite=overwrite)
 
 
 def check_output_folder(out: Path, overwrite: bool) -> None:
@@ -106,4 +179,7 @@ def check_output_folder(out: Path, overwrite: bool) -> None:
         raise OutputExists("the output folder already holds a diagnosis", path=out)
 
 
-__all__ = ["RinaLogsError", "check_output_folder", "diagnose_to_folder", "run_names", "write_summary"]
+__all__ = [
+    "RECORD_FILE", "RinaLogsError", "check_output_folder", "diagnose_into_folder", "diagnose_to_folder",
+    "read_summary", "run_names", "write_summary",
+]  # fmt: skip

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -189,8 +190,8 @@ def _change(before: float, after: float) -> str:
     return f"{(after - before) / before:+.0%}" if before > 0 else "-"
 
 
-def report_markdown(reports: list[RunReport], command: str, failures: list[str]) -> str:
-    """Return the whole report.md."""
+def report_markdown(sections: Sequence[str], command: str, failures: list[str]) -> str:
+    """Return the whole report.md from the Runs' sections (``run_section``)."""
     head = [
         "# rina-logs diagnose",
         "",
@@ -208,7 +209,7 @@ def report_markdown(reports: list[RunReport], command: str, failures: list[str])
     ]
     if failures:
         head += ["**Runs that failed:**", ""] + [f"- {f}" for f in failures] + [""]
-    return "\n".join(head + [run_section(r) for r in reports])
+    return "\n".join(head + list(sections))
 
 
 def write_plots(rep: RunReport, out_dir: Path, *, overwrite: bool) -> None:

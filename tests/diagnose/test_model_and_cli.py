@@ -191,7 +191,7 @@ def test_cli_bad_options_are_one_line_errors(
 def test_cli_missing_run_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["diagnose", str(tmp_path / "missing.parquet"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "missing.parquet: no such Run file" in err and len(err.strip().splitlines()) == 1
+    assert "missing.parquet: no such" in err and len(err.strip().splitlines()) == 1
 
 
 def test_physics_compensator_runs_in_the_twin_loop(tmp_path: Path) -> None:
