@@ -34,6 +34,7 @@ from typing import Any
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
 from rina_logs.files import atomic_write, atomic_write_bytes, sha256_file
 from rina_logs.run import JSONValue
+from rina_logs.threads import blas_threads
 
 SCHEDULER_ENV = "RINA_LOGS_SCHEDULER"
 JOBS_ENV = "RINA_LOGS_JOBS"  # default --jobs (e.g. 1 in a test suite that must not start clusters)
@@ -183,9 +184,7 @@ def execute(task: Task) -> Outcome:
             _write_sidecar(task.output, fp, "running")
         # one BLAS/OpenMP thread, as dask's nanny gives its workers: a multi-threaded BLAS sums in another order,
         # and a twin trial amplifies that last-bit difference, so results would depend on where a task ran
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=1):
+        with blas_threads(1):
             value = task.func(*task.args)
         if task.output is not None and fp is not None:
             _write_sidecar(task.output, fp, "done")

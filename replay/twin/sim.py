@@ -29,6 +29,7 @@ from rina_logs.replay.twin.presets import controller_config, get_preset
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
+from rina_logs.threads import one_blas_thread
 
 with requires_extra("twin"):
     import mujoco
@@ -170,6 +171,7 @@ class _ResidualProbe:
         return y
 
 
+@one_blas_thread  # bit-reproducible wherever it runs: a batch worker, the serial CLI, a notebook
 def simulate(
     scenario: Scenario,
     *,
