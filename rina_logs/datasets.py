@@ -158,7 +158,12 @@ def _short_split(t: FloatArray, options: DatasetOptions, seed: int) -> tuple[np.
     return keep & ~val, keep & val
 
 
-def _run_rows(run: Run, index: int, cond: int, options: DatasetOptions) -> dict[str, pd.DataFrame]:
+def run_rows(run: Run, index: int, options: DatasetOptions) -> dict[str, pd.DataFrame]:
+    """Return one Run's (train, val) rows: columns ``run``, ``t``, ``x_<feature>``…, ``y_<joint>``… (no condition).
+
+    The split's seed is ``options.seed`` and the Run's ``index`` in the dataset (its place among the inputs,
+    whoever builds it), so a dataset is the same however its Runs' rows were made.
+    """
     x = build_features(run, options.features)
     if not run.has("res"):
         raise MissingField("Run has no residual columns res_*; run `rina-logs estimate` on it first", path=run.path)
@@ -167,11 +172,7 @@ def _run_rows(run: Run, index: int, cond: int, options: DatasetOptions) -> dict[
         i = int(np.flatnonzero(~np.isfinite(y).all(axis=1))[0])
         raise MissingField(f"residual res_* is not finite at row {i}", path=run.path)
     names = feature_spec(options.features).names(run.joints)
-    cols: dict[str, Any] = {
-        "run": np.full(len(run), index, np.int32),
-        "t": run.t,
-        "condition": np.full(len(run), cond, np.int16),
-    }
+    cols: dict[str, Any] = {"run": np.full(len(run), index, np.int32), "t": run.t}
     cols.update({f"x_{n}": x[:, i] for i, n in enumerate(names)})
     cols.update({f"y_{j}": y[:, i] for i, j in enumerate(run.joints)})
     frame = pd.DataFrame(cols)
@@ -179,26 +180,67 @@ def _run_rows(run: Run, index: int, cond: int, options: DatasetOptions) -> dict[
     return {"train": frame[train], "val": frame[val]}
 
 
-def _check_runs(runs: Sequence[Run]) -> dict[str, Any]:
-    first = runs[0]
-    for run in runs:
-        if not run.meta.payload.declared:
+def run_record(run: Run, rows: dict[str, pd.DataFrame], options: DatasetOptions) -> dict[str, Any]:
+    """Return the Run's entry of ``dataset.json``'s ``runs`` (path, sha256, condition, sample counts, sources)."""
+    return {
+        "path": str(run.path) if run.path else "", "sha256": sha256_file(run.path) if run.path else "",
+        "condition": run.meta.payload.label, "samples": len(run), "seconds": float(run.t[-1]),
+        "train": len(rows["train"]), "val": len(rows["val"]), "sources": feature_sources(run, options.features),
+        **({"twin_version": v} if (v := recorded_twin_version(run)) else {}),
+    }  # fmt: skip
+
+
+def check_declared(run: Run) -> None:
+    """Raise ConfigError when the Run's payload is undeclared (it cannot be a training condition)."""
+    if not run.meta.payload.declared:
+        raise ConfigError(
+            "payload is undeclared: a training condition needs a payload label, declared at import",
+            path=run.path,
+            parameter="payload",
+        )
+
+
+@dataclass(frozen=True)
+class RunPart:
+    """What a dataset needs of one Run: its rows, its dataset.json entry and the facts checked across Runs."""
+
+    rows: dict[str, pd.DataFrame]
+    record: dict[str, Any]
+    mass_kg: float | None
+    offset_m: list[float] | None
+    joints: list[str]
+    robot: dict[str, Any]
+
+
+def run_part(run: Run, index: int, options: DatasetOptions) -> RunPart:
+    """Return the part of the dataset that comes from ``run`` alone."""
+    check_declared(run)
+    rows = run_rows(run, index, options)
+    rob = run.meta.robot
+    return RunPart(rows, run_record(run, rows, options), run.meta.payload.mass_kg, _listed(run.meta.payload.offset_m),
+                   list(run.joints), {"name": rob.name, "model_sha256": rob.model_sha256,
+                                      "joint_names": list(rob.joint_names)})  # fmt: skip
+
+
+def _listed(values: Sequence[float] | None) -> list[float] | None:
+    return None if values is None else list(values)
+
+
+def _check_parts(parts: Sequence[RunPart]) -> dict[str, Any]:
+    first = parts[0]
+    for part in parts:
+        where = part.record["path"] or None
+        if part.joints != first.joints:
+            raise SchemaError(f"joint names {part.joints} differ from {first.joints} of {first.record['path']}",
+                              path=where)  # fmt: skip
+        a, b = part.robot, first.robot
+        if (a["name"], a["model_sha256"]) != (b["name"], b["model_sha256"]):
             raise ConfigError(
-                "payload is undeclared: a training condition needs a payload label, declared at import",
-                path=run.path,
-                parameter="payload",
+                f"robot {a['name']!r} (sha256 {a['model_sha256'][:12]}) differs from {b['name']!r} "
+                f"(sha256 {b['model_sha256'][:12]}) of {first.record['path']}",
+                path=where,
             )
-        if run.joints != first.joints:
-            raise SchemaError(f"joint names {run.joints} differ from {first.joints} of {first.path}", path=run.path)
-        a, b = run.meta.robot, first.meta.robot
-        if (a.name, a.model_sha256) != (b.name, b.model_sha256):
-            raise ConfigError(
-                f"robot {a.name!r} (sha256 {a.model_sha256[:12]}) differs from {b.name!r} "
-                f"(sha256 {b.model_sha256[:12]}) of {first.path}",
-                path=run.path,
-            )
-    rob = first.meta.robot
-    return {"name": rob.name, "model_sha256": rob.model_sha256, "joint_names": list(rob.joint_names)}
+    return first.robot
 
 
 def _parquet_bytes(df: pd.DataFrame) -> bytes:
@@ -217,43 +259,42 @@ def build_dataset(
     target = Path(out)
     if target.exists() and any(target.iterdir()) and not overwrite:
         raise OutputExists("dataset folder exists and is not empty", path=target)
-    robot = _check_runs(runs)
-    conditions = sorted({r.meta.payload.label for r in runs})
-    parts: dict[str, list[pd.DataFrame]] = {s: [] for s in SPLITS}
-    run_info: list[dict[str, Any]] = []
+    for run in runs:
+        check_declared(run)
+    return assemble_dataset([run_part(run, i, options) for i, run in enumerate(runs)], target, options)
+
+
+def assemble_dataset(parts: Sequence[RunPart], target: Path, options: DatasetOptions) -> Dataset:
+    """Return the dataset written into ``target`` from its Runs' parts (in dataset order): the part across Runs.
+
+    Conditions (sorted payload labels), normalisation statistics of the train split, files and hashes.
+    """
+    if not parts:
+        raise ConfigError("no Runs given")
+    robot = _check_parts(parts)
+    conditions = sorted({p.record["condition"] for p in parts})
+    tables_parts: dict[str, list[pd.DataFrame]] = {s: [] for s in SPLITS}
     cond_info: dict[str, dict[str, Any]] = {}
-    for i, run in enumerate(runs):
-        label = run.meta.payload.label
-        rows = _run_rows(run, i, conditions.index(label), options)
+    for part in parts:
+        label = part.record["condition"]
         for s in SPLITS:
-            parts[s].append(rows[s])
-        run_info.append({
-            "path": str(run.path) if run.path else "", "sha256": sha256_file(run.path) if run.path else "",
-            "condition": label, "samples": len(run), "seconds": float(run.t[-1]),
-            "train": len(rows["train"]), "val": len(rows["val"]), "sources": feature_sources(run, options.features),
-            **({"twin_version": v} if (v := recorded_twin_version(run)) else {}),
-        })  # fmt: skip
+            rows = part.rows[s].copy()
+            rows.insert(2, "condition", np.full(len(rows), conditions.index(label), np.int16))
+            tables_parts[s].append(rows)
         info = cond_info.setdefault(
-            label,
-            {
-                "mass_kg": run.meta.payload.mass_kg,
-                "offset_m": run.meta.payload.offset_m,
-                "runs": 0,
-                "train": 0,
-                "val": 0,
-                "seconds": 0.0,
-            },
+            label, {"mass_kg": part.mass_kg, "offset_m": part.offset_m, "runs": 0, "train": 0, "val": 0, "seconds": 0.0}
         )
         info["runs"] += 1
-        info["train"] += len(rows["train"])
-        info["val"] += len(rows["val"])
-        info["seconds"] += float(run.t[-1])
-    tables = {s: pd.concat(parts[s], ignore_index=True) for s in SPLITS}
-    names = feature_spec(options.features).names(runs[0].joints)
+        info["train"] += part.record["train"]
+        info["val"] += part.record["val"]
+        info["seconds"] += part.record["seconds"]
+    tables = {s: pd.concat(tables_parts[s], ignore_index=True) for s in SPLITS}
+    joints = parts[0].joints
+    names = feature_spec(options.features).names(joints)
     if len(tables["train"]) < 2:
         raise ConfigError(f"the train split has {len(tables['train'])} samples; give longer Runs or a smaller block_s")
     x = tables["train"][[f"x_{n}" for n in names]].to_numpy(np.float64)
-    y = tables["train"][[f"y_{j}" for j in runs[0].joints]].to_numpy(np.float64)
+    y = tables["train"][[f"y_{j}" for j in joints]].to_numpy(np.float64)
     norm = {
         "x_mean": x.mean(0).tolist(),
         "x_std": np.maximum(x.std(0), STD_FLOOR).tolist(),
@@ -265,17 +306,17 @@ def build_dataset(
     meta = DatasetMeta(
         features=options.features,
         feature_names=names,
-        joints=list(runs[0].joints),
+        joints=list(joints),
         conditions=conditions,
         condition_info=cond_info,
-        runs=run_info,
+        runs=[p.record for p in parts],
         robot=robot,
         normalisation=norm,
         split=dataclasses.asdict(options),
         files=files,
         dataset_hash=hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest(),
     )
-    inputs = [r.path for r in runs if r.path is not None]
+    inputs = [p.record["path"] for p in parts if p.record["path"]]
     for name, blob in blobs.items():
         atomic_write_bytes(target / name, blob, inputs=inputs)
     atomic_write_bytes(target / "dataset.json", json.dumps(dataclasses.asdict(meta), indent=1).encode(), inputs=inputs)

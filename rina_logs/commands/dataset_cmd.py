@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
+import shutil
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
+from rina_logs import __version__, execution
 from rina_logs.catalog import add_where_args, select_runs
-from rina_logs.commands import command_help
-from rina_logs.commands.outputs import check_new_folder, runs_in
-from rina_logs.datasets import DatasetOptions, build_dataset_from_paths, load_dataset
+from rina_logs.commands import command_help, error_line
+from rina_logs.commands.outputs import check_new_folder, removed_if_empty, runs_in
+from rina_logs.dataset_batch import PARTS_DIR, part_path, read_part, write_part
+from rina_logs.datasets import DatasetOptions, assemble_dataset, load_dataset
 from rina_logs.errors import ConfigError
 from rina_logs.features import FEATURES
+from rina_logs.run import JSONValue
 
 
 def register(sub: Any) -> None:
@@ -47,6 +54,7 @@ def register(sub: Any) -> None:
     )
     build.add_argument("--seed", type=int, default=0, help="seed of the block assignment (0)")
     build.add_argument("--force", action="store_true", help="replace an existing dataset folder")
+    execution.add_execution_args(build)
     add_where_args(build)
     build.set_defaults(func=run_build)
     info = actions.add_parser(
@@ -59,15 +67,37 @@ def register(sub: Any) -> None:
 
 
 def run_build(args: argparse.Namespace) -> int:
-    """Build the dataset and print one line per condition; return the exit code."""
+    """Build the dataset (each Run's part a task of the execution layer) and print one line per condition.
+
+    Return 0; 1 when some Runs failed (the dataset is not written; their parts are kept for the rerun); 2 when all
+    did, or on bad usage.
+    """
     options = DatasetOptions(
         features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
     )
     runs = select_runs(runs_in(args.runs), args.where, args.catalog)
     if not runs:
         raise ConfigError(f"--where {args.where!r}: no Run matches")
-    check_new_folder(Path(args.out), force=args.force, inputs=runs)
-    ds = build_dataset_from_paths(runs, args.out, options, overwrite=args.force)
+    out = Path(args.out)
+    check_new_folder(out, force=args.force, inputs=runs, ignore=(PARTS_DIR,))  # an interrupted build resumes
+    params: dict[str, JSONValue] = {"stage": "dataset-part", "version": __version__,
+                                    "options": cast("JSONValue", dataclasses.asdict(options))}  # fmt: skip
+    tasks = [execution.Task(str(p), write_part, (p, i, options, part_path(out, i, p)), output=part_path(out, i, p),
+                            inputs=(p,), params={**params, "index": i}, force=args.force, describe=error_line)
+             for i, p in enumerate(runs)]  # fmt: skip
+    with removed_if_empty(out):
+        batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="dataset build",
+                                    on_outcome=lambda o: execution.echo(o) if o.error else None)  # fmt: skip
+        execution.report(batch, verb="dataset build")
+        if batch.failed:
+            with contextlib.suppress(OSError):  # nothing kept when no part was made
+                (out / PARTS_DIR).rmdir()
+            if batch.exit_code() == 1:
+                print(f"dataset build: {len(batch.failed)} of {len(tasks)} Run(s) failed; {out} was not written "
+                      "(a rerun makes only the missing parts)", file=sys.stderr)  # fmt: skip
+            return batch.exit_code()
+        ds = assemble_dataset([read_part(part_path(out, i, p)) for i, p in enumerate(runs)], out, options)
+    shutil.rmtree(out / PARTS_DIR, ignore_errors=True)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")
     print(f"wrote {ds.path} ({ds.meta.features}: d = {len(ds.meta.feature_names)}, hash {ds.meta.dataset_hash[:12]})")

@@ -10,7 +10,7 @@ the command created when nothing was written into it.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError, UnsupportedFormat
@@ -59,17 +59,20 @@ def check_out_folder(
             raise OutputExists("output exists", path=target)  # the CLI adds "; pass --force to replace it"
 
 
-def check_new_folder(out: Path, *, force: bool, inputs: Sequence[Path | str] = (), flag: str = "--out") -> None:
+def check_new_folder(
+    out: Path, *, force: bool, inputs: Sequence[Path | str] = (), flag: str = "--out", ignore: Collection[str] = ()
+) -> None:
     """Check a folder that is itself the output (a model, a dataset); return None or raise ``OutputExists``.
 
-    An existing empty folder is taken as it is; one with files in it needs ``force``.
+    An existing empty folder is taken as it is; one with files in it needs ``force``. Entries named in ``ignore``
+    (an interrupted build's own work folder) do not count.
     """
     if out.exists() and not out.is_dir():
         raise OutputExists(
             f"{flag} names an existing file, but it must be a folder; give a folder name", path=out, replaceable=False
         )
     _not_an_input(out, [Path(p) for p in inputs], flag)
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir() and any(p.name not in ignore for p in out.iterdir()) and not force:
         raise OutputExists("output folder exists", path=out)
 
 

@@ -49,7 +49,7 @@ def test_build_train_and_info(run_dir: Path, tmp_path: Path, capsys: pytest.Capt
     ("argv", "message"),
     [
         (["dataset", "build", "{undeclared}", "--out", "{tmp}/d"], "undeclared.parquet: payload is undeclared"),
-        (["dataset", "build", "{missing}", "--out", "{tmp}/d"], "no such Run file"),
+        (["dataset", "build", "{missing}", "--out", "{tmp}/d"], "none.parquet: no such file"),
         (["dataset", "build", "{good}", "--out", "{tmp}/d", "--val-fraction", "1.5"], "val_fraction must be in"),
         (["train", "mlp", "{tmp}", "--out", "{tmp}/m"], "not a dataset folder: dataset.json is missing"),
         (["evaluate", "{tmp}", "--out", "{tmp}/e"], "give at least one MODEL folder and then the DATASET folder"),
