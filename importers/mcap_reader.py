@@ -124,14 +124,7 @@ class McapFileReader:
             except _Unreadable as err:
                 return _recovered_summary(path, err)
             try:
-                for schema, channel, message in reader.iter_messages(log_time_order=False):
-                    ts = topics.get(channel.id)
-                    if ts is None:
-                        ts = topics[channel.id] = _topic_summary(schema, channel, decoders.get(schema, channel))
-                    ts.count += 1
-                    t = message.log_time
-                    ts.first_ns = t if ts.first_ns is None else min(ts.first_ns, t)
-                    ts.last_ns = t if ts.last_ns is None else max(ts.last_ns, t)
+                _count_messages(reader.iter_messages(log_time_order=False), decoders, topics)
                 summary = reader.get_summary()
             except _ERRORS as err:
                 return _recovered_summary(path, CorruptLog(f"cannot read MCAP: {_why(err)}", path=path))
@@ -140,18 +133,7 @@ class McapFileReader:
                 if cid not in topics:
                     schema = summary.schemas.get(channel.schema_id)
                     topics[cid] = _topic_summary(schema, channel, decoders.get(schema, channel))
-        listed = sorted(topics.values(), key=lambda t: (t.topic, t.msgtype))
-        firsts = [t.first_ns for t in listed if t.first_ns is not None]
-        lasts = [t.last_ns for t in listed if t.last_ns is not None]
-        notes = [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
-        return LogSummary(
-            path=path,
-            format="mcap",
-            topics=listed,
-            start_ns=min(firsts) if firsts else None,
-            end_ns=max(lasts) if lasts else None,
-            notes=notes,
-        )
+        return _listing(path, topics, [])
 
     def extract(self, path: Path, tmap: TopicMap, *, spill: Path | None = None) -> Extracted:
         """Return the arrays ``tmap`` asks for (into folder ``spill`` when given); undecodable channels are skipped.
@@ -248,7 +230,15 @@ def _recovered_summary(path: Path, err: CorruptLog) -> LogSummary:
     rec = _recover(path, err)
     decoders = _Decoders()
     topics: dict[int, TopicSummary] = {}
-    for schema, channel, message in _recovered_messages(rec):
+    _count_messages(_recovered_messages(rec), decoders, topics)
+    return _listing(path, topics, [rec.note(path)])
+
+
+def _count_messages(
+    records: Iterable[tuple[Schema | None, Channel, Message]], decoders: _Decoders, topics: dict[int, TopicSummary]
+) -> None:
+    """Count each channel's messages and widen its first/last stamps in ``topics`` (a clean or a recovered read)."""
+    for schema, channel, message in records:
         ts = topics.get(channel.id)
         if ts is None:
             ts = topics[channel.id] = _topic_summary(schema, channel, decoders.get(schema, channel))
@@ -256,10 +246,14 @@ def _recovered_summary(path: Path, err: CorruptLog) -> LogSummary:
         t = message.log_time
         ts.first_ns = t if ts.first_ns is None else min(ts.first_ns, t)
         ts.last_ns = t if ts.last_ns is None else max(ts.last_ns, t)
+
+
+def _listing(path: Path, topics: dict[int, TopicSummary], notes: list[str]) -> LogSummary:
+    """Return the summary of the counted ``topics``, sorted by name, spanning their stamps; skipped ones noted."""
     listed = sorted(topics.values(), key=lambda t: (t.topic, t.msgtype))
     firsts = [t.first_ns for t in listed if t.first_ns is not None]
     lasts = [t.last_ns for t in listed if t.last_ns is not None]
-    notes = [rec.note(path)] + [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
+    notes = notes + [f"channel {t.topic!r} skipped: {t.skipped}" for t in listed if t.skipped]
     return LogSummary(path=path, format="mcap", topics=listed, start_ns=min(firsts) if firsts else None,
                       end_ns=max(lasts) if lasts else None, notes=notes)  # fmt: skip
 

@@ -201,22 +201,24 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         "twin": scenario.twin,
     }
     return TrialResult(
-        trial.condition,
-        trial.terrain,
-        trial.method.spec,
-        trial.method.label,
-        trial.seed,
-        rmse.linear,
-        rmse.angular,
-        lin_axes,
-        ang_axes,
-        bool(log.fell),
-        log.fell_at,
-        float(log.duration),
-        time.perf_counter() - start,
-        residual,
+        **_identity(trial),
+        linear=rmse.linear,
+        angular=rmse.angular,
+        linear_axes=lin_axes,
+        angular_axes=ang_axes,
+        fell=bool(log.fell),
+        fell_at=log.fell_at,
+        sim_seconds=float(log.duration),
+        wall_seconds=time.perf_counter() - start,
+        residual_rmse=residual,
         extra=paper,
     )
+
+
+def _identity(trial: Trial) -> dict[str, Any]:
+    """Return the fields of a TrialResult that say which trial it is (the same for a result and a failure)."""
+    return {"condition": trial.condition, "terrain": trial.terrain, "method": trial.method.spec,
+            "label": trial.method.label, "seed": trial.seed}  # fmt: skip
 
 
 def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
@@ -229,23 +231,8 @@ def _safe_trial(args: tuple[Trial, AdaptationConfig]) -> TrialResult:
 
 def _failed(trial: Trial, error: str) -> TrialResult:
     nan = math.nan
-    return TrialResult(
-        trial.condition,
-        trial.terrain,
-        trial.method.spec,
-        trial.method.label,
-        trial.seed,
-        nan,
-        nan,
-        [nan] * 3,
-        [nan] * 3,
-        False,
-        None,
-        0.0,
-        0.0,
-        None,
-        error,
-    )
+    return TrialResult(**_identity(trial), linear=nan, angular=nan, linear_axes=[nan] * 3, angular_axes=[nan] * 3,
+                       fell=False, fell_at=None, sim_seconds=0.0, wall_seconds=0.0, error=error)  # fmt: skip
 
 
 def trial_name(trial: Trial) -> str:

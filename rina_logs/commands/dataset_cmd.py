@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any, cast
 
 from rina_logs import __version__, execution
-from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.commands import command_help, error_line
-from rina_logs.commands.outputs import check_new_folder, removed_if_empty, runs_in
+from rina_logs.commands.outputs import check_new_folder, removed_if_empty
+from rina_logs.commands.selection import add_run_selection_args, select_runs_from_args
 from rina_logs.dataset_batch import PARTS_DIR, part_path, read_part, write_part
 from rina_logs.datasets import DatasetOptions, assemble_dataset, load_dataset
 from rina_logs.errors import ConfigError
@@ -35,8 +35,7 @@ def register(sub: Any) -> None:
         description="Build DATASET/{train,val}.parquet + dataset.json from residual Runs (output of "
                     "`rina-logs estimate`). Runs with an undeclared payload are refused.",
     )  # fmt: skip
-    build.add_argument("runs", nargs="*", metavar="RUN",
-                       help="residual Run Parquet files, or folders of them (none with --catalog)")  # fmt: skip
+    add_run_selection_args(build, runs_help="residual Run Parquet files, or folders of them (none with --catalog)")
     build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
     build.add_argument(
         "--features",
@@ -54,8 +53,6 @@ def register(sub: Any) -> None:
     )
     build.add_argument("--seed", type=int, default=0, help="seed of the block assignment (0)")
     build.add_argument("--force", action="store_true", help="replace an existing dataset folder")
-    execution.add_execution_args(build)
-    add_where_args(build)
     build.set_defaults(func=run_build)
     info = actions.add_parser(
         "info",
@@ -75,7 +72,7 @@ def run_build(args: argparse.Namespace) -> int:
     options = DatasetOptions(
         features=args.features, val_fraction=args.val_fraction, block_s=args.block_s, gap_s=args.gap_s, seed=args.seed
     )
-    runs = select_runs(runs_in(args.runs), args.where, args.catalog)
+    runs = select_runs_from_args(args)
     if not runs:
         raise ConfigError(f"--where {args.where!r}: no Run matches")
     out = Path(args.out)

@@ -5,15 +5,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import shlex
-import sys
 from pathlib import Path
 from typing import Any, cast
 
 from rina_logs import __version__, execution
 from rina_logs._api import load_for_diagnosis
-from rina_logs.catalog import add_where_args, select_runs
 from rina_logs.commands import command_help, deprecation_notes, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
+from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
@@ -35,7 +34,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "with plausible parameters, and judges it on held-out blocks. Writes DIR/report.md, DIR/results.json and, "
         "per Run, DIR/<run>/augmented.xml, params.json (usable as `--compensator physics:params.json`) and plots.",
     )
-    p.add_argument("runs", nargs="*", type=Path, metavar="RUN", help="Runs (.parquet) or raw logs")
+    add_run_selection_args(p, runs_help="Runs (.parquet) or raw logs; none with --catalog: every catalogued Run "
+                           "--where selects")  # fmt: skip
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder")
     p.add_argument("--robot", type=Path, metavar="PATH", help="nominal robot model (MJCF/URDF), default bundled Go1")
     p.add_argument("--effects", metavar="A,B", help="comma-separated effects to test (default: all)")
@@ -78,8 +78,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an existing report in DIR (a rerun with the same Runs and options resumes: the "
                    "Runs whose folders are current are not diagnosed again)")  # fmt: skip
-    execution.add_execution_args(p)
-    add_where_args(p)
     p.set_defaults(func=run)
 
 
@@ -122,10 +120,9 @@ def run(args: argparse.Namespace) -> int:
         return _list_effects()
     if (not args.runs and args.catalog is None) or args.out is None:
         raise ConfigError("give at least one RUN (or --catalog FILE) and --out DIR (or --list-effects)")
-    args.runs = select_runs(list(args.runs), args.where, args.catalog)
+    args.runs = select_runs_from_args(args, raw_logs=True)
     if not args.runs:
-        print("diagnose: no Run matches --where", file=sys.stderr)
-        return 0
+        return no_match("diagnose")
     out: Path = args.out
     check_out_folder(out, force=True, inputs=args.runs)  # a file, or an input, as --out
     config = _config(args)

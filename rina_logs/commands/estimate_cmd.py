@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
 from rina_logs import execution
 from rina_logs._api import estimate_with_notes
 from rina_logs._version import __version__
-from rina_logs.catalog import add_where_args, select_runs
-from rina_logs.commands import EXIT_OK, command_help, error_line
-from rina_logs.commands.outputs import check_out_folder, runs_in
+from rina_logs.commands import command_help, error_line
+from rina_logs.commands.outputs import check_out_folder
+from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
@@ -32,9 +31,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "stages 'estimate' and 'dynamics'. A Run without tau_cmd gets the state estimate and a_act only (a note "
         "says so). Inputs are never modified. Exit code 0: all done; 1: some failed; 2: all failed or bad usage.",
     )
-    p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
-                   help="canonical Run files (.parquet) or folders of them; none with --catalog: every catalogued "
-                   "Run --where selects")  # fmt: skip
+    add_run_selection_args(p, runs_help="canonical Run files (.parquet) or folders of them; none with --catalog: "
+                           "every catalogued Run --where selects")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
@@ -91,8 +89,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "default: when the Run has them) or use the minimum-norm split ('none')",
     )
     p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
-    execution.add_execution_args(p)
-    add_where_args(p)
     p.set_defaults(func=run)
 
 
@@ -131,12 +127,11 @@ def estimate_one(path: Path, target: Path, args: argparse.Namespace, config: Est
 def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
-    runs = select_runs(runs_in(args.runs), args.where, args.catalog)
+    runs = select_runs_from_args(args)
     # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
     check_out_folder(args.out, force=True, inputs=runs, targets=[args.out / run_filename(p.stem) for p in runs])
     if not runs:
-        print("estimate: no Run matches --where", file=sys.stderr)
-        return EXIT_OK
+        return no_match("estimate")
     params: dict[str, JSONValue] = {
         "stage": "estimate", "version": __version__, "config": repr(config), "kalman": args.kalman,
         "alignment": args.alignment, "stance_prior": args.stance_prior, "robot": str(args.robot),
