@@ -15,7 +15,10 @@ class RinaLogsError(Exception):
     """Root of all errors rina-logs raises for bad input, bad configuration or bad models."""
 
     def __init__(self, message: str, *, path: str | Path | None = None, parameter: str | None = None) -> None:
-        self.path = None if path is None else Path(path)
+        # a URL stays as given: Path() would fold its "//" ("s3://b/k" -> "s3:/b/k")
+        self.path: Path | str | None = (
+            None if path is None else path if isinstance(path, str) and "://" in path else Path(path)
+        )
         self.detail = message
         self.parameter = parameter  # e.g. "adapt_s": the argument to change; the CLI says which option that is
         super().__init__(f"{self.path}: {message}" if self.path is not None else message)

@@ -11,12 +11,13 @@ from rina_logs._api import estimate_with_notes
 from rina_logs._version import __version__
 from rina_logs.commands import command_help, error_line
 from rina_logs.commands.outputs import check_out_folder
-from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
+from rina_logs.commands.selection import add_run_selection_args, no_match, remote_runs_from_args
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
+from rina_logs.storage import Location, join, local_input, location, staged_output, stem
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,7 +34,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     add_run_selection_args(p, runs_help="canonical Run files (.parquet) or folders of them; none with --catalog: "
                            "every catalogued Run --where selects")  # fmt: skip
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed)")  # fmt: skip
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
                         "else the bundled Go1")  # fmt: skip
@@ -109,27 +111,32 @@ def config_from_args(args: argparse.Namespace) -> EstimateConfig:
 _ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): a model is loaded once
 
 
-def estimate_one(path: Path, target: Path, args: argparse.Namespace, config: EstimateConfig) -> list[str]:
-    """Return the lines to print for one Run estimated into ``target`` (warnings first)."""
-    result, notes = estimate_with_notes(
-        read_run(path),
-        robot=args.robot,
-        config=config,
-        kalman=args.kalman,
-        alignment=args.alignment,
-        stance_prior=args.stance_prior,
-        cache=_ROBOTS,
-    )
-    out = write_run(result, target, inputs=[path], overwrite=True)
-    return [f"warning: {path}: {note}" for note in notes] + [f"{path} -> {out}"]
+def estimate_one(path: Location, target: Location, args: argparse.Namespace, config: EstimateConfig) -> list[str]:
+    """Return the lines to print for one Run estimated into ``target`` (warnings first); either may be a URL."""
+    with local_input(path) as local, staged_output(target) as staged:
+        result, notes = estimate_with_notes(
+            read_run(local),
+            robot=args.robot,
+            config=config,
+            kalman=args.kalman,
+            alignment=args.alignment,
+            stance_prior=args.stance_prior,
+            cache=_ROBOTS,
+        )
+        write_run(result, staged, inputs=[local], overwrite=True)
+    return [f"warning: {path}: {note}" for note in notes] + [f"{path} -> {target}"]
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
-    runs = select_runs_from_args(args)
-    # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
-    check_out_folder(args.out, force=True, inputs=runs, targets=[args.out / run_filename(p.stem) for p in runs])
+    runs = remote_runs_from_args(args)
+    out = location(args.out)
+    targets = [join(out, run_filename(stem(p))) for p in runs]
+    if isinstance(out, Path):
+        # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
+        check_out_folder(out, force=True, inputs=[p for p in runs if isinstance(p, Path)],
+                         targets=[t for t in targets if isinstance(t, Path)])  # fmt: skip
     if not runs:
         return no_match("estimate")
     params: dict[str, JSONValue] = {
@@ -137,10 +144,13 @@ def run(args: argparse.Namespace) -> int:
         "alignment": args.alignment, "stance_prior": args.stance_prior, "robot": str(args.robot),
     }  # fmt: skip
     tasks = []
-    for path in runs:
-        target = args.out / run_filename(path.stem)
-        tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config), output=target,
-                                    inputs=(path,), params=params, force=args.force, describe=error_line))  # fmt: skip
+    for path, target in zip(runs, targets, strict=True):
+        # resume records live beside local outputs; an output at another protocol's URL is made again each time
+        local = isinstance(path, Path) and isinstance(target, Path)
+        tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config),
+                                    output=target if isinstance(target, Path) and local else None,
+                                    inputs=(path,) if isinstance(path, Path) and local else (),
+                                    params=params, force=args.force, describe=error_line))  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="estimate",
                                 on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="estimate")
