@@ -154,7 +154,7 @@ def diagnose_tasks(args: argparse.Namespace, config: DiagnoseConfig) -> list[exe
         execution.Task(str(path), diagnose_one, (path, name, args.robot, config, args.out / name),
                        output=args.out / name, inputs=(path, *([args.robot] if args.robot else [])),
                        params={**params, "name": name}, force=args.force, describe=error_line)
-        for path, name in zip(args.runs, run_names([str(p) for p in args.runs]), strict=True)
+        for path, name in zip(map(Path, args.runs), run_names([str(p) for p in args.runs]), strict=True)
     ]  # fmt: skip
 
 
