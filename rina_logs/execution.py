@@ -54,7 +54,7 @@ class Task:
     func: Callable[..., Any]
     args: tuple[Any, ...] = ()
     output: Path | None = None
-    inputs: tuple[Path, ...] = ()
+    inputs: tuple[Path | str, ...] = ()  # a str is a URL (rina_logs.storage)
     params: dict[str, JSONValue] = field(default_factory=dict)
     force: bool = False  # replace an output that is not current (otherwise: error OutputExists)
     describe: Callable[[Exception], str] | None = None  # the error's text (the CLI adds the flag that fixes it)
@@ -104,8 +104,15 @@ class Batch:
 # --- resume ---------------------------------------------------------------------------------------------------
 
 
-def input_digest(path: Path) -> str:
-    """Return the sha256 of a file, or of a folder's files (relative names and contents, in sorted order)."""
+def input_digest(path: Path | str) -> str:
+    """Return the sha256 of a file, or of a folder's files (relative names and contents, in sorted order).
+
+    A str is a URL (``rina_logs.storage``): the sha256 of the file there, streamed.
+    """
+    if isinstance(path, str):
+        from rina_logs import storage
+
+        return storage.sha256(path)
     if path.is_file():
         return sha256_file(path)
     if not path.is_dir():

@@ -89,6 +89,24 @@ def stem(loc: Location) -> str:
     return Path(loc).stem if isinstance(loc, Path) else Path(loc.rsplit("/", 1)[-1]).stem
 
 
+def sha256(loc: Location, chunk: int = 1 << 20) -> str:
+    """Return the hex sha256 of the file at ``loc``, streamed (a URL's file is not copied for it)."""
+    import hashlib
+
+    if isinstance(loc, Path):
+        from rina_logs.run import sha256_file
+
+        return sha256_file(loc, chunk)
+    fs, path = filesystem(loc)
+    if not fs.isfile(path):
+        raise RinaLogsError("no such file", path=loc)
+    h = hashlib.sha256()
+    with fs.open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
 @contextmanager
 def local_input(loc: Location) -> Iterator[Path]:
     """Yield a local path holding the file at ``loc``: itself, or a temporary copy removed afterwards."""
@@ -141,4 +159,4 @@ def send(local: Path, loc: str) -> None:
 
 
 __all__ = ["Location", "exists", "filesystem", "is_url", "join", "local_input", "location", "runs_at",
-           "send", "staged_output", "stem"]  # fmt: skip
+           "send", "sha256", "staged_output", "stem"]  # fmt: skip

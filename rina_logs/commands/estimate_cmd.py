@@ -145,12 +145,13 @@ def run(args: argparse.Namespace) -> int:
     }  # fmt: skip
     tasks = []
     for path, target in zip(runs, targets, strict=True):
-        # resume records live beside local outputs; an output at another protocol's URL is made again each time
-        local = isinstance(path, Path) and isinstance(target, Path)
+        # resume records live beside local outputs (an input may be a URL: its sha256 is streamed); an output at
+        # another protocol's URL is made again each time
+        local = isinstance(target, Path)
         tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config),
-                                    output=target if isinstance(target, Path) and local else None,
-                                    inputs=(path,) if isinstance(path, Path) and local else (),
-                                    params=params, force=args.force, describe=error_line))  # fmt: skip
+                                    output=target if isinstance(target, Path) else None,
+                                    inputs=(path,) if local else (), params=params, force=args.force,
+                                    describe=error_line))  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="estimate",
                                 on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="estimate")

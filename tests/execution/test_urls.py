@@ -60,3 +60,24 @@ def test_a_protocol_without_its_package_is_one_line_naming_it(runs: Path, tmp_pa
     assert len(err.strip().splitlines()) == 1
     assert main(["diagnose", "s3://bucket/r.parquet", "--out", str(tmp_path / "d")]) == 2
     assert "s3fs" in capsys.readouterr().err
+
+
+def test_runs_read_from_a_url_resume_by_their_streamed_sha256(runs: Path, tmp_path: Path, capsys) -> None:
+    mem = fsspec.filesystem("memory")
+    files = sorted(runs.glob("*.parquet"))
+    for p in files:
+        mem.pipe_file(f"/resume/{p.name}", p.read_bytes())
+    out = tmp_path / "est"
+    try:
+        assert main(["estimate", "memory://resume", "--out", str(out), "--jobs", "1"]) == 0
+        capsys.readouterr()
+        assert main(["estimate", "memory://resume", "--out", str(out), "--jobs", "1"]) == 0
+        cap = capsys.readouterr()
+        assert "->" not in cap.out and "estimate: skipped 2 of 2" in cap.err  # no work done: both current
+        mem.pipe_file(f"/resume/{files[0].name}", files[1].read_bytes())  # the input changed at its URL
+        assert main(["estimate", "memory://resume", "--out", str(out), "--jobs", "1"]) == 1
+        cap = capsys.readouterr()
+        assert f"error: {out / files[0].name}: output exists; pass --force" in cap.err
+        assert "skipped 1 of 2" in cap.err
+    finally:
+        mem.rm("/resume", recursive=True)
