@@ -12,7 +12,7 @@ from rina_logs import __version__, execution
 from rina_logs._api import load_for_diagnosis
 from rina_logs.commands import command_help, deprecation_notes, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
-from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
+from rina_logs.commands.selection import add_run_selection_args, no_match, remote_runs_from_args
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
@@ -21,6 +21,7 @@ from rina_logs.diagnose.pipeline import DiagnoseConfig
 from rina_logs.errors import ConfigError, RinaLogsError
 from rina_logs.robots.model import RobotModel, load_robot, robot_for
 from rina_logs.run import JSONValue
+from rina_logs.storage import Location, local_input, location
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -108,9 +109,13 @@ def _config(args: argparse.Namespace) -> DiagnoseConfig:
 _ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): a model is loaded once
 
 
-def diagnose_one(path: Path, name: str, robot: Path | None, config: DiagnoseConfig, folder: Path) -> dict[str, Any]:
-    """Return one Run's diagnosis summary after writing its folder (the task a worker runs; a path in, a path out)."""
-    run_ = load_for_diagnosis(path)
+def diagnose_one(path: Location, name: str, robot: Path | None, config: DiagnoseConfig, folder: Path) -> dict[str, Any]:
+    """Return one Run's diagnosis summary after writing its folder (the task a worker runs; a path in, a path out).
+
+    ``path`` may be a URL (``rina_logs.storage``): the worker copies the Run in; the report names the URL.
+    """
+    with local_input(path) as local:
+        run_ = load_for_diagnosis(local)
     return diagnose_into_folder(run_, robot_for(run_, robot, _ROBOTS), config, folder, name=name, source=str(path))
 
 
@@ -120,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         return _list_effects()
     if (not args.runs and args.catalog is None) or args.out is None:
         raise ConfigError("give at least one RUN (or --catalog FILE) and --out DIR (or --list-effects)")
-    args.runs = select_runs_from_args(args, raw_logs=True)
+    args.runs = remote_runs_from_args(args, raw_logs=True)
     if not args.runs:
         return no_match("diagnose")
     out: Path = args.out
@@ -154,7 +159,7 @@ def diagnose_tasks(args: argparse.Namespace, config: DiagnoseConfig) -> list[exe
         execution.Task(str(path), diagnose_one, (path, name, args.robot, config, args.out / name),
                        output=args.out / name, inputs=(path, *([args.robot] if args.robot else [])),
                        params={**params, "name": name}, force=args.force, describe=error_line)
-        for path, name in zip(map(Path, args.runs), run_names([str(p) for p in args.runs]), strict=True)
+        for path, name in zip(map(location, args.runs), run_names([str(p) for p in args.runs]), strict=True)
     ]  # fmt: skip
 
 

@@ -39,19 +39,23 @@ def select_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -
     return select_runs(given, args.where, args.catalog)
 
 
-def remote_runs_from_args(args: argparse.Namespace) -> list[Location]:
+def remote_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -> list[Location]:
     """Return the Runs ``args`` select where RUN... may also be URLs of other protocols (folders listed there).
 
-    ``--where`` reads each Run's footer here, so with such URLs it needs a ``--catalog``.
+    ``--where``/``--catalog`` read each Run's footer here, so they select local Runs only. ``raw_logs`` as for
+    ``select_runs_from_args``.
     """
     places = [location(p) for p in args.runs]
     if all(isinstance(p, Path) for p in places):
-        return list(select_runs_from_args(args))
+        return list(select_runs_from_args(args, raw_logs=raw_logs))
     if args.where is not None or args.catalog is not None:
         raise ConfigError("--where/--catalog select local Runs; give the Runs' URLs without them")
     found: list[Location] = []
     for p in places:
-        found += runs_in([p]) if isinstance(p, Path) else runs_at(p)
+        if isinstance(p, Path):
+            found += [p] if raw_logs else runs_in([p])
+        else:
+            found += runs_at(p)
     return found
 
 

@@ -99,3 +99,26 @@ def test_single_bad_run_is_one_line_exit_2_and_leaves_no_folder(tmp_path: Path, 
     err = capsys.readouterr().err
     assert err.startswith(f"error: {bad}: ") and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_diagnose_reads_runs_from_a_url(tmp_path: Path, capsys) -> None:
+    import fsspec
+
+    runs = _weak_motor_runs(tmp_path / "runs", 1)
+    mem = fsspec.filesystem("memory")
+    mem.pipe_file("/diag/s0.parquet", runs[0].read_bytes())
+    common = ["--bootstrap", "10", "--effects", "motor_scale", "--jobs", "1"]
+    try:
+        assert main(["diagnose", str(runs[0]), "--out", str(tmp_path / "local"), *common]) == 0
+        assert main(["diagnose", "memory://diag/s0.parquet", "--out", str(tmp_path / "url"), *common]) == 0
+    finally:
+        mem.rm("/diag", recursive=True)
+    assert "memory://diag/s0.parquet: motor_scale[RL_thigh]" in capsys.readouterr().out
+    local = json.loads((tmp_path / "local" / "results.json").read_text())
+    url = json.loads((tmp_path / "url" / "results.json").read_text())
+    assert url["runs"][0]["run"] == "memory://diag/s0.parquet"
+    for doc, out in ((local, tmp_path / "local"), (url, tmp_path / "url")):
+        doc.pop("command")
+        doc["runs"][0].pop("run")
+        doc["runs"][0]["files"] = {k: v.replace(str(out), "OUT") for k, v in doc["runs"][0]["files"].items()}
+    assert local == url
