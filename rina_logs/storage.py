@@ -94,7 +94,7 @@ def sha256(loc: Location, chunk: int = 1 << 20) -> str:
     import hashlib
 
     if isinstance(loc, Path):
-        from rina_logs.run import sha256_file
+        from rina_logs.files import sha256_file
 
         return sha256_file(loc, chunk)
     fs, path = filesystem(loc)

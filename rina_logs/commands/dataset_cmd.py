@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any, cast
 
-from rina_logs import __version__, execution
+from rina_logs import execution
+from rina_logs._version import __version__
 from rina_logs.commands import command_help, error_line
 from rina_logs.commands.outputs import check_new_folder, removed_if_empty
 from rina_logs.commands.selection import add_run_selection_args, select_runs_from_args

@@ -8,8 +8,9 @@ import shlex
 from pathlib import Path
 from typing import Any, cast
 
-from rina_logs import __version__, execution
+from rina_logs import execution
 from rina_logs._api import load_for_diagnosis
+from rina_logs._version import __version__
 from rina_logs.commands import command_help, deprecation_notes, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.commands.selection import add_run_selection_args, no_match, remote_runs_from_args

@@ -8,9 +8,9 @@ from pathlib import Path
 from rina_logs.cli import main
 from rina_logs.dataset_batch import PARTS_DIR, part_path, read_part, write_part
 from rina_logs.datasets import DatasetOptions, build_dataset
-from rina_logs.models.synthetic import SyntheticOptions, synthetic_residual_run
 from rina_logs.robots.model import load_robot
 from rina_logs.run import read_run, write_run
+from tests.fixtures.model_synthetic import SyntheticOptions, synthetic_residual_run
 
 LABELS = ("0lb_C", "5lb_C", "10lb_C", "5lb_C")
 

@@ -9,12 +9,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from rina_logs.cli import main
-from rina_logs.diagnose.synthetic import TruePlant, synthetic_run
 from rina_logs.robots.model import load_robot
 from rina_logs.run import write_run
+from tests.fixtures.diagnose_synthetic import TruePlant, synthetic_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -90,12 +89,11 @@ def test_diagnose_tasks_carry_paths_not_data(tmp_path: Path) -> None:
     assert sent < 4096 and back < 32768 and size > 10 * back, (sent, back, size)
 
 
-@pytest.mark.parametrize("jobs", ["1"])
-def test_single_bad_run_is_one_line_exit_2_and_leaves_no_folder(tmp_path: Path, capsys, jobs: str) -> None:
+def test_single_bad_run_is_one_line_exit_2_and_leaves_no_folder(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "broken.parquet"
     bad.write_bytes(b"not parquet")
     out = tmp_path / "d"
-    assert main(["diagnose", str(bad), "--out", str(out), "--jobs", jobs]) == 2
+    assert main(["diagnose", str(bad), "--out", str(out), "--jobs", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"error: {bad}: ") and len(err.strip().splitlines()) == 1
     assert not out.exists()
