@@ -72,7 +72,11 @@ def main() -> None:
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:  # type: ignore[no-untyped-call]
         cluster_start_s = time.perf_counter() - start
         address = cluster.scheduler_address
-        run_trials(trials[:2], config, scheduler=address, desc="warm-up")  # each worker imports and compiles once
+        from distributed import Client
+
+        with Client(address) as client:  # type: ignore[no-untyped-call]
+            # every worker imports and compiles once before the timing (a queue could give both warm-ups to one)
+            client.run(run_trials, trials[:1], config, jobs=1, desc="warm-up")
         for _ in range(repeat):
             start = time.perf_counter()
             serial = run_trials(trials, config, jobs=1, desc="1 worker")
