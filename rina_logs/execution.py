@@ -34,6 +34,7 @@ from typing import Any
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
 from rina_logs.files import atomic_write, atomic_write_bytes, sha256_file
 from rina_logs.run import JSONValue
+from rina_logs.threads import blas_threads
 
 SCHEDULER_ENV = "RINA_LOGS_SCHEDULER"
 JOBS_ENV = "RINA_LOGS_JOBS"  # default --jobs (e.g. 1 in a test suite that must not start clusters)
@@ -53,7 +54,7 @@ class Task:
     func: Callable[..., Any]
     args: tuple[Any, ...] = ()
     output: Path | None = None
-    inputs: tuple[Path, ...] = ()
+    inputs: tuple[Path | str, ...] = ()  # a str is a URL (rina_logs.storage)
     params: dict[str, JSONValue] = field(default_factory=dict)
     force: bool = False  # replace an output that is not current (otherwise: error OutputExists)
     describe: Callable[[Exception], str] | None = None  # the error's text (the CLI adds the flag that fixes it)
@@ -103,8 +104,15 @@ class Batch:
 # --- resume ---------------------------------------------------------------------------------------------------
 
 
-def input_digest(path: Path) -> str:
-    """Return the sha256 of a file, or of a folder's files (relative names and contents, in sorted order)."""
+def input_digest(path: Path | str) -> str:
+    """Return the sha256 of a file, or of a folder's files (relative names and contents, in sorted order).
+
+    A str is a URL (``rina_logs.storage``): the sha256 of the file there, streamed.
+    """
+    if isinstance(path, str):
+        from rina_logs import storage
+
+        return storage.sha256(path)
     if path.is_file():
         return sha256_file(path)
     if not path.is_dir():
@@ -183,9 +191,7 @@ def execute(task: Task) -> Outcome:
             _write_sidecar(task.output, fp, "running")
         # one BLAS/OpenMP thread, as dask's nanny gives its workers: a multi-threaded BLAS sums in another order,
         # and a twin trial amplifies that last-bit difference, so results would depend on where a task ran
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=1):
+        with blas_threads(1):
             value = task.func(*task.args)
         if task.output is not None and fp is not None:
             _write_sidecar(task.output, fp, "done")
