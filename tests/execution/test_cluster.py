@@ -113,5 +113,7 @@ def test_bad_where_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
     for where in ("nosuch = 1", "1; DROP TABLE runs", "path IN (SELECT * FROM read_csv('/etc/passwd'))"):
         code = main(["catalog", str(tmp_path / "runs"), "--out", str(tmp_path / "c.parquet"), "--where", where])
         err = capsys.readouterr().err.strip().splitlines()
-        assert code == 2 and len(err) == 1 and err[0].startswith(f"error: --where {where!r}"), err
+        # one line naming the predicate as given and the option that carried it
+        assert code == 2 and len(err) == 1 and err[0].startswith(f"error: selection {where!r}"), err
+        assert err[0].endswith("(--where)"), err
     assert not (tmp_path / "c.parquet").exists()
