@@ -44,7 +44,7 @@ TABLE: tuple[EffectName, ...] = (  # name, summary, twin, diagnose, old names
     EffectName("link_mass", "extra mass on a leg link", True, "dynamic"),
     EffectName("foot_friction", "foot-ground friction coefficient", True, ""),
     EffectName("foot_contact", "foot-ground contact softness", True, ""),
-    EffectName("foot_radius", "foot sphere radius", True, ""),
+    EffectName("foot_radius", "foot sphere radius", True, "kinematic"),
     EffectName("calf_scale", "calf length scale", True, ""),
     EffectName("leg_odometry_scale", "leg odometry reads long or short", False, "kinematic"),
     EffectName("accelerometer_bias", "constant accelerometer offset", False, "kinematic"),

@@ -13,13 +13,21 @@ disagree. Both are fitted on the training time blocks and judged on held-out blo
 An effect is reported as found when it is both large enough to matter (a scale off 1 by at least
 MIN_SCALE_EFFECT, a bias of at least MIN_BIAS_EFFECT m/s²), at least three standard deviations from zero effect,
 and it lowers the held-out error by at least MIN_GAIN; otherwise "no significant effect".
-Foot radius and IMU mounting tilt are not separate candidates yet: on walking data a foot-radius error moves
-leg odometry almost like a scale, and a mounting tilt is absorbed by the accelerometer bias.
+- ``foot_radius`` (the feet's radius off the model's by Δr): a planted round foot rolls, so its contact point is
+  the bottom of the sphere, and leg odometry with the wrong radius misses ``Δr · ∂v_leg/∂r`` (the calf's and the
+  base's rotation carrying the sole; along the direction of travel, proportional to the shank's pitch rate, not
+  to the speed as a scale is). Fitted on the training blocks with the bias, the scale held at 1, judged on the
+  held-out blocks like the scale.
+
+The scale and the foot radius are both fitted and both judged; when both pass, the one whose held-out error is
+lower by at least MIN_GAIN of the error before is named and the other is not; otherwise both stay found with a
+note that the log cannot tell them apart (on a steady trot the shank's pitch rate nearly follows the speed).
+IMU mounting tilt is not a separate candidate yet: on level walking it is absorbed by the accelerometer bias.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -38,10 +46,13 @@ from rina_logs.run import JSONValue, Run
 FloatArray = npt.NDArray[np.float64]
 MIN_SCALE_EFFECT = 0.01  # below 1 % a leg-odometry scale changes a 0.5 m/s trot by under 5 mm/s
 MIN_BIAS_EFFECT = 0.05  # m/s²
+MIN_RADIUS_EFFECT = 0.003  # m: at a shank pitch rate of 3 rad/s, 3 mm rolls 9 mm/s, the fit's own noise
 MIN_GAIN = 0.10  # share of the held-out error an effect must remove
 BLOCK_S = 2.0  # time blocks: every third one held out
-LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS = "leg_odometry_scale", "accelerometer_bias"
-check_registry((LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS), "rina_logs.diagnose.kinematic", "diagnose", "kinematic")
+LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS = "leg_odometry_scale", "accelerometer_bias", "foot_radius"
+check_registry(
+    (LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS), "rina_logs.diagnose.kinematic", "diagnose", "kinematic"
+)
 
 
 @dataclass(frozen=True)
@@ -55,31 +66,44 @@ class KinematicEffect:
     before: float
     after: float
     found: bool
+    note: str = ""
 
     def to_json(self) -> dict[str, JSONValue]:
         """Return the record for results.json."""
         return {"effect": self.effect, "value": [round(v, 6) for v in self.value],
                 "std": [round(v, 6) for v in self.std], "heldout_metric": self.metric,
                 "heldout_before": round(self.before, 6), "heldout_after": round(self.after, 6),
-                "found": self.found}  # fmt: skip
+                "found": self.found, "note": self.note}  # fmt: skip
 
 
 def _inputs(run: Run, robot: RobotModel, foot_radius: float) -> tuple[FloatArray, ...]:
+    """Return rotations, leg-odometry velocity, where it speaks, gravity-free world acceleration, its derivative
+    with respect to the foot radius (N, 3) and the sample period."""
     for group in ("est_quat", "contact", "imu_acc", "est_angvel", "q"):
         if not run.has(group):
             raise MissingField(f"kinematic diagnosis needs an estimated Run ({group} columns missing)", path=run.path)
     rot = rotation_matrices(normalize_quaternions(run.array("est_quat")))
     dq = run.array("dq")
-    kin = leg_kinematics(robot, run.array("q"), contact_point_offset(rot, foot_radius))
+    base = leg_kinematics(robot, run.array("q"))
     ours = {int(v): i for i, v in enumerate(robot.v_index)}
-    cols = np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols], dtype=np.int64)
-    _, foot_vel = foot_measurements(rot, kin, dq[:, cols], run.array("est_angvel"))
+    cols = np.array([[ours[int(c)] for c in leg] for leg in base.leg_cols], dtype=np.int64)
     dt = float(np.median(np.diff(run.t)))
     trust = contact_trust(run.array("contact") > 0.5, dt, 0.02)
     # feet weighed as the estimator's filter weighs them: a touching-down foot (sliding on impact) almost not at all
-    v_leg, ok = leg_velocity(foot_vel, filter_weights(trust, KalmanConfig().swing_scale))
+    weights = filter_weights(trust, KalmanConfig().swing_scale)
+
+    def odometry(radius: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        offset = contact_point_offset(rot, radius)
+        kin = base if offset is None else base.shifted(offset)
+        _, foot_vel = foot_measurements(rot, kin, dq[:, cols], run.array("est_angvel"))
+        return leg_velocity(foot_vel, weights)
+
+    v_leg, ok = odometry(foot_radius)
+    # leg odometry is linear in the radius (the contact point is −r e_z from the centre): one step is exact
+    step = 0.01
+    d_radius = (odometry(foot_radius + step)[0] - v_leg) / step
     acc = rotate(rot, run.array("imu_acc")) - np.array([0.0, 0.0, GRAVITY])
-    return rot, v_leg, ok.astype(np.float64), acc, np.array([dt])
+    return rot, v_leg, ok.astype(np.float64), acc, d_radius, np.array([dt])
 
 
 def _gait_mean(a: FloatArray, ok: FloatArray, width: int) -> FloatArray:
@@ -90,64 +114,119 @@ def _gait_mean(a: FloatArray, ok: FloatArray, width: int) -> FloatArray:
 
 
 def diagnose_kinematics(run: Run, robot: RobotModel, foot_radius: float = 0.02) -> list[KinematicEffect]:
-    """Return the kinematic / sensor candidates of an estimated Run, each judged on held-out time blocks."""
-    rot, v_leg, okf, acc, dt_arr = _inputs(run, robot, foot_radius)
+    """Return the kinematic / sensor candidates of an estimated Run, each judged on held-out time blocks.
+
+    ``foot_radius``: the radius (m) the estimator used; the ``foot_radius`` candidate is the change Δr from it.
+    """
+    rot, v_leg, okf, acc, d_radius, dt_arr = _inputs(run, robot, foot_radius)
     dt = float(dt_arr[0])
     ok = okf > 0.5
-    finite = np.isfinite(v_leg).all(axis=1) & np.isfinite(acc).all(axis=1)
+    finite = np.isfinite(v_leg).all(axis=1) & np.isfinite(acc).all(axis=1) & np.isfinite(d_radius).all(axis=1)
     ok &= finite
-    v_leg, acc = np.nan_to_num(v_leg), np.nan_to_num(acc)
+    v_leg, acc, d_radius = np.nan_to_num(v_leg), np.nan_to_num(acc), np.nan_to_num(d_radius)
     block = (np.arange(len(run)) * dt // BLOCK_S).astype(np.int64)
     test = block % 3 == 2
     fit = fit_leg_imu(acc, rot, v_leg, ok & ~test, dt, BLOCK_S)
-    cons = _consistency(acc, rot, v_leg, ok, test, dt)
-    out: list[KinematicEffect] = []
+    cons, (d_r, d_r_std) = _consistency(acc, rot, v_leg, d_radius, ok, test, dt)
     width = max(1, round(0.5 / dt))
     keep = ok & test & (run.t >= 0.5)
     if run.has("gt_linvel") and np.any(keep):
-        gt = _gait_mean(np.nan_to_num(run.array("gt_linvel")), okf, width)
-        lo = _gait_mean(v_leg, okf, width)
-        before = float(np.sqrt(np.mean(np.sum((lo[keep, :2] - gt[keep, :2]) ** 2, axis=1))))
-        after = float(np.sqrt(np.mean(np.sum((fit.scale * lo[keep, :2] - gt[keep, :2]) ** 2, axis=1))))
+        gt = _gait_mean(np.nan_to_num(run.array("gt_linvel")), okf, width)[keep, :2]
+        lo = _gait_mean(v_leg, okf, width)[keep, :2]
+        rolled = _gait_mean(d_radius, okf, width)[keep, :2]
+
+        def err(v: FloatArray) -> float:
+            return float(np.sqrt(np.mean(np.sum((v - gt) ** 2, axis=1))))
+
+        before = err(lo)
+        after, r_after = err(fit.scale * lo), err(lo + d_r * rolled)
+        r_before = before
         metric = "leg odometry vs reference (gt_linvel), gait-averaged horizontal RMSE, m/s"
     else:
-        before, after = cons["scale"]
+        (before, after), (r_before, r_after) = cons["scale"], cons["radius"]
         metric = "IMU-leg consistency residual (held-out), m/s"
     big = abs(fit.scale - 1.0) >= max(MIN_SCALE_EFFECT, 3 * fit.scale_std)
-    out.append(KinematicEffect(LEG_ODOMETRY_SCALE, [fit.scale], [fit.scale_std], metric, before, after,
-                               bool(big and after <= (1 - MIN_GAIN) * before)))  # fmt: skip
+    scale = KinematicEffect(LEG_ODOMETRY_SCALE, [fit.scale], [fit.scale_std], metric, before, after,
+                            bool(big and after <= (1 - MIN_GAIN) * before))  # fmt: skip
+    big_r = abs(d_r) >= max(MIN_RADIUS_EFFECT, 3 * d_r_std)
+    radius = KinematicEffect(FOOT_RADIUS, [d_r], [d_r_std], metric, r_before, r_after,
+                             bool(big_r and r_after <= (1 - MIN_GAIN) * r_before))  # fmt: skip
+    scale, radius = _choose(scale, radius)
     b_before, b_after = cons["bias"]
     norm = float(np.linalg.norm(fit.acc_bias))
     big_b = norm >= MIN_BIAS_EFFECT and np.any(np.abs(fit.acc_bias) > 3 * fit.acc_bias_std)
-    out.append(KinematicEffect(ACCELEROMETER_BIAS, [float(v) for v in fit.acc_bias],
-                               [float(v) for v in fit.acc_bias_std], "IMU-leg consistency residual (held-out), m/s",
-                               b_before, b_after, bool(big_b and b_after <= (1 - MIN_GAIN) * b_before)))  # fmt: skip
-    return out
+    bias = KinematicEffect(ACCELEROMETER_BIAS, [float(v) for v in fit.acc_bias], [float(v) for v in fit.acc_bias_std],
+                           "IMU-leg consistency residual (held-out), m/s", b_before, b_after,
+                           bool(big_b and b_after <= (1 - MIN_GAIN) * b_before))  # fmt: skip
+    return [scale, bias, radius]
 
 
-def _consistency(acc: FloatArray, rot: FloatArray, v_leg: FloatArray, ok: npt.NDArray[np.bool_],
-                 test: npt.NDArray[np.bool_], dt: float) -> dict[str, tuple[float, float]]:  # fmt: skip
-    """Return, per effect, the held-out IMU–leg residual RMS (m/s) of the model fitted without it and with it.
+def _choose(scale: KinematicEffect, radius: KinematicEffect) -> tuple[KinematicEffect, KinematicEffect]:
+    """Return the scale and radius candidates with only the better one found when the held-out data tell them
+    apart (its error lower by at least MIN_GAIN of the error before), or both found with a note saying the log
+    cannot."""
+    if not (scale.found and radius.found):
+        return scale, radius
+    best, other = (scale, radius) if scale.after <= radius.after else (radius, scale)
+    figures = f"held-out {best.effect} {best.after:.4f}, {other.effect} {other.after:.4f}"
+    # told apart only when the better one removes at least MIN_GAIN more of the error before either
+    if other.after - best.after >= MIN_GAIN * best.before:
+        other = replace(other, found=False, note=f"{best.effect} explains the held-out data better ({figures})")
+        best = replace(best, note=f"preferred to {other.effect} ({figures})")
+    else:
+        note = f"{LEG_ODOMETRY_SCALE} and {FOOT_RADIUS} cannot be told apart on this log ({figures})"
+        best, other = replace(best, note=note), replace(other, note=note)
+    return (best, other) if best.effect == LEG_ODOMETRY_SCALE else (other, best)
+
+
+def _cluster_ols(x: FloatArray, y: FloatArray, groups: npt.NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+    """Return the least-squares coefficients of ``y ≈ x θ`` and their cluster-robust (per ``groups``) std."""
+    theta = np.asarray(np.linalg.lstsq(x, y, rcond=None)[0], dtype=np.float64)
+    resid = y - x @ theta
+    h_inv = np.linalg.pinv(x.T @ x)
+    nclus = int(groups.max()) + 1 if groups.size else 0
+    u = np.zeros((nclus, x.shape[1]))
+    np.add.at(u, groups, x * resid[:, None])
+    cov = h_inv @ (u.T @ u) @ h_inv
+    return theta, np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+
+def _consistency(acc: FloatArray, rot: FloatArray, v_leg: FloatArray, d_radius: FloatArray,
+                 ok: npt.NDArray[np.bool_], test: npt.NDArray[np.bool_],
+                 dt: float) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:  # fmt: skip
+    """Return, per effect, the held-out IMU–leg residual RMS (m/s) of the model fitted without it and with it, and
+    the foot-radius change Δr ± std (m) fitted on the training blocks.
 
     "Without the scale" refits the bias with the scale held at 1; "without the bias" refits the scale with no
-    bias; "with" is the joint fit. All fits use the training blocks only (rows of the same normal equations as
+    bias; "with" is the joint fit; the radius model is the bias and Δr with the scale held at 1 (its "without" is
+    the bias alone). All fits use the training blocks only (rows of the same normal equations as
     :func:`rina_logs.estimation.calibration.fit_leg_imu`, each window's start velocity eliminated).
     """
     window = max(16, round(BLOCK_S / dt))
     smooth = max(1, round(0.5 / dt))
-    x_tr, y_tr, _ = design_rows(acc, rot, v_leg, ok & ~test, dt, window, smooth)
+    x_tr, y_tr, win_tr = design_rows(acc, rot, v_leg, ok & ~test, dt, window, smooth)
     x_te, y_te, _ = design_rows(acc, rot, v_leg, ok & test, dt, window, smooth)
     nan = (float("nan"), float("nan"))
     if not (y_tr.size and y_te.size):
-        return {"scale": nan, "bias": nan}
+        return {"scale": nan, "bias": nan, "radius": nan}, (0.0, float("nan"))
+    # the radius term: v_leg + Δr ∂v_leg/∂r, demeaned and smoothed on the same rows as v_leg
+    u_tr = design_rows(acc, rot, d_radius, ok & ~test, dt, window, smooth)[1]
+    u_te = design_rows(acc, rot, d_radius, ok & test, dt, window, smooth)[1]
     full = np.asarray(np.linalg.lstsq(x_tr, y_tr, rcond=None)[0], dtype=np.float64)
     no_scale = np.concatenate([[1.0], np.linalg.lstsq(x_tr[:, 1:], y_tr - x_tr[:, 0], rcond=None)[0]])
     no_bias = np.array([float(x_tr[:, 0] @ y_tr) / max(float(x_tr[:, 0] @ x_tr[:, 0]), 1e-12), 0.0, 0.0, 0.0])
+    theta_r, std_r = _cluster_ols(np.column_stack([x_tr[:, 1:], -u_tr]), y_tr - x_tr[:, 0], win_tr)
 
     def rms(theta: FloatArray) -> float:
         return float(np.sqrt(np.mean((y_te - x_te @ theta) ** 2)))
 
-    return {"scale": (rms(no_scale), rms(full)), "bias": (rms(no_bias), rms(full))}
+    with_radius = float(np.sqrt(np.mean((y_te - x_te[:, 0] - x_te[:, 1:] @ theta_r[:3] + theta_r[3] * u_te) ** 2)))
+    out = {
+        "scale": (rms(no_scale), rms(full)),
+        "bias": (rms(no_bias), rms(full)),
+        "radius": (rms(no_scale), with_radius),
+    }
+    return out, (float(theta_r[3]), float(std_r[3]))
 
 
 def kinematic_section(effects: list[KinematicEffect]) -> str:
@@ -160,8 +239,10 @@ def kinematic_section(effects: list[KinematicEffect]) -> str:
     for e in effects:
         value = ", ".join(f"{v:.4f} ± {s:.4f}" for v, s in zip(e.value, e.std, strict=True))
         lines.append(f"| {e.effect} | {value} | {e.before:.4f} | {e.after:.4f} | {'yes' if e.found else 'no'} |")
+    lines += [f"- {e.effect}: {e.note}" for e in effects if e.note]
     lines += [
         "",
+        "foot_radius is the change Δr (m) from the estimator's foot radius." if effects else "",
         f"Held-out metric: {effects[0].metric}; accelerometer bias: {effects[1].metric}." if effects else "",
         "",
     ]

@@ -76,7 +76,10 @@ def _kinematic(run: Run, robot: RobotModel) -> list[KinematicEffect]:
     """Return the estimation-effect candidates of ``run`` (none when it carries no estimate to judge them on)."""
     if not (run.has("est_quat") and run.has("contact") and run.has("dq")):
         return []
-    return diagnose_kinematics(run, robot)
+    # the foot-radius candidate is a change from the radius the estimator used (recorded in its stage)
+    est = run.meta.stage("estimate")
+    radius = est.params.get("foot_radius_m", 0.02) if est is not None else 0.02
+    return diagnose_kinematics(run, robot, float(radius) if isinstance(radius, (int, float)) else 0.02)
 
 
 def run_names(sources: Sequence[str]) -> list[str]:

@@ -290,7 +290,43 @@ def test_kinematic_diagnosis_names_the_scale_on_longer_calves_and_nothing_on_a_c
     scale = found["calf"]["leg_odometry_scale"]
     assert scale.found and 1.01 < scale.value[0] < 1.05
     assert "reference" in scale.metric and scale.after < 0.5 * scale.before  # held out, against gt_linvel
-    assert not any(e.found for e in found["clean"].values())
+    assert not any(e.found for e in found["clean"].values())  # the foot radius among them
+    radius = found["calf"]["foot_radius"]
+    # longer calves never come out as a foot radius alone: the scale is named, or the note says which are confused
+    assert not (radius.found and not scale.found)
+    if radius.found:
+        assert "cannot be told apart" in radius.note and radius.note == scale.note
+
+
+def test_kinematic_diagnosis_fits_a_larger_foot_radius(robot: RobotModel, tmp_path: Path) -> None:
+    """Feet of 35 mm instead of 20 mm: Δr = 15 mm recovered within ±3 mm from the IMU–leg consistency alone."""
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+    from rina_logs.run import Run
+
+    run = estimate_run(imported(twin_log("foot_radius:radius=0.035"), tmp_path, real=False), robot)
+    bare = Run(table=run.table.drop(columns=[c for c in run.table.columns if c.startswith("gt_")]),
+               meta=run.meta, path=run.path)  # fmt: skip
+    effects = {e.effect: e for e in diagnose_kinematics(bare, robot, foot_radius=0.02)}
+    print({k: e.to_json() for k, e in effects.items()})
+    radius, scale = effects["foot_radius"], effects["leg_odometry_scale"]
+    assert abs(radius.value[0] - 0.015) < 0.003 and radius.std[0] < 0.003
+    assert radius.found and "consistency" in radius.metric and radius.after <= 0.9 * radius.before
+    # the scale explains this log as well (a steady trot's shank pitch rate follows its speed): said, not hidden
+    assert not scale.found or ("cannot be told apart" in radius.note and radius.note == scale.note)
+
+
+def test_scale_or_radius_named_only_when_the_held_out_data_tell_them_apart() -> None:
+    from rina_logs.diagnose.kinematic import KinematicEffect, _choose
+
+    def cand(name: str, after: float) -> KinematicEffect:
+        return KinematicEffect(name, [1.0], [0.1], "m/s", 0.01, after, True)
+
+    scale, radius = _choose(cand("leg_odometry_scale", 0.004), cand("foot_radius", 0.002))
+    assert radius.found and not scale.found and "foot_radius explains the held-out data better" in scale.note
+    scale, radius = _choose(cand("leg_odometry_scale", 0.0025), cand("foot_radius", 0.002))
+    assert scale.found and radius.found and "cannot be told apart" in scale.note
+    scale, radius = _choose(cand("leg_odometry_scale", 0.002), cand("foot_radius", 0.009))
+    assert scale.found and not radius.found and scale.effect == "leg_odometry_scale"
 
 
 def test_diagnosis_warns_when_the_stance_force_split_is_not_observable(robot: RobotModel, tmp_path: Path) -> None:
