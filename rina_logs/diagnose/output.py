@@ -141,7 +141,10 @@ def _kinematic(run: Run, robot: RobotModel) -> list[KinematicEffect]:
     # the groups diagnose_kinematics reads: a Run without IMU or estimate is diagnosed for the dynamic effects alone
     if not all(run.has(g) for g in ("est_quat", "contact", "dq", "imu_acc", "est_angvel", "q")):
         return []
-    return diagnose_kinematics(run, robot)
+    # the foot-radius candidate is a change from the radius the estimator used (recorded in its stage)
+    est = run.meta.stage("estimate")
+    radius = est.params.get("foot_radius_m", 0.02) if est is not None else 0.02
+    return diagnose_kinematics(run, robot, float(radius) if isinstance(radius, (int, float)) else 0.02)
 
 
 def run_names(sources: Sequence[str]) -> list[str]:
