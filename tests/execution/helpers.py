@@ -92,7 +92,9 @@ class Cluster:
                 proc.send_signal(signal.SIGTERM)
         for proc in [*self.workers, self.scheduler]:
             try:
-                proc.wait(timeout=20)
+                # a worker's graceful close can wait for a scheduler that is closing too: give it a moment,
+                # then kill (the tests' outputs are all written and checked before the cluster stops)
+                proc.wait(timeout=3)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
