@@ -66,6 +66,7 @@ def test_calf_friction_and_spring(robot: RobotModel) -> None:
     assert by["joint_spring"]["rest"] == pytest.approx(0.5, abs=0.03)
 
 
+@pytest.mark.acceptance  # two effects at once (~11 s); each alone stays in make test
 def test_payload_and_delay_together(robot: RobotModel) -> None:
     plant = TruePlant(payload_mass=3.5, payload_com=(-0.04, 0.03, 0.06), delay_steps=3)
     rd = diagnose(plant, robot)

@@ -274,6 +274,7 @@ def test_indoor_profile_acceptance() -> None:
     assert slip["with_states"]["calibration"]["leg_scale_applied"] == 1.0
 
 
+@pytest.mark.acceptance  # ~11 s: two twin logs; the foot-radius diagnosis keeps the kinematic path in make test
 def test_kinematic_diagnosis_names_the_scale_on_longer_calves_and_nothing_on_a_clean_log(
     robot: RobotModel, tmp_path: Path
 ) -> None:
