@@ -8,10 +8,12 @@ modules import their heavy dependencies (torch, mujoco, rerun, scipy) inside ``r
 
 from __future__ import annotations
 
+import argparse
 import sys
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import NamedTuple
 
 # Exit codes of every subcommand: all done; some inputs failed (the rest were processed); bad input or usage.
@@ -49,6 +51,11 @@ COMMANDS: dict[str, Command] = {
 }
 
 COMMAND_MODULES: tuple[str, ...] = tuple(c.module for c in COMMANDS.values())
+
+
+def add_lcm_types_option(p: argparse.ArgumentParser, help: str) -> None:
+    """Add the repeatable ``--lcm-types DIR`` option (folders of .lcm type files) that import and inspect share."""
+    p.add_argument("--lcm-types", type=Path, action="append", default=[], metavar="DIR", help=help)
 
 
 def command_help(name: str) -> str:

@@ -11,7 +11,7 @@ from pathlib import Path
 from rina_logs import execution
 from rina_logs._api import collect_logs
 from rina_logs._version import __version__
-from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, command_help, error_line
+from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, add_lcm_types_option, command_help, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
 from rina_logs.importers.base import detect_importer
@@ -57,13 +57,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="N",
         help=f"a topic silent for more than N of its samples is a gap (default {DEFAULT_MAX_GAP})",
     )
-    p.add_argument(
-        "--lcm-types",
-        type=Path,
-        action="append",
-        default=[],
-        metavar="DIR",
-        help="folder of .lcm type files for LCM logs, matched by fingerprint (repeatable; bundled: Cheetah-software "
+    add_lcm_types_option(
+        p,
+        "folder of .lcm type files for LCM logs, matched by fingerprint (repeatable; bundled: Cheetah-software "
         "leg, estimator and IMU types). LCM logs use the cheetah-lcm preset unless --preset/--map says otherwise",
     )
     p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rina_logs.commands import command_help
+from rina_logs.commands import add_lcm_types_option, command_help
 from rina_logs.errors import CorruptLog
 
 if TYPE_CHECKING:
@@ -28,13 +28,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("path", type=Path, metavar="PATH", help="a log or a Run (.parquet)")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
-    p.add_argument(
-        "--lcm-types",
-        type=Path,
-        action="append",
-        default=[],
-        metavar="DIR",
-        help="folder of .lcm type files an LCM log's channels are matched against by fingerprint (repeatable; "
+    add_lcm_types_option(
+        p,
+        "folder of .lcm type files an LCM log's channels are matched against by fingerprint (repeatable; "
         "the bundled Cheetah-software types are always known), as for import",
     )
     p.set_defaults(func=run)
