@@ -47,13 +47,14 @@ class Sample:
     duration_s: float = 4.0
     rate_hz: float = FULL_RATE_HZ
     fmt: str | None = None  # writer format; None: from the extension
+    # the first samples come from the legacy twin (ideal motors, true velocity): regenerating them on go1 would
+    # move every figure measured on them, so a go1 sample is its own entry
+    twin: str = "legacy"
 
     def build(self) -> Scenario:
         """Return the scenario this sample runs."""
         effects = tuple(parse_effect(e, declared=not self.undeclared) for e in self.effects)
-        # the committed samples come from the legacy twin (ideal motors, true velocity): regenerating them on go1
-        # would move every figure measured on them; a go1 sample needs its own entry
-        return get_scenario(self.scenario).with_overrides(profile=self.profile, effects=effects, twin="legacy")
+        return get_scenario(self.scenario).with_overrides(profile=self.profile, effects=effects, twin=self.twin)
 
     def spec(self) -> dict[str, object]:
         """Return the generator inputs of this sample (recorded in the manifest)."""
@@ -65,6 +66,7 @@ class Sample:
             "duration_s": self.duration_s,
             "rate_hz": self.rate_hz,
             "format": self.fmt or Path(self.file).suffix[1:],
+            "twin": self.twin,
         }
 
 
@@ -83,12 +85,17 @@ SAMPLES: tuple[Sample, ...] = (
     # a bare .db3 at 500 Hz is ~1.2 MB/s, so 3 s at 250 Hz; note: `rina-logs diagnose` reports a spurious
     # joint_friction[all joints] on 250 Hz twin logs (none at 500 Hz), so this extra centred log carries it
     Sample("5lb_centred_lateral.db3", "5lb", "lateral", duration_s=3.0, rate_hz=HALF_RATE_HZ),
+    # an LCM event log in the MIT Cheetah-software channel layout, from the default (go1) twin with an
+    # off-centre payload; LCM has no compression, so 250 Hz keeps it under the budget. It lies in a subfolder:
+    # the demo imports sample_logs/ (not its subfolders), whose figures are measured on the legacy twin
+    Sample("lcm/go1_7.5lb-FL_forward.lcm", "7.5lb-FL", "forward", rate_hz=HALF_RATE_HZ, twin="go1"),
 )
 
 
 def make(sample: Sample, folder: Path) -> dict[str, object]:
     """Simulate and write one sample; return its manifest entry."""
     log = simulate(sample.build(), duration=sample.duration_s)
+    (folder / sample.file).parent.mkdir(parents=True, exist_ok=True)
     path = log.write(folder / sample.file, fmt=sample.fmt, overwrite=True, rate_hz=sample.rate_hz)
     size = path.stat().st_size
     if size > MAX_BYTES:
@@ -106,7 +113,12 @@ def make(sample: Sample, folder: Path) -> dict[str, object]:
 
 def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[str, float]:
     """Return the largest difference per signal between a fresh ``seconds`` of ``sample`` and the committed log."""
-    committed = import_log(folder / sample.file, get_preset("ros2-standard"))
+    preset = "cheetah-lcm" if sample.file.endswith(".lcm") else "ros2-standard"
+    committed = import_log(folder / sample.file, get_preset(preset))
+    if sample.twin != "legacy":
+        # the go1 twin draws its velocity-estimate noise for the whole run at once (preset_models.EstimatedState),
+        # so a shorter run is not a prefix of a longer one: re-simulate the sample's full length
+        seconds = sample.duration_s
     fresh = simulate(sample.build(), duration=seconds).streams(sample.rate_hz)
     n = len(fresh.joint_t_ns)
     diffs = {}
@@ -117,6 +129,8 @@ def compare_prefix(sample: Sample, folder: Path, seconds: float = 1.0) -> dict[s
         ("tau_meas", fresh.tau_meas),
         ("gt_pos", fresh.odom_pos),
     ):
+        if preset == "cheetah-lcm" and prefix != "gt_pos":  # the Cheetah types hold float32
+            values = np.asarray(values, dtype=np.float32).astype(float)
         diffs[prefix] = float(np.max(np.abs(committed.array(prefix)[:n] - values)))
     return diffs
 
@@ -126,7 +140,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--check", action="store_true", help="compare a fresh first second with each sample")
     parser.add_argument("--out", type=Path, default=SAMPLE_DIR, help="folder (default sample_logs/)")
+    parser.add_argument(
+        "--only", nargs="+", metavar="FILE", help="(re)write only these samples; the others keep their manifest entry"
+    )
     args = parser.parse_args(argv)
+    known = {s.file for s in SAMPLES}
+    if args.only and not set(args.only) <= known:
+        parser.error(f"--only: unknown sample(s) {sorted(set(args.only) - known)}; known: {sorted(known)}")
     if args.check:
         worst = 0.0
         for s in SAMPLES:
@@ -135,8 +155,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{s.file}: " + ", ".join(f"{k} {v:.2e}" for k, v in diffs.items()))
         return 0 if worst < 1e-6 else 1
     args.out.mkdir(parents=True, exist_ok=True)
+    old: dict[str, dict[str, object]] = {}
+    if args.only and (args.out / "MANIFEST.json").is_file():
+        old = {e["file"]: e for e in json.loads((args.out / "MANIFEST.json").read_text())["samples"]}
     entries = []
     for s in SAMPLES:
+        if args.only and s.file not in args.only and s.file in old:
+            entries.append({**old[s.file], **s.spec()})  # kept as committed (its spec may gain new keys)
+            continue
         entries.append(make(s, args.out))
         print(f"wrote {args.out / s.file} ({entries[-1]['bytes']} bytes)", file=sys.stderr)
     manifest = {"generator": "scripts/make_sample_logs.py", "samples": entries}
