@@ -80,7 +80,8 @@ def test_lcm_sample_is_a_go1_cheetah_log_the_demo_leaves_out(gen: ModuleType, tm
     """The LCM sample carries the Cheetah-software channels and the go1 twin's payload, outside the demo's set."""
     from rina_logs._api import collect_logs
 
-    (entry,) = [e for e in json.loads((gen.SAMPLE_DIR / "MANIFEST.json").read_text())["samples"] if e["format"] == "lcm"]
+    samples = json.loads((gen.SAMPLE_DIR / "MANIFEST.json").read_text())["samples"]
+    (entry,) = [e for e in samples if e["format"] == "lcm"]
     path = gen.SAMPLE_DIR / entry["file"]
     run = import_log(path, get_preset("cheetah-lcm"))
     assert run.meta.payload.label == "7.5lb-FL" and run.meta.payload.declared
