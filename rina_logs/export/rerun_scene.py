@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -73,65 +74,22 @@ def _log_shapes(rec: rr.RecordingStream, path: str, shapes: list[GeomShape]) -> 
         size = np.array([s.size for s in group])
         labels = [s.name for s in group]
         entity = f"{path}/{kind}"
+        # every kind gets the same colours, hover labels and orientation; only its size fields differ
+        common: dict[str, Any] = {"quaternions": quats, "colors": colors, "labels": labels, "show_labels": False}
+        archetype: Any
         if kind == "box":
-            rec.log(
-                entity,
-                rr.Boxes3D(
-                    half_sizes=size,
-                    centers=centers,
-                    quaternions=quats,
-                    colors=colors,
-                    labels=labels,
-                    show_labels=False,
-                    fill_mode="solid",
-                ),
-                static=True,
-            )
+            archetype = rr.Boxes3D(half_sizes=size, centers=centers, fill_mode="solid", **common)
         elif kind in ("sphere", "ellipsoid"):
             half = np.repeat(size[:, :1], 3, axis=1) if kind == "sphere" else size
-            rec.log(
-                entity,
-                rr.Ellipsoids3D(
-                    half_sizes=half,
-                    centers=centers,
-                    quaternions=quats,
-                    colors=colors,
-                    labels=labels,
-                    show_labels=False,
-                    fill_mode="solid",
-                ),
-                static=True,
-            )
+            archetype = rr.Ellipsoids3D(half_sizes=half, centers=centers, fill_mode="solid", **common)
         elif kind == "cylinder":
-            rec.log(
-                entity,
-                rr.Cylinders3D(
-                    lengths=2 * size[:, 1],
-                    radii=size[:, 0],
-                    centers=centers,
-                    quaternions=quats,
-                    colors=colors,
-                    labels=labels,
-                    show_labels=False,
-                    fill_mode="solid",
-                ),
-                static=True,
+            archetype = rr.Cylinders3D(
+                lengths=2 * size[:, 1], radii=size[:, 0], centers=centers, fill_mode="solid", **common
             )
         else:  # capsule: MuJoCo centres it on pos along its z; rerun starts it at the translation
             start = centers + quat_apply(quats_wxyz, np.column_stack((np.zeros((len(group), 2)), -size[:, 1])))
-            rec.log(
-                entity,
-                rr.Capsules3D(
-                    lengths=2 * size[:, 1],
-                    radii=size[:, 0],
-                    translations=start,
-                    quaternions=quats,
-                    colors=colors,
-                    labels=labels,
-                    show_labels=False,
-                ),
-                static=True,
-            )
+            archetype = rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], translations=start, **common)
+        rec.log(entity, archetype, static=True)
 
 
 def _contact_flags(run: Run, leg: str) -> npt.NDArray[np.bool_] | None:
