@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import subprocess
@@ -10,7 +9,6 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -26,6 +24,7 @@ from rina_logs.run import (
     make_run,
     write_run,
 )
+from tests.fixtures.streams import synthetic_streams
 
 PAYLOADS = (("0lb", 0.0), ("5lb-F", 2.27), ("5lb", 2.27), ("10lb", 4.54), ("7.5lb-L", 3.4))
 TERRAINS = ("grass", "concrete", "gravel", "dirt")
@@ -51,18 +50,9 @@ def write_runs(folder: Path, n: int) -> list[Path]:
     return chosen
 
 
-def _importer_fixtures() -> Any:
-    path = Path(__file__).resolve().parents[1] / "importers" / "conftest.py"
-    spec = importlib.util.spec_from_file_location("rina_importer_fixtures", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def make_logs(folder: Path, n: int, seconds: float = 0.3) -> list[Path]:
     """Return ``n`` small field logs (MCAP) with different payloads and terrains."""
-    streams = _importer_fixtures().synthetic_streams
+    streams = synthetic_streams
     folder.mkdir(parents=True, exist_ok=True)
     payloads = [("5lb-F", 2.27), ("0lb", 0.0), ("10lb", 4.54)]
     out = []
