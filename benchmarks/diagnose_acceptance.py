@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
+from rina_logs.diagnose.output import write_and_recompute
 from rina_logs.diagnose.pipeline import diagnose_run
 from rina_logs.robots.model import load_robot
 
@@ -70,26 +70,9 @@ def main() -> None:
             t0 = time.perf_counter()
             rd = diagnose_run(run, robot)
             seconds = time.perf_counter() - t0
-            effects = model_effects(rd.diagnosis.found)
-            xml, _, _ = write_augmented(
-                folder / name,
-                effects,
-                base_model=robot.path,
-                command_shift_s=rd.terms.command_shift_s,
-                payload=run.meta.payload,
-            )
-            after, _ = augmented_residual(
-                xml,
-                rd.motion,
-                effects,
-                payload=run.meta.payload,
-                zero_order_hold=True,
-                joint_names=run.joints,
-                command_shift_s=rd.terms.command_shift_s,
-            )
             v = rd.robot.v_index
             before_rmse = float(np.sqrt(np.mean(rd.terms.residual[rd.heldout][:, v] ** 2)))
-            after_rmse = float(np.sqrt(np.mean(after.residual[rd.heldout][:, v] ** 2)))
+            after_rmse = write_and_recompute(rd, run, folder / name).heldout_rmse(rd)
             found = {
                 f.label: {
                     "params": {k: round(x, 5) for k, x in f.params.items()},

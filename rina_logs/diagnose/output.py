@@ -7,6 +7,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,8 @@ import numpy as np
 
 from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
 from rina_logs.diagnose.kinematic import KinematicEffect, diagnose_kinematics, observability_warnings
-from rina_logs.diagnose.pipeline import DiagnoseConfig, diagnose_run
+from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis, diagnose_run
+from rina_logs.diagnose.regressors import DynamicsTerms
 from rina_logs.diagnose.report import RunReport, report_markdown, run_section, write_plots
 from rina_logs.errors import OutputExists, RinaLogsError
 from rina_logs.files import atomic_write_bytes, temp_prefix
@@ -22,6 +24,57 @@ from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run, run_filename
 
 RECORD_FILE = "diagnosis.json"  # per Run folder: its results.json record, report section and summary line
+
+
+@dataclass
+class Augmented:
+    """The augmented model written for a diagnosis, and the Run's dynamics recomputed against it."""
+
+    xml: Path  # the augmented MJCF
+    params: Path  # its params JSON (motor-side effects, command shift)
+    edits: list[str]  # what was changed in the model, one line each
+    terms: DynamicsTerms  # the Run's motion through the augmented model: ``terms.residual`` is what is left
+    model: RobotModel  # the augmented model with the declared payload
+
+    def heldout_rmse(self, rd: RunDiagnosis) -> float:
+        """Return the RMS of the residual left on the held-out time, over the actuated joints."""
+        return float(np.sqrt(np.mean(self.terms.residual[rd.heldout][:, rd.robot.v_index] ** 2)))
+
+
+def write_and_recompute(
+    rd: RunDiagnosis,
+    run: Run,
+    out_dir: Path,
+    *,
+    base_model: Path | None = None,
+    zero_order_hold: bool = True,
+    overwrite: bool = False,
+) -> Augmented:
+    """Return the augmented model of ``rd`` written into ``out_dir``, with ``run``'s residual recomputed through it.
+
+    ``base_model`` is the model file the augmented one edits (default: the diagnosis's nominal model's file).
+    What the report's "after" figures come from: the model is loaded back from the written file, so a fault in
+    the written MJCF or params shows as residual that was not removed.
+    """
+    effects = model_effects(rd.diagnosis.found)
+    xml_path, json_path, edits = write_augmented(
+        out_dir,
+        effects,
+        base_model=rd.robot.path if base_model is None else base_model,
+        command_shift_s=rd.terms.command_shift_s,
+        payload=run.meta.payload,
+        overwrite=overwrite,
+    )
+    terms, model = augmented_residual(
+        xml_path,
+        rd.motion,
+        effects,
+        payload=run.meta.payload,
+        zero_order_hold=zero_order_hold,
+        joint_names=run.joints,
+        command_shift_s=rd.terms.command_shift_s,
+    )
+    return Augmented(xml_path, json_path, edits, terms, model)
 
 
 def diagnose_to_folder(
@@ -41,24 +94,10 @@ def diagnose_to_folder(
     ``out_dir`` is a temporary folder that is renamed onto it afterwards).
     """
     rd = diagnose_run(run, robot, config)
-    effects = model_effects(rd.diagnosis.found)
-    xml_path, json_path, edits = write_augmented(
-        out_dir,
-        effects,
-        base_model=robot.path,
-        command_shift_s=rd.terms.command_shift_s,
-        payload=run.meta.payload,
-        overwrite=overwrite,
+    written = write_and_recompute(
+        rd, run, out_dir, base_model=robot.path, zero_order_hold=config.zero_order_hold, overwrite=overwrite
     )
-    after_terms, _ = augmented_residual(
-        xml_path,
-        rd.motion,
-        effects,
-        payload=run.meta.payload,
-        zero_order_hold=config.zero_order_hold,
-        joint_names=run.joints,
-        command_shift_s=rd.terms.command_shift_s,
-    )
+    xml_path, json_path, edits, after_terms = written.xml, written.params, written.edits, written.terms
     rmse_after = np.sqrt(np.mean(after_terms.residual[rd.heldout] ** 2, axis=0))
     rep = RunReport(
         name=name,

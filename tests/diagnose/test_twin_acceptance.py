@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
+from rina_logs.diagnose.output import write_and_recompute
 from rina_logs.diagnose.pipeline import RunDiagnosis
 from rina_logs.run import JOINT_NAMES, Run
 
@@ -45,21 +45,9 @@ def test_offcentre_payload(diagnose_twin: Maker, tmp_path: Path) -> None:
     assert within(p["mass"], 2.0) and within(p["com_x"], 0.06), p
     assert_cut(rd)
     # the written MJCF, loaded back and re-run through the dynamics, cuts the residual as much as the fit
-    effects = model_effects(rd.diagnosis.found)
-    xml, _, _ = write_augmented(
-        tmp_path, effects, base_model=rd.robot.path, command_shift_s=rd.terms.command_shift_s, payload=run.meta.payload
-    )
-    terms, aug = augmented_residual(
-        xml,
-        rd.motion,
-        effects,
-        payload=run.meta.payload,
-        zero_order_hold=True,
-        joint_names=run.joints,
-        command_shift_s=rd.terms.command_shift_s,
-    )
-    after = np.sqrt(np.mean(terms.residual[rd.heldout][:, rd.robot.v_index] ** 2))
-    assert after <= 0.5 * joint_rmse(rd, False)
+    written = write_and_recompute(rd, run, tmp_path)
+    assert written.heldout_rmse(rd) <= 0.5 * joint_rmse(rd, False)
+    aug = written.model
     assert aug.total_mass == pytest.approx(rd.robot.total_mass + p["mass"])
 
 
