@@ -24,8 +24,9 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 TRAIN_CONDITIONS = ("0lb", "5lb", "10lb")
 
@@ -75,8 +76,22 @@ def identify(args: tuple[str, float, int, str, str]) -> str:
     ]  # fmt: skip
     for argv in steps:
         if cli(argv) != 0:
-            raise SystemExit(f"identify {cond}: `rina-logs {' '.join(argv)}` failed")
+            raise RuntimeError(f"identify {cond}: `rina-logs {' '.join(argv)}` failed")
     return str(root / "diag" / cond / cond / "params.json")
+
+
+def _each(func: Callable[[Any], str], items: list[Any], jobs: int, desc: str) -> list[str]:
+    """Return ``func(item)`` for every item, in order, through the execution layer (``jobs`` local dask workers).
+
+    The seeds are in the items, so the values do not depend on the number of workers; a failure stops the script
+    with one line per failed item, as an exception in the pool used to.
+    """
+    from rina_logs.execution import TasksFailed, map_values
+
+    try:
+        return map_values(func, [(item,) for item in items], jobs=jobs, desc=desc)
+    except TasksFailed as err:
+        raise SystemExit(str(err)) from None
 
 
 def main() -> int:
@@ -113,8 +128,7 @@ def main() -> int:
     if not a.skip_train:
         t0 = time.perf_counter()
         jobs = [(c, a.train_s, 100 + i, str(work), a.realism) for i, c in enumerate(TRAIN_CONDITIONS)]
-        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-            paths = list(pool.map(record, jobs))
+        paths = _each(record, jobs, a.jobs, "record")
         figures["record_s"] = time.perf_counter() - t0
         from rina_logs.datasets import DatasetOptions, build_dataset_from_paths
         from rina_logs.models.checkpoint import save_model
@@ -152,8 +166,9 @@ def main() -> int:
         t3 = time.perf_counter()
         ident = work / "physics"
         conds = a.conditions or TABLES["indoor"][0]
-        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-            found = list(pool.map(identify, [(c, 15.0, 300 + i, str(ident), a.realism) for i, c in enumerate(conds)]))
+        found = _each(
+            identify, [(c, 15.0, 300 + i, str(ident), a.realism) for i, c in enumerate(conds)], a.jobs, "identify"
+        )
         figures["identify_s"] = time.perf_counter() - t3
         figures["identified"] = {c: _identified(Path(f)) for c, f in zip(conds, found, strict=True)}
         methods.append(f"physics:{ident}/diag/{{condition}}/{{condition}}/params.json")

@@ -20,7 +20,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -213,11 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     est = {k: float(v) for k, _, v in (item.partition("=") for item in args.estimate)}
     work = [(c, s, args.duration, args.preset, ctrl, est) for c in args.conditions for s in args.seeds]
     start = time.perf_counter()
-    if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(run_one, work))
-    else:
-        rows = [run_one(w) for w in work]
+    from rina_logs.execution import TasksFailed, map_values
+
+    try:  # --jobs 1: in this process, in order; more: a LocalCluster (seeds are in each item, not the worker's)
+        rows = map_values(run_one, [(w,) for w in work], jobs=args.jobs, desc="calibration")
+    except TasksFailed as err:
+        raise SystemExit(str(err)) from None
     table = summarise(rows, args.conditions)
     lines = verdicts(table)
     meta: dict[str, object] = {

@@ -326,6 +326,31 @@ def run_tasks(
     return Batch([o for o in outcomes if o is not None], workers)
 
 
+class TasksFailed(RinaLogsError):
+    """Some tasks of a ``map_values`` batch failed; the message has one line per failed task."""
+
+
+def map_values(
+    func: Callable[..., Any],
+    items: Sequence[tuple[Any, ...]],
+    *,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    desc: str = "tasks",
+) -> list[Any]:
+    """Return ``func(*item)`` for every item, in order, run through ``run_tasks`` (here, or on a dask cluster).
+
+    For scripts that need every value (a benchmark's sweep): any failure raises ``TasksFailed`` naming each
+    failed task (``desc[i]``) once the rest have finished. Seeds belong in the items, so that a value does not
+    depend on the worker that made it.
+    """
+    tasks = [Task(f"{desc}[{i}]", func, tuple(item)) for i, item in enumerate(items)]
+    batch = run_tasks(tasks, jobs=jobs, scheduler=scheduler, desc=desc)
+    if batch.failed:
+        raise TasksFailed("\n".join(str(o.error) for o in batch.failed))
+    return [o.value for o in batch.outcomes]
+
+
 def _current_here(task: Task) -> bool:
     try:
         return is_current(task)

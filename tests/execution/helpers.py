@@ -126,3 +126,18 @@ def start_cluster(folder: Path, n_workers: int = 2) -> Cluster:
     with Client(scheduler_file=str(sched_file), timeout="60s") as client:
         client.wait_for_workers(n_workers, timeout=180)
     return cluster
+
+
+def seeded_value(seed: int, n: int = 64) -> float:
+    """Return a value that depends on ``seed`` only: the trace of a product of seeded random matrices (BLAS)."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(n, n))
+    return float(np.trace(a @ a.T @ a))
+
+
+def fail_on(value: int, bad: int, folder: Path) -> int:
+    """Return ``value`` after leaving a marker file for it in ``folder``; raise ValueError when it is ``bad``."""
+    if value == bad:
+        raise ValueError(f"item {value} is bad")
+    (folder / f"done{value}").write_text("")
+    return value
