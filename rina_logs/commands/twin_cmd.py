@@ -141,7 +141,9 @@ def run_sim(args: argparse.Namespace) -> int:
         changes["seed"] = args.seed
     if changes:
         scenario = scenario.with_overrides(**changes)
-    compensator = make_compensator(args.compensator, compensator_factories())
+    # gathering the factories imports the models and the diagnosis (seconds of start-up): only when one is named
+    wanted = args.compensator not in (None, "none")
+    compensator = make_compensator(args.compensator, compensator_factories() if wanted else None)
     if compensator is not None:
         from rina_logs.replay.compensators import stale_twin_models
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -12,7 +13,10 @@ import pinocchio as pin
 
 from rina_logs.errors import ModelError, RobotModelMissing
 from rina_logs.files import sha256_file
-from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, Run, model_joint_name
+from rina_logs.run import JOINT_NAMES, LEGS, RobotInfo, model_joint_name
+
+if TYPE_CHECKING:
+    from rina_logs.run import Run
 
 
 def default_model_path() -> Path:

@@ -11,10 +11,13 @@ in place. This package is the only place that knows the layout:
 - :mod:`~rina_logs.run.validation`: ``validate``;
 - :mod:`~rina_logs.run.io`: ``read_run``, ``write_run``, ``RunWriter``.
 
-Every name stays importable from ``rina_logs.run``. The Go1 joint names live with the robot
+Every name stays importable from ``rina_logs.run``; those of ``core``, ``io`` and ``validation`` (pandas,
+pyarrow) are imported on first use. The Go1 joint names live with the robot
 (:mod:`rina_logs.robots.go1.joints`) and the file helpers in :mod:`rina_logs.files`; they are re-exported
 here for code written against the single-module ``run.py``.
 """
+
+from typing import TYPE_CHECKING, Any
 
 from rina_logs.files import (
     atomic_write,
@@ -23,8 +26,6 @@ from rina_logs.files import (
     sha256_file,
     temp_prefix,
 )
-from rina_logs.run.core import Run, make_run
-from rina_logs.run.io import RunWriter, read_run, run_filename, write_run
 from rina_logs.run.metadata import (
     EffectInfo,
     GapInfo,
@@ -57,7 +58,36 @@ from rina_logs.run.schema import (
     schema_unit,
     schema_units,
 )
-from rina_logs.run.validation import validate
+
+if TYPE_CHECKING:
+    from rina_logs.run.core import Run, make_run
+    from rina_logs.run.io import RunWriter, read_run, run_filename, write_run
+    from rina_logs.run.validation import validate
+
+# The names whose modules need pandas / pyarrow, resolved on first use (PEP 562): code that only needs the
+# column names and metadata types (the twin, the robot models, the importers' schemas) starts without them.
+_LAZY: dict[str, str] = {
+    "Run": "rina_logs.run.core",
+    "make_run": "rina_logs.run.core",
+    "RunWriter": "rina_logs.run.io",
+    "read_run": "rina_logs.run.io",
+    "run_filename": "rina_logs.run.io",
+    "write_run": "rina_logs.run.io",
+    "validate": "rina_logs.run.validation",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Return the lazily imported public name ``name`` (its module is imported on first access)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "CMD_FIELDS",

@@ -96,6 +96,25 @@ def test_bad_extension_through_a_subprocess(tmp_path: Path) -> None:
     assert proc.stderr.startswith("error: ") and ".txt" in proc.stderr and "Traceback" not in proc.stderr
 
 
+_LOADED_PROBE = """
+import sys
+from rina_logs.cli import main
+code = main(sys.argv[1:])
+print("LOADED", " ".join(m for m in ("pandas", "pyarrow", "torch", "scipy.signal") if m in sys.modules))
+sys.exit(code)
+"""
+
+
+def test_run_without_a_compensator_starts_without_the_models_or_pandas(tmp_path: Path) -> None:
+    # the whole command's speed (benchmarks/twin_command_speed.py) counts its start-up: a plain twin run imports
+    # neither the compensators (models, diagnosis: torch, scipy.signal) nor the Run's pandas / pyarrow
+    out = tmp_path / "x.mcap"
+    args = ["twin", "run", "--scenario", "mount", "--duration", "0.02", "--no-progress", "--out", str(out)]
+    proc = subprocess.run([sys.executable, "-c", _LOADED_PROBE, *args], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1].split() == ["LOADED"] and out.stat().st_size > 0
+
+
 _PLUGIN = """
 import numpy as np
 
