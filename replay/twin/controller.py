@@ -30,7 +30,14 @@ from rina_logs.replay.twin.force_qp import srb_forces
 from rina_logs.replay.twin.gait import GaitState, TrotScheduler
 from rina_logs.replay.twin.mpc import ConvexMPC, mass_scaled_alpha, mpc_problem
 from rina_logs.replay.twin.swing import swing_reference
-from rina_logs.replay.twin.wbic import Task, prioritised_accelerations, relax_and_solve
+from rina_logs.replay.twin.task_kernels import leg_tasks_kernel
+from rina_logs.replay.twin.wbic import (
+    Task,
+    fast_relax_and_solve,
+    prioritised_accelerations,
+    relax_and_solve,
+)
+from rina_logs.replay.twin.wbic_kernels import prioritised_accelerations_kernel
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS
 from rina_logs.spatial import quat_to_matrix
@@ -87,7 +94,12 @@ class WBICController:
 
     dt: float = 0.002
 
-    def __init__(self, robot: RobotModel | None = None, config: ControllerConfig | None = None) -> None:
+    def __init__(
+        self, robot: RobotModel | None = None, config: ControllerConfig | None = None, *, reference: bool = False
+    ) -> None:
+        # reference=True: every step through the plain numpy code (the specification the compiled kernels of the
+        # default path are checked against, tests/twin/test_fast_controller.py); the same results to rounding
+        self.reference = reference
         self.config = ControllerConfig() if config is None else config
         cfg = self.config
         self.robot = with_armature(load_robot() if robot is None else robot, cfg.armature)
@@ -104,6 +116,13 @@ class WBICController:
         self._j_ori = np.zeros((3, nv))
         self._j_ori[:, 3:6] = np.eye(3)
         self._zero3 = np.zeros(3)
+        self._foot_jacs = np.zeros((4, 3, nv))
+        self._foot_drifts = np.zeros((4, 3))
+        self._j_pos = np.zeros((3, nv))
+        self._task_params = np.array([
+            cfg.foot_k_v, cfg.body_height, cfg.max_reach, 0.0, cfg.step_height, cfg.swing_xy_end,
+            cfg.kp_swing, cfg.kd_swing,
+        ])  # fmt: skip
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
         self._kp_pos, self._kd_pos = vec(cfg.kp_pos), vec(cfg.kd_pos)
         self._kp_ori, self._kd_ori = vec(cfg.kp_ori), vec(cfg.kd_ori)
@@ -217,7 +236,11 @@ class WBICController:
         gait = self.gait.state(t_gait)
         acc_lin, acc_ang_body, v_cmd_world = self._base_accelerations(obs, rot, cmd, t_gait)
         feet = self._feet()
-        tasks, jc, jc_drift = self._tasks(obs, rot, cmd, v_cmd_world, gait, feet, acc_lin, acc_ang_body)
+        if self.reference:
+            tasks, jc, jc_drift = self._tasks(obs, rot, cmd, v_cmd_world, gait, feet, acc_lin, acc_ang_body)
+        else:
+            stacked = self._stacked_tasks(obs, rot, cmd, v_cmd_world, gait, feet, acc_lin, acc_ang_body)
+            jc, jc_drift = stacked[4], stacked[5]
         t_plan = clock()
         if self.mpc is not None:
             f_plan = self._mpc_plan(obs, rot, cmd, v_cmd_world, feet, gait, t_gait)
@@ -225,10 +248,13 @@ class WBICController:
             f_plan = self._plan_forces(rot, feet[gait.stance], acc_lin, acc_ang_body, t_gait)
         t_force = clock()
         m_inv = pin.computeMinverse(self.model, self.data, self._q)
-        vdot_cmd = prioritised_accelerations(m_inv, jc, jc_drift, tasks)
+        if self.reference:
+            vdot_cmd = prioritised_accelerations(m_inv, jc, jc_drift, tasks)
+        else:
+            vdot_cmd = self._prioritised(m_inv, stacked)
         t_tasks = clock()
         cfg = self.config
-        res = relax_and_solve(
+        res = (relax_and_solve if self.reference else fast_relax_and_solve)(
             self.data.M,
             self.data.nle,
             jc,
@@ -372,6 +398,50 @@ class WBICController:
         if not jc_rows:
             return tasks, np.zeros((0, model.nv)), np.zeros(0)
         return tasks, np.vstack(jc_rows), np.concatenate(jc_drift)
+
+    def _stacked_tasks(
+        self,
+        obs: ControllerObs,
+        rot: Vec,
+        cmd: tuple[float, float, float],
+        v_cmd_world: Vec,
+        gait: GaitState,
+        feet: Vec,
+        acc_lin: Vec,
+        acc_ang_body: Vec,
+    ) -> tuple[Vec, Vec, Vec, npt.NDArray[np.int64], Vec, Vec]:
+        """Return :meth:`_tasks`' tasks stacked (jac, drift, acc, rows per task), stance Jacobian and drift (kernel)."""
+        cfg, model, data, v = self.config, self.model, self.data, self._v
+        jacs, drifts = self._foot_jacs, self._foot_drifts
+        for i, fid in enumerate(self._foot_ids):
+            jacs[i] = pin.getFrameJacobian(model, data, fid, LWA)[:3]
+            drifts[i] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
+        j_pos = self._j_pos
+        j_pos[:, :3] = rot
+        wx, wy, wz = (float(x) for x in v[3:6])
+        ux, uy, uz = (float(x) for x in v[:3])
+        w_cross_v = np.array([wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux])
+        params = self._task_params
+        params[3] = self.ground_z + cfg.foot_radius - cfg.touchdown_depth
+        out = leg_tasks_kernel(
+            jacs, drifts, feet, v, gait.stance, self.prev_stance, self.liftoff, gait.progress, gait.remaining,
+            self._hips, np.asarray(obs.base_pos, dtype=float), math.atan2(rot[1, 0], rot[0, 0]),
+            np.asarray(obs.base_linvel_world, dtype=float)[:2], v_cmd_world, float(rot[2] @ v[3:6]), cmd[2],
+            self.gait.stance_time, self.gait.swing_time, params, self._j_ori, acc_ang_body, j_pos, rot @ w_cross_v,
+            acc_lin,
+        )  # fmt: skip
+        self.prev_stance = gait.stance
+        return out
+
+    def _prioritised(self, m_inv: Vec, stacked: tuple[Vec, Vec, Vec, npt.NDArray[np.int64], Vec, Vec]) -> Vec:
+        """Return the prioritised v̇ of stacked tasks (kernel; the numpy reference if a solve is not definite)."""
+        jac, drift, acc, rows, jc, jc_drift = stacked
+        vdot = np.empty(m_inv.shape[0])
+        if prioritised_accelerations_kernel(m_inv, jc, jc_drift, jac, drift, acc, rows, 1e-8, vdot):
+            return vdot
+        ends = np.cumsum(rows)
+        tasks = [Task(jac[e - k : e], drift[e - k : e], acc[e - k : e]) for k, e in zip(rows, ends, strict=True)]
+        return prioritised_accelerations(m_inv, jc, jc_drift, tasks)
 
     def _plan_forces(self, rot: Vec, stance_feet: Vec, acc_lin: Vec, acc_ang_body: Vec, t_gait: float) -> Vec:
         """Return the single-rigid-body reaction forces (n_stance, 3) for the commanded base accelerations."""

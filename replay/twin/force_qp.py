@@ -48,6 +48,16 @@ def solve_dense_qp(h: Mat, g: Mat, c: Mat, d: Mat) -> Mat | None:
         return None
 
 
+def solve_dense_qp_t(h: Mat, g: Mat, c_t: Mat, d: Mat) -> Mat | None:
+    """Return :func:`solve_dense_qp`'s answer for constraints given transposed (``c_t`` = Cᵀ, quadprog's layout)."""
+    try:
+        return np.asarray(quadprog.solve_qp(h, -g, c_t, d, 0)[0])
+    except ValueError as err:
+        if "inconsistent" not in str(err):
+            raise
+        return None
+
+
 @functools.lru_cache(maxsize=8)
 def _wrench_map_template(n: int) -> Mat:
     """Return the (6, 3n) force-to-wrench map with the force rows filled and the moment rows zero (cached)."""

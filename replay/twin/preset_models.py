@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from rina_logs._optional import requires_extra
+from rina_logs.jit import kernel
 from rina_logs.replay.twin.effects import PlantIndex
 from rina_logs.replay.twin.presets import EstimateError, TwinPreset
 
@@ -40,19 +41,50 @@ class JointDrive:
         self.knee = float(preset.full_torque_speed)
         self._inv_span = 1.0 / (1.0 - self.knee)
         self.active = self.kp > 0 or self.kd > 0 or self.w_max is not None
+        self._zeros = np.zeros(len(self.tau_max))
 
     def torque(
         self, tau_ff: np.ndarray, q: np.ndarray, dq: np.ndarray, q_des: np.ndarray | None, dq_des: np.ndarray | None
     ) -> np.ndarray:
-        """Return the joint torques (12,) for this physics step."""
-        tau = tau_ff.copy()
-        if q_des is not None and dq_des is not None and (self.kp or self.kd):
-            tau += self.kp * (q_des - q) + self.kd * (dq_des - dq)
-        if self.w_max is not None:  # np.minimum/maximum: np.clip's dispatch costs more than the maths at 12 values
-            frac = np.minimum(np.maximum((1.0 - np.abs(dq) / self.w_max) * self._inv_span, 0.0), 1.0)
-            limit = np.where(tau * dq > 0, self.tau_max * frac, self.tau_max)
-            tau = np.minimum(np.maximum(tau, -limit), limit)
-        return tau
+        """Return the joint torques (12,) for this physics step (one compiled call: the same operations per joint)."""
+        zeros = self._zeros
+        pd = bool(self.kp or self.kd)
+        if q_des is None or dq_des is None:
+            q_des, dq_des, pd = zeros, zeros, False
+        return _drive_torque(
+            tau_ff, q, dq, q_des, dq_des, pd, self.kp, self.kd,
+            zeros if self.w_max is None else self.w_max, self.w_max is not None, self.tau_max, self._inv_span,
+        )  # fmt: skip
+
+
+@kernel
+def _drive_torque(
+    tau_ff: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    q_des: np.ndarray,
+    dq_des: np.ndarray,
+    pd: bool,
+    kp: float,
+    kd: float,
+    w_max: np.ndarray,
+    limited: bool,
+    tau_max: np.ndarray,
+    inv_span: float,
+) -> np.ndarray:
+    """Return feed-forward + joint PD, clipped to the torque-speed envelope (see :class:`JointDrive`)."""
+    n = tau_ff.shape[0]
+    tau = np.empty(n)
+    for i in range(n):
+        t = tau_ff[i]
+        if pd:
+            t += kp * (q_des[i] - q[i]) + kd * (dq_des[i] - dq[i])
+        if limited:
+            frac = min(max((1.0 - abs(dq[i]) / w_max[i]) * inv_span, 0.0), 1.0)
+            lim = tau_max[i] * frac if t * dq[i] > 0 else tau_max[i]
+            t = min(max(t, -lim), lim)
+        tau[i] = t
+    return tau
 
 
 class EstimatedState:

@@ -17,9 +17,13 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg.lapack import dposv
 
-from rina_logs.replay.twin.force_qp import friction_constraints, solve_dense_qp
+from rina_logs.replay.twin.force_qp import friction_constraints, solve_dense_qp, solve_dense_qp_t
+from rina_logs.replay.twin.wbic_kernels import (
+    prioritised_accelerations_kernel,
+    relax_finish_kernel,
+    relax_setup_kernel,
+)
 
 Mat = npt.NDArray[np.float64]
 
@@ -55,6 +59,8 @@ def dyn_pinv(jac: Mat, m_inv: Mat, damping: float) -> Mat:
     mj = m_inv @ jac.T
     lam = jac @ mj
     lam.flat[:: lam.shape[0] + 1] += damping
+    from scipy.linalg.lapack import dposv  # the reference path only: scipy.linalg costs a second of start-up
+
     _, x, info = dposv(lam, mj.T)  # LAPACK Cholesky solve: a fraction of np.linalg.solve's call overhead
     if info != 0:
         x = np.linalg.lstsq(lam, mj.T, rcond=None)[0]
@@ -88,6 +94,30 @@ def prioritised_accelerations(
     return vdot
 
 
+def fast_prioritised_accelerations(
+    m_inv: Mat,
+    jc: Mat,
+    jc_drift: Mat,
+    tasks: list[Task],
+    damping: float = 1e-8,
+) -> Mat:
+    """Return :func:`prioritised_accelerations` computed by one compiled kernel (equal to rounding).
+
+    Falls back to the numpy reference when a task's matrix is not numerically positive definite.
+    """
+    if len(tasks) == 1:
+        jac, drift, acc = tasks[0]
+    else:
+        jac = np.concatenate([t.jac for t in tasks])
+        drift = np.concatenate([t.drift for t in tasks])
+        acc = np.concatenate([t.acc for t in tasks])
+    rows = np.array([t.jac.shape[0] for t in tasks], dtype=np.int64)
+    vdot = np.empty(m_inv.shape[0])
+    if prioritised_accelerations_kernel(m_inv, jc, jc_drift, jac, drift, acc, rows, damping, vdot):
+        return vdot
+    return prioritised_accelerations(m_inv, jc, jc_drift, tasks, damping)
+
+
 def relax_and_solve(
     mass_matrix: Mat,
     bias: Mat,
@@ -114,6 +144,8 @@ def relax_and_solve(
     rhs = np.empty((6, jc.shape[0] + 1))
     rhs[:, :-1] = jc_f.T
     rhs[:, -1] = -(m_f @ vdot_cmd + bias[:6])
+    from scipy.linalg.lapack import dposv
+
     _, sol, info = dposv(mass_matrix[:6, :6], rhs)  # M_ff is the SPD base block of the mass matrix
     if info != 0:
         raise np.linalg.LinAlgError(f"base block of the mass matrix is not positive definite (LAPACK info {info})")
@@ -141,4 +173,42 @@ def relax_and_solve(
     tau = np.clip(t_mat @ f + t0, -tau_max, tau_max)
     vdot = vdot_cmd.copy()
     vdot[:6] += delta
+    return WBICResult(tau, f.reshape(n, 3), vdot, delta)
+
+
+def fast_relax_and_solve(
+    mass_matrix: Mat,
+    bias: Mat,
+    jc: Mat,
+    vdot_cmd: Mat,
+    f_ref: Mat,
+    mu: float,
+    fz_min: float,
+    fz_max: float,
+    tau_max: Mat,
+    w_base: Mat,
+    w_force: float,
+) -> WBICResult:
+    """Return :func:`relax_and_solve`'s result with the QP set up by one compiled kernel (equal to rounding)."""
+    nf = jc.shape[0]
+    n = nf // 3
+    nj = mass_matrix.shape[0] - 6
+    if n == 0:
+        return relax_and_solve(mass_matrix, bias, jc, vdot_cmd, f_ref, mu, fz_min, fz_max, tau_max, w_base, w_force)
+    c_fr, d_fr = friction_constraints(n, mu, fz_min, fz_max)
+    a, b, t0 = np.empty((6, nf)), np.empty(6), np.empty(nj)
+    t_mat, hess, grad = np.empty((nj, nf)), np.empty((nf, nf)), np.empty(nf)
+    c_all_t, d_all = np.empty((nf, c_fr.shape[0] + 2 * nj)), np.empty(c_fr.shape[0] + 2 * nj)
+    ok = relax_setup_kernel(
+        mass_matrix, bias, jc, vdot_cmd, f_ref, w_base, w_force, tau_max, c_fr, d_fr,
+        a, b, t0, t_mat, hess, grad, c_all_t, d_all,
+    )  # fmt: skip
+    if not ok:
+        raise np.linalg.LinAlgError("base block of the mass matrix is not positive definite")
+    f = solve_dense_qp_t(hess, grad, c_all_t, d_all)
+    if f is None:
+        f = solve_dense_qp(hess, grad, c_fr, d_fr)
+    if f is None:  # friction constraints alone are always feasible; keep the plan if the solver still fails
+        f = f_ref.copy()
+    tau, vdot, delta = relax_finish_kernel(a, b, t_mat, t0, f, tau_max, vdot_cmd)
     return WBICResult(tau, f.reshape(n, 3), vdot, delta)
