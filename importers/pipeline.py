@@ -90,13 +90,15 @@ def import_to_file(
     max_gap: int = DEFAULT_MAX_GAP,
     overwrite: bool = False,
     window: int = WINDOW_ROWS,
+    source: str | None = None,
 ) -> Imported:
     """Return what was written: the log's Run at ``out``, built with memory that does not grow with the log.
 
     The extracted values go to spill files in a temporary folder beside ``out`` (only the stamps, 8 bytes
     a message, stay in memory), and the Run is aligned and written ``window`` clock samples at a time, one
     Parquet row group each. The file reads back equal to ``write_run(import_log(path, tmap), out)``:
-    the same values bit for bit and the same metadata.
+    the same values bit for bit and the same metadata. ``source``: the name the Run records as its source
+    (a URL the log was copied from), default ``path``.
     """
     if max_gap < 0:
         raise ConfigError(f"max_gap must be >= 0 samples, got {max_gap}")
@@ -114,7 +116,7 @@ def import_to_file(
             used = extracted.topic_map or tmap
             _check_topics(p, used, extracted, importer.summarize)
             check_stamps(p, extracted, max_gap)
-            plan, meta = _plan(p, used, extracted, robot, max_gap)
+            plan, meta = _plan(p, used, extracted, robot, max_gap, source)
             writer.meta = meta
             for w0 in range(0, len(plan), window):
                 w1 = min(len(plan), w0 + window)
@@ -192,12 +194,14 @@ def _check_topics(path: Path, tmap: TopicMap, ex: Extracted, summarize: Any) -> 
         )
 
 
-def _plan(path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: int) -> tuple[AlignPlan, RunMeta]:
+def _plan(
+    path: Path, tmap: TopicMap, ex: Extracted, robot: RobotInfo, max_gap: int, source: str | None = None
+) -> tuple[AlignPlan, RunMeta]:
     """Return the alignment plan and the Run's metadata (all but the non-finite counts, known once aligned)."""
     threshold = _contact_threshold(ex.metadata)
     plan = plan_alignment(tmap, ex, max_gap, threshold if ex.metadata is not None else None)
     plan.robot_model_path = robot.model_path
-    meta = _meta(path, tmap, ex, robot, max_gap, plan.clock.period_ns, plan.gaps, plan.stats)
+    meta = _meta(path, tmap, ex, robot, max_gap, plan.clock.period_ns, plan.gaps, plan.stats, source)
     return plan, meta
 
 
@@ -257,12 +261,13 @@ def _meta(
     period_ns: float,
     gaps: list[GapInfo],
     stats: list[TopicStats],
+    source_name: str | None = None,
 ) -> RunMeta:
     counts = {t.topic: t.count for t in ex.summary.topics}
     meta_topic = {tmap.metadata_topic} if tmap.metadata_topic in counts else set()
     used = sorted({s.topic for s in tmap.topics if s.topic} | meta_topic)
     source = SourceInfo(
-        path=str(path),
+        path=source_name or str(path),
         sha256=_sha256(path),
         format=ex.summary.format,
         topics=used,

@@ -289,7 +289,7 @@ def run_trials(
     execution.report(batch, verb="compare")
     out: list[TrialResult] = []
     for trial, task, outcome in zip(trials, tasks, batch.outcomes, strict=True):
-        if outcome.skipped and task.output is not None:
+        if outcome.skipped and isinstance(task.output, Path):
             out.append(TrialResult(**json.loads(task.output.read_text())))
         elif outcome.error is not None:  # the worker died RETRIES times: a failed trial, like one that raised
             out.append(_failed(trial, outcome.error))

@@ -29,11 +29,13 @@ if TYPE_CHECKING:
     from rina_logs.robots.model import RobotModel
 
 PathLike = str | Path
+Location = Path | str  # rina_logs.storage.Location: a str is an fsspec URL
 RunLike = Run | str | Path
 DEFAULT_PRESET = "ros2-standard"
 
 __all__ = [
     "build_dataset",
+    "collect_log_locations",
     "collect_logs",
     "compare",
     "diagnose",
@@ -103,32 +105,43 @@ def import_log(
 
 def collect_logs(paths: Sequence[PathLike]) -> tuple[list[Path], list[str]]:
     """Return the logs named by ``paths`` (folders expanded) and one error line per path that names none."""
+    logs, errors = collect_log_locations([Path(p) for p in paths])
+    return [Path(p) for p in logs], errors
+
+
+def collect_log_locations(places: Sequence[Location]) -> tuple[list[Location], list[str]]:
+    """Return the logs at ``places`` (paths, or fsspec URLs as strings; folders expanded) and one error line per
+    place that names none."""
+    from rina_logs import storage
     from rina_logs.importers.base import LOG_SUFFIXES, orphan_storage
 
-    logs: list[Path] = []
+    def is_bag(folder: Location) -> bool:
+        return storage.exists(storage.join(folder, "metadata.yaml"))
+
+    logs: list[Location] = []
     errors: list[str] = []
-    for path in map(Path, paths):
-        if not path.exists():
-            errors.append(f"{path}: no such file or folder")
-        elif path.is_dir() and not (path / "metadata.yaml").is_file():
-            if orphan_storage(path):
-                logs.append(path)  # a bag folder that lost metadata.yaml: the importer reports it
+    for place in places:
+        if not storage.exists(place):
+            errors.append(f"{place}: no such file or folder")
+        elif storage.is_dir(place) and not is_bag(place):
+            if isinstance(place, Path) and orphan_storage(place):
+                logs.append(place)  # a bag folder that lost metadata.yaml: the importer reports it
                 continue
-            found = sorted(
+            found = [
                 c
-                for c in path.iterdir()
-                if (c.is_file() and c.suffix.lower() in LOG_SUFFIXES)
-                or (c.is_file() and c.name.startswith("lcmlog"))  # lcm-logger's lcmlog-YYYY-MM-DD.NN
-                or (c.is_dir() and (c / "metadata.yaml").is_file())
-            )
+                for c, folder in storage.entries(place)
+                if (not folder and Path(storage.name_of(c)).suffix.lower() in LOG_SUFFIXES)
+                or (not folder and storage.name_of(c).startswith("lcmlog"))  # lcm-logger's lcmlog-YYYY-MM-DD.NN
+                or (folder and is_bag(c))
+            ]
             if not found:
                 errors.append(
-                    f"{path}: folder holds no logs ({', '.join(LOG_SUFFIXES)} files or ROS 2 bag folders "
+                    f"{place}: folder holds no logs ({', '.join(LOG_SUFFIXES)} files or ROS 2 bag folders "
                     "with metadata.yaml)"
                 )
             logs.extend(found)
         else:
-            logs.append(path)
+            logs.append(place)
     return logs, errors
 
 

@@ -7,7 +7,6 @@ of thousands of Runs reads a few kilobytes per file. The diagnosis summary comes
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,9 +15,11 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rina_logs import storage
 from rina_logs.effect_names import canonical
-from rina_logs.errors import ConfigError, SchemaError
+from rina_logs.errors import ConfigError, RinaLogsError, SchemaError
 from rina_logs.run import PARQUET_META_KEY, RunMeta
+from rina_logs.storage import Location
 
 SCHEMA = pa.schema([
     ("path", pa.string()), ("source_path", pa.string()), ("source_sha256", pa.string()),
@@ -46,10 +47,11 @@ def _time_span_s(md: pq.FileMetaData) -> float:
     return float((hi or 0) - (lo or 0)) * 1e-9
 
 
-def catalog_row(path: Path) -> dict[str, Any]:
-    """Return the catalog row of one Run file, read from its Parquet footer only."""
+def catalog_row(path: Location) -> dict[str, Any]:
+    """Return the catalog row of one Run file (a path or a URL), read from its Parquet footer only."""
     try:
-        md = pq.read_metadata(path)
+        with storage.opened(path) as fh:  # at a URL: ranged reads of the footer, not the whole file
+            md = pq.read_metadata(fh)
     except (pa.ArrowException, OSError) as err:
         raise SchemaError(f"not a readable Parquet file: {err}", path=path) from err
     raw = (md.metadata or {}).get(PARQUET_META_KEY)
@@ -58,7 +60,7 @@ def catalog_row(path: Path) -> dict[str, Any]:
     meta = RunMeta.from_json(raw, path=path)
     src = meta.sources[0] if meta.sources else None
     return {
-        "path": str(path.resolve()), "source_path": src.path if src else None,
+        "path": storage.key(path), "source_path": src.path if src else None,
         "source_sha256": src.sha256 if src else None,
         "source_format": src.format if src else None, "robot": meta.robot.name, "samples": md.num_rows,
         "duration_s": _time_span_s(md), "rate_hz": meta.sample_rate_hz, "payload_label": meta.payload.label,
@@ -68,36 +70,46 @@ def catalog_row(path: Path) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def find_runs(folders: Sequence[Path]) -> list[Path]:
-    """Return every ``*.parquet`` under ``folders`` (files given directly are kept), skipping hidden folders."""
-    found: list[Path] = []
+def find_runs(folders: Sequence[Location]) -> list[Location]:
+    """Return every ``*.parquet`` under ``folders`` (paths or URLs; files given directly are kept), skipping hidden
+    folders."""
+    found: list[Location] = []
     for folder in folders:
-        if folder.is_file():
+        if storage.is_dir(folder):
+            found += storage.walk(folder, ".parquet")
+        elif storage.exists(folder):
             found.append(folder)
-        elif folder.is_dir():
-            found += sorted(p for p in folder.rglob("*.parquet")
-                            if not any(part.startswith(".") for part in p.relative_to(folder).parts))  # fmt: skip
         else:
-            raise ConfigError(f"{folder}: no such file or folder")
+            raise ConfigError("no such file or folder", path=folder)
     return found
 
 
-def diagnosis_summaries(folders: Sequence[Path]) -> dict[str, str]:
-    """Return {resolved Run path: 'effect@target, ...' or 'none'} from the diagnose results.json under ``folders``."""
+def run_key(name: str) -> str:
+    """Return the catalog's ``path`` for a Run named by a path or a URL (as a report names it)."""
+    try:
+        return storage.key(storage.location(name))
+    except RinaLogsError:  # a URL of a protocol not available here: kept as written
+        return name
+
+
+def diagnosis_summaries(folders: Sequence[Location]) -> dict[str, str]:
+    """Return {Run key: 'effect@target, ...' or 'none'} from the diagnose results.json under ``folders``."""
     out: dict[str, str] = {}
     for folder in folders:
-        if not folder.is_dir():
+        if not storage.is_dir(folder):
             continue
-        for res in folder.rglob("results.json"):
+        for res in storage.walk(folder, "results.json"):
+            if storage.name_of(res) != "results.json":
+                continue
             try:
-                doc = json.loads(res.read_text())
-            except (OSError, ValueError):
+                doc = json.loads(storage.read_bytes(res))
+            except (OSError, ValueError, RinaLogsError):
                 continue
             for run in doc.get("runs", []) if isinstance(doc, dict) else []:
                 if not isinstance(run, dict) or "run" not in run or "effects" not in run:
                     continue
                 found = [f"{e.get('effect')}@{e.get('target')}" for e in run["effects"] if isinstance(e, dict)]
-                out[str(Path(str(run["run"])).resolve())] = ", ".join(found) or "none"
+                out[run_key(str(run["run"]))] = ", ".join(found) or "none"
     return out
 
 
@@ -133,31 +145,25 @@ def query(table: pa.Table, where: str, *, source: str = "the catalog") -> list[s
     return [str(r[0]) for r in rows]
 
 
-def add_where_args(parser: argparse.ArgumentParser) -> None:
-    """Add ``--where`` and ``--catalog`` to a verb that takes Runs."""
-    parser.add_argument("--where", metavar="SQL", default=None,
-                        help="keep only the Runs where this SQL predicate holds (DuckDB) over the catalog columns, "
-                        "e.g. \"payload_label = '5lb-F' AND terrain = 'grass'\" (see `rina-logs catalog`)")  # fmt: skip
-    parser.add_argument("--catalog", type=Path, metavar="FILE", default=None,
-                        help="catalog (rina-logs catalog) that --where reads instead of the Runs' footers; with no "
-                        "RUN given, every catalogued Run that matches is processed")  # fmt: skip
-
-
-def read_catalog(path: Path) -> pa.Table:
-    """Return a catalog file's table."""
+def read_catalog(path: Location) -> pa.Table:
+    """Return a catalog file's table (the file at a path or a URL)."""
     try:
-        return pq.read_table(path)
+        with storage.opened(path) as fh:
+            return pq.read_table(fh)
     except (pa.ArrowException, OSError) as err:
-        raise ConfigError(f"{path}: not a readable catalog: {err}") from None
+        raise ConfigError(f"not a readable catalog: {err}", path=path) from None
 
 
-def select_runs(runs: Sequence[Path], where: str | None, catalog: Path | None) -> list[Path]:
-    """Return the Runs to process: ``runs`` (or all catalogued Runs) filtered by ``where``, in the given order."""
+def select_runs(runs: Sequence[Location], where: str | None, catalog: Location | None) -> list[Location]:
+    """Return the Runs to process: ``runs`` (or all catalogued Runs) filtered by ``where``, in the given order.
+
+    Runs and the catalog may be paths or URLs; a catalogued Run at a URL comes back as its URL.
+    """
     if catalog is None and not runs:
         raise ConfigError("no Runs given and no catalog to select them from", parameter="catalog")
     if where is None and catalog is None:
         return list(runs)
-    unreadable: list[Path] = []
+    unreadable: list[Location] = []
     if catalog is not None:
         table = read_catalog(catalog)
         source = str(catalog)
@@ -172,6 +178,6 @@ def select_runs(runs: Sequence[Path], where: str | None, catalog: Path | None) -
         table, source = catalog_table(rows), "the Runs' metadata"
     selected = set(query(table, where, source=source)) if where is not None else set(table.column("path").to_pylist())
     if not runs:
-        return [Path(p) for p in sorted(selected)]
-    keep = [p for p in runs if str(p.resolve()) in selected]
+        return [p if storage.is_url(p) else Path(p) for p in sorted(selected)]
+    keep = [p for p in runs if storage.key(p) in selected]
     return keep + [p for p in unreadable if p not in keep]

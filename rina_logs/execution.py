@@ -22,7 +22,6 @@ import hashlib
 import json
 import logging
 import os
-import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -31,9 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rina_logs import storage
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
-from rina_logs.files import atomic_write, atomic_write_bytes, sha256_file
+from rina_logs.files import atomic_write, sha256_file
 from rina_logs.run import JSONValue
+from rina_logs.storage import Location
 from rina_logs.threads import blas_threads
 
 SCHEDULER_ENV = "RINA_LOGS_SCHEDULER"
@@ -53,8 +54,8 @@ class Task:
     name: str
     func: Callable[..., Any]
     args: tuple[Any, ...] = ()
-    output: Path | None = None
-    inputs: tuple[Path | str, ...] = ()  # a str is a URL (rina_logs.storage)
+    output: Location | None = None  # a str is a URL (rina_logs.storage): its resume record lives there too
+    inputs: tuple[Location, ...] = ()
     params: dict[str, JSONValue] = field(default_factory=dict)
     force: bool = False  # replace an output that is not current (otherwise: error OutputExists)
     describe: Callable[[Exception], str] | None = None  # the error's text (the CLI adds the flag that fixes it)
@@ -110,8 +111,6 @@ def input_digest(path: Path | str) -> str:
     A str is a URL (``rina_logs.storage``): the sha256 of the file there, streamed.
     """
     if isinstance(path, str):
-        from rina_logs import storage
-
         return storage.sha256(path)
     if path.is_file():
         return sha256_file(path)
@@ -124,9 +123,9 @@ def input_digest(path: Path | str) -> str:
     return h.hexdigest()
 
 
-def sidecar_path(output: Path) -> Path:
-    """Return the path of the sidecar that records what produced ``output``."""
-    return output.parent / SIDECAR_DIR / f"{output.name}.json"
+def sidecar_path(output: Location) -> Location:
+    """Return the path (or URL) of the sidecar that records what produced ``output``."""
+    return storage.join(storage.join(storage.parent(output), SIDECAR_DIR), f"{storage.name_of(output)}.json")
 
 
 def _fingerprint(task: Task) -> dict[str, JSONValue]:
@@ -134,17 +133,17 @@ def _fingerprint(task: Task) -> dict[str, JSONValue]:
     return {"inputs": inputs, "params": json.loads(json.dumps(task.params, sort_keys=True, default=str))}
 
 
-def _read_sidecar(output: Path) -> dict[str, Any] | None:
+def _read_sidecar(output: Location) -> dict[str, Any] | None:
     try:
-        raw = json.loads(sidecar_path(output).read_text())
-    except (OSError, ValueError):
+        raw = json.loads(storage.read_bytes(sidecar_path(output)))
+    except (OSError, ValueError, RinaLogsError):
         return None
     return raw if isinstance(raw, dict) else None
 
 
 def is_current(task: Task, fingerprint: dict[str, JSONValue] | None = None) -> bool:
     """Return whether ``task.output`` exists and its sidecar says it was made, completely, from these inputs."""
-    if task.output is None or not task.output.exists():
+    if task.output is None or not storage.exists(task.output):
         return False
     side = _read_sidecar(task.output)
     if side is None or side.get("state") != "done":
@@ -153,22 +152,22 @@ def is_current(task: Task, fingerprint: dict[str, JSONValue] | None = None) -> b
     return bool(side.get("inputs") == fp["inputs"] and side.get("params") == fp["params"])
 
 
-def _write_sidecar(output: Path, fingerprint: dict[str, JSONValue], state: str) -> None:
+def _write_sidecar(output: Location, fingerprint: dict[str, JSONValue], state: str) -> None:
     body = json.dumps({"state": state, **fingerprint}, indent=1, sort_keys=True).encode()
-    atomic_write_bytes(sidecar_path(output), body, overwrite=True)
+    storage.write_bytes(sidecar_path(output), body)
 
 
 def _drop_claim(task: Task) -> None:
     """Remove a failed task's "running" record (and an emptied .tasks folder) when it wrote no output."""
-    if task.output is None or task.output.exists():
-        return
-    side = sidecar_path(task.output)
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, RinaLogsError):
+        if task.output is None or storage.exists(task.output):
+            return
+        side = sidecar_path(task.output)
         record = _read_sidecar(task.output)
         if record is not None and record.get("state") == "running":
-            side.unlink()
-        if not any(side.parent.iterdir()):
-            side.parent.rmdir()
+            storage.remove(side)
+        if storage.is_dir(storage.parent(side)) and not storage.entries(storage.parent(side)):
+            storage.remove(storage.parent(side))
 
 
 def execute(task: Task) -> Outcome:
@@ -186,7 +185,7 @@ def execute(task: Task) -> Outcome:
                 return Outcome(task.name, skipped=True, wall_s=time.perf_counter() - start)
             side = _read_sidecar(task.output)
             ours = side is not None and side.get("state") == "running" and side.get("inputs") == fp["inputs"]
-            if task.output.exists() and not (task.force or ours):
+            if storage.exists(task.output) and not (task.force or ours):
                 raise OutputExists(path=task.output)  # made from other inputs or parameters, or not by rina-logs
             _write_sidecar(task.output, fp, "running")
         # one BLAS/OpenMP thread, as dask's nanny gives its workers: a multi-threaded BLAS sums in another order,
@@ -382,28 +381,20 @@ def _distributed(tasks: Sequence[Task], jobs: int, address: str | None, finish: 
 def _sweep_partial(tasks: Sequence[Task]) -> None:
     """Remove temporary files a killed worker left beside the outputs (atomic writes name them ``.<name>.*``)."""
     for task in tasks:
-        if task.output is None or not task.output.parent.is_dir():
+        if task.output is None:
             continue
         side = sidecar_path(task.output)
-        for folder, name in ((task.output.parent, task.output.name), (side.parent, side.name)):
-            for tmp in folder.glob(f".{name}.*"):
-                if tmp.is_dir():
-                    shutil.rmtree(tmp, ignore_errors=True)
-                else:
-                    tmp.unlink(missing_ok=True)
+        for loc in (task.output, side):
+            with contextlib.suppress(OSError, RinaLogsError):
+                folder, name = storage.parent(loc), storage.name_of(loc)
+                if not storage.is_dir(folder):
+                    continue
+                for child, _ in storage.entries(folder):
+                    if storage.name_of(child).startswith(f".{name}."):
+                        storage.remove(child, recursive=True)
 
 
-# --- command-line options -------------------------------------------------------------------------------------
-
-
-def add_execution_args(parser: Any) -> None:
-    """Add ``--jobs`` and ``--scheduler`` to a batch verb's parser."""
-    parser.add_argument("--jobs", type=int, default=None, metavar="N",
-                        help=f"local dask worker processes (default: ${JOBS_ENV}, else min(inputs, usable cores); "
-                        "1 = in this process, in order)")  # fmt: skip
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help=f"run on an existing dask cluster: tcp://HOST:PORT or a scheduler file "
-                        f"(default: ${SCHEDULER_ENV})")  # fmt: skip
+# --- reporting ------------------------------------------------------------------------------------------------
 
 
 def echo(outcome: Outcome) -> None:

@@ -6,11 +6,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from rina_logs import execution
-from rina_logs.catalog import add_where_args
 from rina_logs.commands import command_help
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
+from rina_logs.commands.selection import add_execution_args, add_where_args
 from rina_logs.errors import ConfigError
 
 
@@ -68,7 +67,7 @@ def register(sub: Any) -> None:
         help="instead of the twin: residual prediction over these residual Runs",
     )
     add_adaptation_args(p)
-    execution.add_execution_args(p)
+    add_execution_args(p)
     add_where_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--force", action="store_true", help="replace existing outputs")

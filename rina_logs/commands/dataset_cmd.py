@@ -6,19 +6,18 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import shutil
 import sys
 from pathlib import Path
 from typing import Any, cast
 
-from rina_logs import execution
+from rina_logs import execution, storage
 from rina_logs._version import __version__
 from rina_logs.commands import command_help, error_line
 from rina_logs.commands.outputs import check_new_folder, removed_if_empty
 from rina_logs.commands.selection import add_run_selection_args, select_runs_from_args
 from rina_logs.dataset_batch import PARTS_DIR, part_path, read_part, write_part
 from rina_logs.datasets import DatasetOptions, assemble_dataset, load_dataset
-from rina_logs.errors import ConfigError
+from rina_logs.errors import ConfigError, OutputExists, RinaLogsError
 from rina_logs.features import FEATURES
 from rina_logs.run import JSONValue
 
@@ -37,7 +36,8 @@ def register(sub: Any) -> None:
                     "`rina-logs estimate`). Runs with an undeclared payload are refused.",
     )  # fmt: skip
     add_run_selection_args(build, runs_help="residual Run Parquet files, or folders of them (none with --catalog)")
-    build.add_argument("--out", required=True, metavar="DATASET", help="output dataset folder")
+    build.add_argument("--out", required=True, metavar="DATASET",
+                       help="output dataset folder: a path or an fsspec URL (file://, s3://... with s3fs)")  # fmt: skip
     build.add_argument(
         "--features",
         default="paper",
@@ -76,29 +76,40 @@ def run_build(args: argparse.Namespace) -> int:
     runs = select_runs_from_args(args)
     if not runs:
         raise ConfigError(f"--where {args.where!r}: no Run matches")
-    out = Path(args.out)
-    check_new_folder(out, force=args.force, inputs=runs, ignore=(PARTS_DIR,))  # an interrupted build resumes
+    out = storage.location(args.out)
+    if isinstance(out, Path):
+        local = [p for p in runs if isinstance(p, Path)]
+        check_new_folder(out, force=args.force, inputs=local, ignore=(PARTS_DIR,))  # an interrupted build resumes
+    elif not args.force and any(storage.name_of(c) != PARTS_DIR for c, _ in storage.entries(out)):
+        raise OutputExists("output folder exists", path=out)
     params: dict[str, JSONValue] = {"stage": "dataset-part", "version": __version__,
                                     "options": cast("JSONValue", dataclasses.asdict(options))}  # fmt: skip
     tasks = [execution.Task(str(p), write_part, (p, i, options, part_path(out, i, p)), output=part_path(out, i, p),
                             inputs=(p,), params={**params, "index": i}, force=args.force, describe=error_line)
              for i, p in enumerate(runs)]  # fmt: skip
-    with removed_if_empty(out):
+    with removed_if_empty(out) if isinstance(out, Path) else contextlib.nullcontext():
         batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="dataset build",
                                     on_outcome=lambda o: execution.echo(o) if o.error else None)  # fmt: skip
         execution.report(batch, verb="dataset build")
         if batch.failed:
-            with contextlib.suppress(OSError):  # nothing kept when no part was made
-                (out / PARTS_DIR).rmdir()
+            with contextlib.suppress(OSError, RinaLogsError):  # nothing kept when no part was made
+                folder = storage.join(out, PARTS_DIR)
+                if storage.is_dir(folder) and not storage.entries(folder):
+                    storage.remove(folder)
             if batch.exit_code() == 1:
                 print(f"dataset build: {len(batch.failed)} of {len(tasks)} Run(s) failed; {out} was not written "
                       "(a rerun makes only the missing parts)", file=sys.stderr)  # fmt: skip
             return batch.exit_code()
-        ds = assemble_dataset([read_part(part_path(out, i, p)) for i, p in enumerate(runs)], out, options)
-    shutil.rmtree(out / PARTS_DIR, ignore_errors=True)
+        parts = [read_part(part_path(out, i, p)) for i, p in enumerate(runs)]
+        if isinstance(out, Path):
+            ds = assemble_dataset(parts, out, options)
+        else:  # assembled here, then sent whole: the folder at the URL holds the old dataset or the new one
+            with storage.staged_output(out) as staged:
+                ds = assemble_dataset(parts, staged, options)
+    storage.remove(storage.join(out, PARTS_DIR), recursive=True)
     for label, info in ds.meta.condition_info.items():
         print(f"{label}: {info['runs']} run(s), {info['seconds']:.1f} s, train {info['train']}, val {info['val']}")
-    print(f"wrote {ds.path} ({ds.meta.features}: d = {len(ds.meta.feature_names)}, hash {ds.meta.dataset_hash[:12]})")
+    print(f"wrote {out} ({ds.meta.features}: d = {len(ds.meta.feature_names)}, hash {ds.meta.dataset_hash[:12]})")
     return 0
 
 

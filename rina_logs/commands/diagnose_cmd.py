@@ -13,7 +13,7 @@ from rina_logs._api import load_for_diagnosis
 from rina_logs._version import __version__
 from rina_logs.commands import command_help, deprecation_notes, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
-from rina_logs.commands.selection import add_run_selection_args, no_match, remote_runs_from_args
+from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
 from rina_logs.diagnose.design import SplitConfig
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.diagnose.fit import SelectionConfig
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         return _list_effects()
     if (not args.runs and args.catalog is None) or args.out is None:
         raise ConfigError("give at least one RUN (or --catalog FILE) and --out DIR (or --list-effects)")
-    args.runs = remote_runs_from_args(args, raw_logs=True)
+    args.runs = select_runs_from_args(args, raw_logs=True)
     if not args.runs:
         return no_match("diagnose")
     out: Path = args.out
@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="diagnose",
                                     on_outcome=_echo)  # fmt: skip
         execution.report(batch, verb="diagnose")
-        summaries = [read_summary(t.output) if o.skipped and t.output else o.value
+        summaries = [read_summary(t.output) if o.skipped and isinstance(t.output, Path) else o.value
                      for t, o in zip(tasks, batch.outcomes, strict=True) if o.error is None]  # fmt: skip
         if not summaries:
             return batch.exit_code()
@@ -172,7 +172,7 @@ def _echo(outcome: execution.Outcome) -> None:
 
 def _stale(task: execution.Task) -> bool:
     """Return whether the task's output exists but was not made from these inputs and options."""
-    if task.output is None or not task.output.exists():
+    if not isinstance(task.output, Path) or not task.output.exists():
         return False
     try:
         return not execution.is_current(task)

@@ -11,7 +11,7 @@ from rina_logs._api import estimate_with_notes
 from rina_logs._version import __version__
 from rina_logs.commands import command_help, error_line
 from rina_logs.commands.outputs import check_out_folder
-from rina_logs.commands.selection import add_run_selection_args, no_match, remote_runs_from_args
+from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
@@ -130,7 +130,7 @@ def estimate_one(path: Location, target: Location, args: argparse.Namespace, con
 def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
-    runs = remote_runs_from_args(args)
+    runs = select_runs_from_args(args)
     out = location(args.out)
     targets = [join(out, run_filename(stem(p))) for p in runs]
     if isinstance(out, Path):
@@ -143,15 +143,10 @@ def run(args: argparse.Namespace) -> int:
         "stage": "estimate", "version": __version__, "config": repr(config), "kalman": args.kalman,
         "alignment": args.alignment, "stance_prior": args.stance_prior, "robot": str(args.robot),
     }  # fmt: skip
-    tasks = []
-    for path, target in zip(runs, targets, strict=True):
-        # resume records live beside local outputs (an input may be a URL: its sha256 is streamed); an output at
-        # another protocol's URL is made again each time
-        local = isinstance(target, Path)
-        tasks.append(execution.Task(str(path), estimate_one, (path, target, args, config),
-                                    output=target if isinstance(target, Path) else None,
-                                    inputs=(path,) if local else (), params=params, force=args.force,
-                                    describe=error_line))  # fmt: skip
+    # resume records live beside the outputs, at a URL too (an input's sha256 is streamed where it lies)
+    tasks = [execution.Task(str(path), estimate_one, (path, target, args, config), output=target, inputs=(path,),
+                            params=params, force=args.force, describe=error_line)
+             for path, target in zip(runs, targets, strict=True)]  # fmt: skip
     batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="estimate",
                                 on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="estimate")

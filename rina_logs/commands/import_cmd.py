@@ -3,22 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 import warnings
 from pathlib import Path
 
-from rina_logs import execution
-from rina_logs._api import collect_logs
+from rina_logs import execution, storage
+from rina_logs._api import collect_log_locations
 from rina_logs._version import __version__
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, add_lcm_types_option, command_help, error_line
 from rina_logs.commands.outputs import check_out_folder, removed_if_empty
+from rina_logs.commands.selection import add_execution_args
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
 from rina_logs.importers.base import detect_importer
 from rina_logs.importers.pipeline import DEFAULT_MAX_GAP, import_to_file
 from rina_logs.importers.presets import PRESETS, get_preset
 from rina_logs.importers.topicmap import TopicMap, load_topic_map
 from rina_logs.run import JSONValue, RobotInfo, run_filename
+from rina_logs.storage import Location
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,9 +36,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "than --max-gap samples are recorded and left as NaN. Exit code 0: all imported; 1: some failed; "
         "2: all failed or bad usage.",
     )
-    p.add_argument(
-        "paths", nargs="+", type=Path, metavar="PATH", help="log files, ROS 2 bag folders, or folders of logs"
-    )
+    p.add_argument("paths", nargs="+", metavar="PATH",
+                   help="log files, ROS 2 bag folders, or folders of logs (paths or fsspec URLs)")  # fmt: skip
     how = p.add_mutually_exclusive_group()
     how.add_argument(
         "--preset",
@@ -63,16 +65,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "leg, estimator and IMU types). LCM logs use the cheetah-lcm preset unless --preset/--map says otherwise",
     )
     p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    execution.add_execution_args(p)
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed)")  # fmt: skip
+    add_execution_args(p)
     p.set_defaults(func=run)
 
 
-def _out_names(logs: list[Path]) -> list[str]:
-    stems = [log.stem if log.is_file() else log.name for log in logs]
+def _out_names(logs: list[Location]) -> list[str]:
+    kinds = [(log, storage.is_dir(log)) for log in logs]
+    stems = [storage.name_of(log) if folder else storage.stem(log) for log, folder in kinds]
     clash = {s for s in stems if stems.count(s) > 1}
-    pairs = zip(stems, logs, strict=True)
-    names = [run_filename(f"{s}_{log.suffix.lstrip('.') or 'bag'}" if s in clash else s) for s, log in pairs]
+    suffixes = ["" if folder else Path(storage.name_of(log)).suffix.lstrip(".") for log, folder in kinds]
+    pairs = zip(stems, suffixes, strict=True)
+    names = [run_filename(f"{s}_{suffix or 'bag'}" if s in clash else s) for s, suffix in pairs]
     seen: dict[str, int] = {}
     unique = []
     for name in names:  # the same stem and format from two folders: number the later ones
@@ -89,11 +94,17 @@ def _topic_map(args: argparse.Namespace, preset: str = "ros2-standard") -> Topic
     return tmap
 
 
-def _map_for(log: Path, args: argparse.Namespace, default: TopicMap, lcm: TopicMap | None) -> TopicMap:
-    """Return the map a log is read through: an LCM log without --preset/--map gets cheetah-lcm."""
+def _map_for(log: Location, args: argparse.Namespace, default: TopicMap, lcm: TopicMap | None) -> TopicMap:
+    """Return the map a log is read through: an LCM log without --preset/--map gets cheetah-lcm.
+
+    A log at a URL is judged by its name (.lcm, lcmlog-*) or its first bytes, read there.
+    """
     if lcm is not None and args.preset is None and args.map is None:
         try:
-            if detect_importer(log) == "lcm":
+            if isinstance(log, str):
+                if _lcm_at_url(log):
+                    return lcm
+            elif detect_importer(log) == "lcm":
                 return lcm
         except RinaLogsError:
             pass  # the importer reports it with the log's own error
@@ -113,20 +124,24 @@ def run(args: argparse.Namespace) -> int:
 
         type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()
-    logs, errors = collect_logs(list(args.paths))
+    logs, errors = collect_log_locations([storage.location(p) for p in args.paths])
     names = _out_names(logs)
-    # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
-    check_out_folder(args.out, force=True, inputs=[*args.paths, *logs], targets=[args.out / n for n in names])
+    out = storage.location(args.out)
+    targets = [storage.join(out, n) for n in names]
+    if isinstance(out, Path):
+        # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
+        local = [p for p in [*map(storage.location, args.paths), *logs] if isinstance(p, Path)]
+        check_out_folder(out, force=True, inputs=local, targets=[t for t in targets if isinstance(t, Path)])
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
     tasks = [
-        execution.Task(str(log), import_one, (log, lmap, args.out / name, robot, args.max_gap), output=args.out / name,
+        execution.Task(str(log), import_one, (log, lmap, target, robot, args.max_gap), output=target,
                        inputs=(log,), params=import_params(lmap, robot, args.max_gap), force=args.force,
                        describe=error_line)
-        for log, name in zip(logs, names, strict=True)
+        for log, target in zip(logs, targets, strict=True)
         for lmap in [_map_for(log, args, tmap, lcm_map)]
     ]  # fmt: skip
-    with removed_if_empty(args.out):  # a failed import leaves no empty --out folder behind
+    with removed_if_empty(out) if isinstance(out, Path) else contextlib.nullcontext():  # no empty --out left
         batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="import",
                                     on_outcome=execution.echo)  # fmt: skip
     execution.report(batch, verb="import")
@@ -143,22 +158,43 @@ def import_params(tmap: TopicMap, robot: RobotInfo, max_gap: int) -> dict[str, J
             "max_gap": max_gap}  # fmt: skip
 
 
-def import_one(log: Path, tmap: TopicMap, target: Path, robot: RobotInfo, max_gap: int) -> list[str]:
+def import_one(log: Location, tmap: TopicMap, target: Location, robot: RobotInfo, max_gap: int) -> list[str]:
     """Return the lines of one log imported to ``target``: damage warnings, then its summary.
 
     Streamed: memory stays bounded however long the log. Runs on a worker, so what it has to say is returned.
+    Either may be a URL: the worker copies the log in and sends the Run out whole (``rina_logs.storage``); the
+    Run records the URL as its source, and messages name it.
     """
     lines: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
+    with (
+        storage.local_input(log) as local,
+        storage.named_as(local, log),
+        storage.staged_output(target) as staged,
+        warnings.catch_warnings(record=True) as caught,
+    ):
         warnings.simplefilter("always", DamagedLogWarning)
-        done = import_to_file(log, tmap, target, robot=robot, max_gap=max_gap, overwrite=True)
+        done = import_to_file(local, tmap, staged, robot=robot, max_gap=max_gap, overwrite=True,
+                              source=None if local == log else str(log))  # fmt: skip
     for w in caught:  # a damaged log's warning as one line; any other warning as Python shows it
         if issubclass(w.category, DamagedLogWarning):
-            lines.append(f"warning: {w.message}")
+            lines.append(f"warning: {str(w.message).replace(str(local), str(log))}")
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     m = done.meta
     lines += [f"warning: {log}: {note}" for note in m.notes if note.startswith("damaged file:")]
-    lines.append(f"{done.path}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
+    lines.append(f"{target}: {done.samples} samples, {done.duration_s:.3f} s at {m.sample_rate_hz:.1f} Hz, "
                  f"{len(m.gaps)} gap(s), payload {m.payload.label}")  # fmt: skip
     return lines
+
+
+def _lcm_at_url(log: str) -> bool:
+    """Return whether the log at the URL ``log`` is an LCM event log (by its name or its first bytes)."""
+    from rina_logs.importers.base import LCM_MAGIC
+
+    name = storage.name_of(log)
+    if name.endswith(".lcm") or name.startswith("lcmlog"):
+        return True
+    if storage.is_dir(log):
+        return False
+    with storage.opened(log) as fh:
+        return bool(fh.read(len(LCM_MAGIC)) == LCM_MAGIC)

@@ -1,7 +1,8 @@
-"""The Runs a batch verb works on: positional RUNs and folders, narrowed by ``--where`` over ``--catalog``.
+"""The options batch verbs share: RUN... narrowed by ``--where`` over ``--catalog``, and ``--jobs``/``--scheduler``.
 
-One place for the argument block that estimate, diagnose and dataset build share (RUN..., ``--where``,
-``--catalog``, ``--jobs``, ``--scheduler``) and for reading it back (``select_runs_from_args``).
+One place for the argument blocks (the library modules ``execution`` and ``catalog`` take plain values and do
+not know about argparse) and for reading them back (``select_runs_from_args``). Runs, folders of Runs and the
+catalog may be paths or fsspec URLs (``rina_logs.storage``).
 """
 
 from __future__ import annotations
@@ -10,53 +11,54 @@ import argparse
 import sys
 from pathlib import Path
 
-from rina_logs import execution
-from rina_logs.catalog import add_where_args, select_runs
+from rina_logs.catalog import select_runs
 from rina_logs.commands.outputs import runs_in
-from rina_logs.errors import ConfigError
+from rina_logs.execution import JOBS_ENV, SCHEDULER_ENV
 from rina_logs.storage import Location, location, runs_at
+
+
+def add_execution_args(parser: argparse.ArgumentParser) -> None:
+    """Add ``--jobs`` and ``--scheduler`` (``execution.run_tasks``'s ``jobs`` and ``scheduler``) to a batch verb."""
+    parser.add_argument("--jobs", type=int, default=None, metavar="N",
+                        help=f"local dask worker processes (default: ${JOBS_ENV}, else min(inputs, usable cores); "
+                        "1 = in this process, in order)")  # fmt: skip
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help=f"run on an existing dask cluster: tcp://HOST:PORT or a scheduler file "
+                        f"(default: ${SCHEDULER_ENV})")  # fmt: skip
+
+
+def add_where_args(parser: argparse.ArgumentParser) -> None:
+    """Add ``--where`` and ``--catalog`` (``catalog.select_runs``'s ``where`` and ``catalog``) to a verb."""
+    parser.add_argument("--where", metavar="SQL", default=None,
+                        help="keep only the Runs where this SQL predicate holds (DuckDB) over the catalog columns, "
+                        "e.g. \"payload_label = '5lb-F' AND terrain = 'grass'\" (see `rina-logs catalog`)")  # fmt: skip
+    parser.add_argument("--catalog", metavar="FILE", default=None,
+                        help="catalog (rina-logs catalog; a path or an fsspec URL) that --where reads instead of the "
+                        "Runs' footers; with no RUN given, every catalogued Run that matches is processed")  # fmt: skip
 
 
 def add_run_selection_args(parser: argparse.ArgumentParser, *, runs_help: str) -> None:
     """Add RUN... (``runs``), ``--where``/``--catalog`` and the execution options ``--jobs``/``--scheduler``."""
     parser.add_argument("runs", nargs="*", metavar="RUN", help=runs_help)
-    execution.add_execution_args(parser)
+    add_execution_args(parser)
     add_where_args(parser)
 
 
-def select_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -> list[Path]:
+def select_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -> list[Location]:
     """Return the Runs ``args`` select: RUN... (folders expanded) kept where ``--where`` holds, in the given order.
 
-    ``raw_logs``: the verb also takes raw logs (it imports them itself), so names are used as given. A ``file://``
-    URL is its local path; URLs of other protocols are taken by ``remote_runs_from_args`` only.
+    A RUN or ``--catalog`` may be a path or a URL (``file://`` is its local path; a folder at another protocol's
+    URL is listed there; ``--where`` reads each Run's footer where it lies). ``raw_logs``: the verb also takes raw
+    logs (it imports them itself), so names are used as given.
     """
-    places = [location(p) for p in args.runs]
-    remote = [p for p in places if not isinstance(p, Path)]
-    if remote:
-        raise ConfigError(f"this command reads Runs from paths and file:// URLs only, not {remote[0]}")
-    local = [p for p in places if isinstance(p, Path)]
-    given = local if raw_logs else runs_in(local)
-    return select_runs(given, args.where, args.catalog)
-
-
-def remote_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -> list[Location]:
-    """Return the Runs ``args`` select where RUN... may also be URLs of other protocols (folders listed there).
-
-    ``--where``/``--catalog`` read each Run's footer here, so they select local Runs only. ``raw_logs`` as for
-    ``select_runs_from_args``.
-    """
-    places = [location(p) for p in args.runs]
-    if all(isinstance(p, Path) for p in places):
-        return list(select_runs_from_args(args, raw_logs=raw_logs))
-    if args.where is not None or args.catalog is not None:
-        raise ConfigError("--where/--catalog select local Runs; give the Runs' URLs without them")
-    found: list[Location] = []
-    for p in places:
-        if isinstance(p, Path):
-            found += [p] if raw_logs else runs_in([p])
+    given: list[Location] = []
+    for place in map(location, args.runs):
+        if raw_logs:
+            given.append(place)
         else:
-            found += runs_at(p)
-    return found
+            given += runs_in([place]) if isinstance(place, Path) else runs_at(place)
+    catalog = location(args.catalog) if args.catalog is not None else None
+    return select_runs(given, args.where, catalog)
 
 
 def no_match(verb: str) -> int:
@@ -65,4 +67,4 @@ def no_match(verb: str) -> int:
     return 0
 
 
-__all__ = ["add_run_selection_args", "no_match", "remote_runs_from_args", "select_runs_from_args"]
+__all__ = ["add_execution_args", "add_run_selection_args", "add_where_args", "no_match", "select_runs_from_args"]

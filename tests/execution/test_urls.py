@@ -42,8 +42,14 @@ def test_estimate_through_another_protocol_puts_whole_files(runs: Path, tmp_path
     assert main(["estimate", str(runs), "--out", str(tmp_path / "serial"), "--jobs", "1"]) == 0
     assert main(["estimate", "memory://in", "--out", "memory://out", "--jobs", "1"]) == 0
     assert "memory://in/log0.parquet -> memory://out/log0.parquet" in capsys.readouterr().out
-    names = sorted(Path(p).name for p in mem.ls("/out", detail=False))
-    assert names == ["log0.parquet", "log1.parquet"]  # no temporary name left beside them
+    listed = sorted(Path(p).name for p in mem.ls("/out", detail=False))
+    assert listed == [".tasks", "log0.parquet", "log1.parquet"]  # no temporary name left beside them
+    names = listed[1:]
+    # the resume records live at the URL too: a rerun does no work
+    assert sorted(Path(p).name for p in mem.ls("/out/.tasks", detail=False)) == [f"{n}.json" for n in names]
+    assert main(["estimate", "memory://in", "--out", "memory://out", "--jobs", "1"]) == 0
+    cap = capsys.readouterr()
+    assert "->" not in cap.out and "estimate: skipped 2 of 2" in cap.err
     for name in names:
         (tmp_path / "back").mkdir(exist_ok=True)
         (tmp_path / "back" / name).write_bytes(mem.cat_file(f"/out/{name}"))
