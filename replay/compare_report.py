@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from rina_logs import execution
-from rina_logs.catalog import select_runs
 from rina_logs.files import atomic_write_bytes
 from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
@@ -28,9 +27,10 @@ from rina_logs.replay.compare import (
     run_trials,
 )
 from rina_logs.replay.plots import radar_png
-from rina_logs.replay.report import command_line, fmt, markdown_table, write_json, write_text
+from rina_logs.replay.report import fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
 from rina_logs.run import JSONValue
+from rina_logs.storage import Location
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.compensator import Factories
@@ -49,9 +49,41 @@ SEEDS_NOTE = (
 )
 
 
-# compare options that only the twin's closed loop reads: an open-loop "Regenerate" line leaves them out
-CLOSED_LOOP_ONLY = ("table", "oracle", "methods", "conditions", "terrains", "seeds", "duration", "realism", "jobs",
-                    "drop_at", "drop_duration", "drop_profile")  # fmt: skip
+@dataclass(frozen=True)
+class ClosedLoopOptions:
+    """What ``closed_loop_compare`` runs and where it writes: the sweep, the payload-drop run, the workers.
+
+    ``conditions``/``terrains`` None: the table's. ``drop_at`` None: no payload-drop run. ``command``: the line
+    the report gives to regenerate it (the caller's: a CLI command, a script).
+    """
+
+    out: Path
+    command: str = ""
+    table: str = "indoor"
+    conditions: tuple[str, ...] | None = None
+    terrains: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] = (0, 1, 2)
+    duration: float | None = None
+    realism: str = "ideal"
+    laws: tuple[str, ...] = ("ls", "kalman")
+    drop_at: float | None = None
+    drop_duration: float = 16.0
+    drop_profile: str = "outdoor"
+    jobs: int | None = None
+    scheduler: str | None = None
+
+
+@dataclass(frozen=True)
+class OpenLoopOptions:
+    """What ``open_loop_compare`` replays (the residual Runs, already selected; the model folders) and where."""
+
+    out: Path
+    runs: tuple[Location, ...]
+    models: tuple[Path, ...]
+    laws: tuple[str, ...] = ("ls", "kalman")
+    command: str = ""
+    jobs: int | None = None
+    scheduler: str | None = None
 
 
 def seeds_repeat(results: Sequence[TrialResult]) -> bool:
@@ -72,16 +104,17 @@ def _labels(methods: list[MethodSpec]) -> list[str]:
 
 
 def closed_loop_compare(
-    args: argparse.Namespace, config: AdaptationConfig, specs: list[str], factories: Factories | None = None
+    opts: ClosedLoopOptions, config: AdaptationConfig, specs: list[str], factories: Factories | None = None
 ) -> int:
-    """Run conditions × methods × terrains × seeds in the twin; write report.md, results.json, radar.png.
+    """Return 0, or 1 when some trials failed, after running conditions × methods × terrains × seeds in the twin
+    and writing report.md, results.json and radar.png to ``opts.out``.
 
     ``factories``: the compensators besides replay's learned kinds (``physics``…), passed in by the caller.
     """
-    out: Path = args.out
-    conditions, terrains, profile = TABLES[args.table]
-    conditions = tuple(args.conditions or conditions)
-    terrains = tuple(args.terrains or terrains)
+    out = opts.out
+    conditions, terrains, profile = TABLES[opts.table]
+    conditions = tuple(opts.conditions or conditions)
+    terrains = tuple(opts.terrains or terrains)
     methods = [MethodSpec(s, dict(factories or {})) for s in specs]
     for m in methods:  # build once now so a bad spec or model fails before any simulation
         for cond in conditions if CONDITION_FIELD in m.spec else conditions[:1]:
@@ -92,38 +125,38 @@ def closed_loop_compare(
     for warning in stale:
         print(f"warning: {warning}", file=sys.stderr)
     trials = plan_trials(
-        conditions, terrains, methods, args.seeds, profile=profile, realism=args.realism, duration=args.duration
+        conditions, terrains, methods, list(opts.seeds), profile=profile, realism=opts.realism, duration=opts.duration
     )
     # each finished trial is kept under trials/: an interrupted compare resumes where it stopped
-    results = run_trials(trials, config, jobs=args.jobs, scheduler=args.scheduler, store=out / "trials",
-                         desc=f"compare {args.table}")  # fmt: skip
+    results = run_trials(trials, config, jobs=opts.jobs, scheduler=opts.scheduler, store=out / "trials",
+                         desc=f"compare {opts.table}")  # fmt: skip
     labels = _labels(methods)
     table = table_data(results, conditions, labels)
     md_table = table_markdown(results, conditions, labels)
     groups: list[str | None] = [None] if len(terrains) == 1 else list(terrains)
-    fig = "Fig. 3" if args.table == "indoor" else "Fig. 5"
+    fig = "Fig. 3" if opts.table == "indoor" else "Fig. 5"
     radar = atomic_write_bytes(
         out / "radar.png", radar_png(results, labels, groups, f"{fig} analogue: per-axis RMSE"), overwrite=True
     )
     drops: list[dict[str, Any]] = []
-    if args.drop_at is not None:
+    if opts.drop_at is not None:
         for m in methods:
             if m.kind in ("rina", "rina-kalman"):
                 drops.append(
                     run_drop_trial(
-                        m, config, t_drop=args.drop_at, duration=args.drop_duration, profile=args.drop_profile
+                        m, config, t_drop=opts.drop_at, duration=opts.drop_duration, profile=opts.drop_profile
                     )
                 )
-    cmd = command_line("compare", args, [], skip=["force"])
+    cmd = opts.command
     params: dict[str, Any] = {
-        "adaptation": {law: AdaptationConfig(**{**config.__dict__, "law": law}).describe(16) for law in args.law},
-        "table": args.table,
+        "adaptation": {law: AdaptationConfig(**{**config.__dict__, "law": law}).describe(16) for law in opts.laws},
+        "table": opts.table,
         "conditions": list(conditions),
         "terrains": list(terrains),
         "profile": profile,
-        "seeds": list(args.seeds),
-        "duration_s": args.duration,
-        "realism": args.realism,
+        "seeds": list(opts.seeds),
+        "duration_s": opts.duration,
+        "realism": opts.realism,
         "methods": specs,
         "stale_models": stale,
     }
@@ -135,9 +168,9 @@ def closed_loop_compare(
         overwrite=True,
     )  # fmt: skip
     errors = [r for r in results if r.error]
-    roman = "I" if args.table == "indoor" else "II"
+    roman = "I" if opts.table == "indoor" else "II"
     lines = [
-        f"# Compensator comparison in the twin ({args.table}, analogue of Table {roman})",
+        f"# Compensator comparison in the twin ({opts.table}, analogue of Table {roman})",
         "",
         f"Regenerate: `{cmd}`",
         "",
@@ -148,7 +181,7 @@ def closed_loop_compare(
         "% Im. is the improvement over the uncompensated controller (WBIC). OOD = off-centre payloads (F, L, FL).",
         *([ORACLE_NOTE] if any(m.kind == "oracle" for m in methods) else []),
         *(f"**Warning:** {w}" for w in stale),
-        *([SEEDS_NOTE.format(seeds=", ".join(map(str, args.seeds)), realism=args.realism)] if repeated else []),
+        *([SEEDS_NOTE.format(seeds=", ".join(map(str, opts.seeds)), realism=opts.realism)] if repeated else []),
         "",
         md_table,
         "",
@@ -169,7 +202,7 @@ def closed_loop_compare(
         lines += [
             "## Payload dropped mid-run",
             "",
-            f"10 lb centred, dropped at t = {args.drop_at:g} s of a {args.drop_duration:g} s {args.drop_profile} run. "
+            f"10 lb centred, dropped at t = {opts.drop_at:g} s of a {opts.drop_duration:g} s {opts.drop_profile} run. "
             f"Recovery: time until the residual prediction error (rms over joints, trailing {DROP_WINDOW_S:g} s) "
             "stays within 20 % of its steady state (mean over the last 2 s).",
             "",
@@ -193,30 +226,32 @@ def closed_loop_compare(
 
 
 def replay_one(
-    path: Path, model_paths: tuple[Path, ...], config: AdaptationConfig, laws: tuple[str, ...]
+    path: Location, model_paths: tuple[Path, ...], config: AdaptationConfig, laws: tuple[str, ...]
 ) -> tuple[str, dict[str, Any]]:
     """Return (row label, {method: metrics}) of the open-loop replay of every method over one residual Run."""
+    from rina_logs import storage
     from rina_logs.models import load_model
     from rina_logs.replay.open_loop import methods_for, replay_run
     from rina_logs.run import read_run
 
-    r = read_run(path)
+    with storage.local_input(path) as local, storage.named_as(local, path):
+        r = read_run(local)
     methods = methods_for([(Path(m).name, load_model(m)) for m in model_paths], config, laws)
-    label = r.meta.payload.label if r.meta.payload.declared else path.stem
-    return f"{label} ({path.name})", {res.method.name: res.metrics for res in replay_run(r, methods)}
+    label = r.meta.payload.label if r.meta.payload.declared else storage.stem(path)
+    return f"{label} ({storage.name_of(path)})", {res.method.name: res.metrics for res in replay_run(r, methods)}
 
 
-def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int:
-    """Residual prediction over residual Runs per method: the table from logs instead of tracking."""
+def open_loop_compare(opts: OpenLoopOptions, config: AdaptationConfig) -> int:
+    """Return 0, 1 when some Runs failed, 2 when all did, after writing the residual prediction of each method
+    over the residual Runs (the table from logs instead of tracking) to ``opts.out``."""
     from rina_logs.models import load_model
     from rina_logs.replay.open_loop import methods_for
 
-    out: Path = args.out
-    models = [(Path(m).name, load_model(m)) for m in args.model]  # loaded here first: a bad model fails at once
-    names = [m.name for m in methods_for(models, config, args.law)]
-    runs = select_runs(list(args.open_loop), getattr(args, "where", None), getattr(args, "catalog", None))
-    tasks = [execution.Task(str(p), replay_one, (p, tuple(args.model), config, tuple(args.law))) for p in runs]
-    batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="compare open loop",
+    out = opts.out
+    models = [(Path(m).name, load_model(m)) for m in opts.models]  # loaded here first: a bad model fails at once
+    names = [m.name for m in methods_for(models, config, list(opts.laws))]
+    tasks = [execution.Task(str(p), replay_one, (p, opts.models, config, opts.laws)) for p in opts.runs]
+    batch = execution.run_tasks(tasks, jobs=opts.jobs, scheduler=opts.scheduler, desc="compare open loop",
                                 on_outcome=lambda o: execution.echo(o) if o.error else None)  # fmt: skip
     per_run: dict[str, dict[str, Any]] = dict(o.value for o in batch.outcomes if o.error is None)
     failed = len(batch.failed)
@@ -243,7 +278,7 @@ def open_loop_compare(args: argparse.Namespace, config: AdaptationConfig) -> int
             *("" for _ in removed),
         ]
     )
-    cmd = command_line("compare", args, [], skip=["force", *CLOSED_LOOP_ONLY])
+    cmd = opts.command
     md = markdown_table(header, rows)
     lines = [
         "# Compensator comparison over logs (open loop, residual prediction)",

@@ -2,35 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
-import shlex
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from rina_logs.files import atomic_write_bytes
 from rina_logs.run import JSONValue
-
-
-def command_line(prog: str, args: argparse.Namespace, positional: Sequence[str], skip: Sequence[str] = ()) -> str:
-    """Return the shell command that regenerates an output, every option spelled out from ``args``."""
-    words = ["rina-logs", *prog.split()]
-    for name in positional:
-        value = getattr(args, name)
-        words += [str(v) for v in value] if isinstance(value, list) else [str(value)]
-    for key, value in sorted(vars(args).items()):
-        if key in positional or key in skip or key in ("func", "command") or callable(value):
-            continue
-        flag = "--" + key.replace("_", "-")
-        if isinstance(value, bool):
-            words += [flag] if value else []
-        elif value is None or (isinstance(value, list) and not value):
-            continue
-        elif isinstance(value, list):
-            words += [flag, *(str(v) for v in value)]
-        else:
-            words += [flag, str(value)]
-    return shlex.join(words)
 
 
 def write_json(path: Path, data: Mapping[str, JSONValue], *, overwrite: bool) -> Path:

@@ -9,9 +9,10 @@ modules import their heavy dependencies (torch, mujoco, rerun, scipy) inside ``r
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import NamedTuple
@@ -111,3 +112,24 @@ def error_line(err: Exception) -> str:
         return f"{err}; pass --robot PATH (MJCF or URDF)"
     option = PARAMETER_OPTIONS.get(err.parameter or "") if isinstance(err, RinaLogsError) else None
     return f"{err} ({option})" if option else str(err)
+
+
+def command_line(prog: str, args: argparse.Namespace, positional: Sequence[str], skip: Sequence[str] = ()) -> str:
+    """Return the shell command that regenerates an output, every option spelled out from ``args``."""
+    words = ["rina-logs", *prog.split()]
+    for name in positional:
+        value = getattr(args, name)
+        words += [str(v) for v in value] if isinstance(value, list) else [str(value)]
+    for key, value in sorted(vars(args).items()):
+        if key in positional or key in skip or key in ("func", "command") or callable(value):
+            continue
+        flag = "--" + key.replace("_", "-")
+        if isinstance(value, bool):
+            words += [flag] if value else []
+        elif value is None or (isinstance(value, list) and not value):
+            continue
+        elif isinstance(value, list):
+            words += [flag, *(str(v) for v in value)]
+        else:
+            words += [flag, str(value)]
+    return shlex.join(words)

@@ -4,13 +4,21 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rina_logs.commands import command_help
+from rina_logs.commands import command_help, command_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
-from rina_logs.commands.selection import add_execution_args, add_where_args
+from rina_logs.commands.selection import add_execution_args, add_where_args, select_runs_from_args
 from rina_logs.errors import ConfigError
+from rina_logs.storage import location
+
+if TYPE_CHECKING:
+    from rina_logs.replay.compare_report import ClosedLoopOptions
+
+# compare options that only the twin's closed loop reads: an open-loop "Regenerate" line leaves them out
+CLOSED_LOOP_ONLY = ("table", "oracle", "methods", "conditions", "terrains", "seeds", "duration", "realism", "jobs",
+                    "drop_at", "drop_duration", "drop_profile")  # fmt: skip
 
 
 def register(sub: Any) -> None:
@@ -62,9 +70,8 @@ def register(sub: Any) -> None:
         "--open-loop",
         nargs="+",
         default=None,
-        type=Path,
         metavar="RUN",
-        help="instead of the twin: residual prediction over these residual Runs",
+        help="instead of the twin: residual prediction over these residual Runs (paths or fsspec URLs, or folders)",
     )
     add_adaptation_args(p)
     add_execution_args(p)
@@ -93,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the comparison and write table, plots and report; return 0, or 1 when some trials failed."""
     out: Path = args.out
     report = out / "report.md"
-    check_out_folder(out, force=args.force, inputs=[*args.model, *(args.open_loop or [])], targets=[report])
+    local = [p for p in map(location, args.open_loop or []) if isinstance(p, Path)]
+    check_out_folder(out, force=args.force, inputs=[*args.model, *local], targets=[report])
     if not args.model and not args.methods and not args.oracle:
         raise ConfigError("nothing to compare with the uncompensated controller: give --model MODEL (rina and/or "
                           "mlp folders), --methods SPEC (e.g. physics:PARAMS.json) or --oracle")  # fmt: skip
@@ -103,12 +111,31 @@ def run(args: argparse.Namespace) -> int:
     if args.open_loop is not None:
         if args.oracle:
             raise ConfigError("--oracle needs the twin's closed loop; it has no meaning with --open-loop")
-        from rina_logs.replay.compare_report import open_loop_compare
+        from rina_logs.replay.compare_report import OpenLoopOptions, open_loop_compare
 
-        return int(open_loop_compare(args, config))
+        selection = argparse.Namespace(runs=args.open_loop, where=args.where, catalog=args.catalog)
+        opts = OpenLoopOptions(
+            out=out, runs=tuple(select_runs_from_args(selection)), models=tuple(args.model), laws=tuple(args.law),
+            command=command_line("compare", args, [], skip=["force", *CLOSED_LOOP_ONLY]), jobs=args.jobs,
+            scheduler=args.scheduler,
+        )  # fmt: skip
+        return int(open_loop_compare(opts, config))
     if args.where is not None or args.catalog is not None:
         raise ConfigError("--where/--catalog select residual Runs: they need --open-loop")
     from rina_logs.plugins import compensator_factories
     from rina_logs.replay.compare_report import closed_loop_compare
 
-    return int(closed_loop_compare(args, config, _method_specs(args), compensator_factories()))
+    return int(closed_loop_compare(closed_loop_options(args), config, _method_specs(args), compensator_factories()))
+
+
+def closed_loop_options(args: argparse.Namespace) -> ClosedLoopOptions:
+    """Return the closed-loop comparison the options describe, with the command line that regenerates it."""
+    from rina_logs.replay.compare_report import ClosedLoopOptions
+
+    return ClosedLoopOptions(
+        out=args.out, command=command_line("compare", args, [], skip=["force"]), table=args.table,
+        conditions=None if args.conditions is None else tuple(args.conditions),
+        terrains=None if args.terrains is None else tuple(args.terrains), seeds=tuple(args.seeds),
+        duration=args.duration, realism=args.realism, laws=tuple(args.law), drop_at=args.drop_at,
+        drop_duration=args.drop_duration, drop_profile=args.drop_profile, jobs=args.jobs, scheduler=args.scheduler,
+    )  # fmt: skip

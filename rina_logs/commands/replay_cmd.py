@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, cast
 
-from rina_logs.commands import command_help, error_line
+from rina_logs.commands import command_help, command_line, error_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.errors import RinaLogsError
 from rina_logs.models.adaptation import LAWS, AdaptationConfig
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rina_logs.models import load_model
     from rina_logs.replay.open_loop import compensated_run, methods_for, replay_run
-    from rina_logs.replay.report import command_line, open_loop_markdown, write_json, write_text
+    from rina_logs.replay.report import open_loop_markdown, write_json, write_text
 
     config = adaptation_from_args(args)
     for law in args.law:
