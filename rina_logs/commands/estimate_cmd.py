@@ -10,14 +10,14 @@ from rina_logs import execution
 from rina_logs._api import estimate_with_notes
 from rina_logs._version import __version__
 from rina_logs.commands import command_help, error_line
-from rina_logs.commands.outputs import check_out_folder
+from rina_logs.commands.outputs import check_out_folder, run_targets
 from rina_logs.commands.selection import add_run_selection_args, no_match, select_runs_from_args
 from rina_logs.dynamics_stage import ALIGNMENTS, STANCE_PRIORS
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.pipeline import KALMAN_IMPLEMENTATIONS
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
-from rina_logs.storage import Location, join, local_input, location, staged_output, stem
+from rina_logs.storage import Location, local_input, location, staged_output, stem
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_run_selection_args(p, runs_help="canonical Run files (.parquet) or folders of them; none with --catalog: "
                            "every catalogued Run --where selects")  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed)")  # fmt: skip
+                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed); "
+                   "for one input, a .parquet file name writes that file")  # fmt: skip
     p.add_argument("--robot", type=Path, metavar="PATH",
                    help="robot model (MJCF .xml or .urdf, same joint names); default: the model the Run names, "
                         "else the bundled Go1")  # fmt: skip
@@ -131,8 +132,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``rina-logs estimate``; return the exit code (0 all done, 1 some failed, 2 all failed)."""
     config = config_from_args(args)
     runs = select_runs_from_args(args)
-    out = location(args.out)
-    targets = [join(out, run_filename(stem(p))) for p in runs]
+    out, targets = run_targets(location(args.out), [run_filename(stem(p)) for p in runs])
     if isinstance(out, Path):
         # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
         check_out_folder(out, force=True, inputs=[p for p in runs if isinstance(p, Path)],

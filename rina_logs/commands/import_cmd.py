@@ -13,7 +13,7 @@ from rina_logs import execution, storage
 from rina_logs._api import collect_log_locations
 from rina_logs._version import __version__
 from rina_logs.commands import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, add_lcm_types_option, command_help, error_line
-from rina_logs.commands.outputs import check_out_folder, removed_if_empty
+from rina_logs.commands.outputs import check_out_folder, removed_if_empty, run_targets
 from rina_logs.commands.selection import add_execution_args
 from rina_logs.errors import ConfigError, DamagedLogWarning, RinaLogsError
 from rina_logs.importers.base import detect_importer
@@ -66,7 +66,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--force", action="store_true", help="replace existing output files (current ones are skipped)")
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed)")  # fmt: skip
+                   help="output folder: a path or an fsspec URL (file://, s3://... with s3fs installed); "
+                   "for one input, a .parquet file name writes that file")  # fmt: skip
     add_execution_args(p)
     p.set_defaults(func=run)
 
@@ -125,9 +126,7 @@ def run(args: argparse.Namespace) -> int:
         type_registry([str(d) for d in args.lcm_types])  # a bad type file is one error before any import
     robot: RobotInfo = load_robot(args.robot).info()
     logs, errors = collect_log_locations([storage.location(p) for p in args.paths])
-    names = _out_names(logs)
-    out = storage.location(args.out)
-    targets = [storage.join(out, n) for n in names]
+    out, targets = run_targets(storage.location(args.out), _out_names(logs))
     if isinstance(out, Path):
         # existing outputs are the batch layer's to judge (current: skipped; stale: refused without --force)
         local = [p for p in [*map(storage.location, args.paths), *logs] if isinstance(p, Path)]

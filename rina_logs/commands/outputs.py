@@ -13,7 +13,9 @@ import contextlib
 from collections.abc import Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 
+from rina_logs import storage
 from rina_logs.errors import ConfigError, OutputExists, RinaLogsError, UnsupportedFormat
+from rina_logs.storage import Location
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -103,6 +105,22 @@ def check_out_file(
     _not_an_input(out, [Path(p) for p in inputs], flag)
     if out.exists() and not force:
         raise OutputExists("output exists", path=out)
+
+
+def run_targets(out: Location, names: Sequence[str], *, flag: str = "--out") -> tuple[Location, list[Location]]:
+    """Return the output folder and one Run target per name: ``out/<name>``, or ``out`` itself for one Run file.
+
+    ``--out run.parquet`` with one input writes that file (what a user with one log means); with several inputs
+    it is an error, as a .parquet file holds one Run. An existing folder named ``*.parquet`` stays a folder.
+    """
+    single = storage.name_of(out).endswith(".parquet") and not storage.is_dir(out)
+    if not single:
+        return out, [storage.join(out, n) for n in names]
+    if len(names) != 1:
+        raise ConfigError(
+            f"{flag} {out}: a .parquet file holds one Run, but {len(names)} inputs were given; give a folder"
+        )
+    return storage.parent(out), [out]
 
 
 def runs_in(paths: Iterable[Path | str]) -> list[Path]:

@@ -95,6 +95,26 @@ def test_out_equal_to_an_input_is_refused(tmp_path: Path, raw_log: Path, run_fil
     assert "--out is also an input" in _one_error(capsys)
 
 
+def test_out_naming_one_parquet_file_writes_it_for_one_input_and_is_refused_for_several(
+    tmp_path: Path, raw_log: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "walk_run.parquet"
+    assert main(["import", str(raw_log), "--out", str(run)]) == 0
+    assert run.is_file() and main(["inspect", str(run)]) == 0  # the Run itself, not a folder named *.parquet
+    est = tmp_path / "walk_est.parquet"
+    assert main(["estimate", str(run), "--out", str(est)]) == 0
+    assert est.is_file()
+    capsys.readouterr()
+    other = raw_log.with_name("other.mcap")
+    other.write_bytes(raw_log.read_bytes())
+    many = tmp_path / "many.parquet"
+    assert main(["import", str(raw_log.parent), "--out", str(many)]) == 2
+    assert _one_error(capsys) == (
+        f"error: --out {many}: a .parquet file holds one Run, but 2 inputs were given; give a folder"
+    )
+    assert not many.exists()
+
+
 def test_a_failed_import_leaves_no_empty_out_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
