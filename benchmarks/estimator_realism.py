@@ -2,14 +2,15 @@
 
 Cases, each trotting the indoor profile (or ``--duration`` seconds of it) on the nominal controller:
 clean plant; calves 6 % longer than the model; a μ = 0.35 floor (feet slip); the clean plant written with a real
-robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts). For each, the
+robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts); an IMU mounted 2° roll,
+−3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``). For each, the
 base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
 (``calibrate=False, slip_gate=False``, the baseline in the same process), the path-length ratio and the fitted
 leg-odometry scale.
 The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
 (an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
 
-    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real]
+    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real,tilt]
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ from rina_logs.robots.model import RobotModel, default_model_path, load_robot
 from rina_logs.run import Run
 
 SKIP_S = 0.5
-CASES = {"clean": "", "calf": "calf_scale:scale=1.06", "slip": "foot_friction:mu=0.35", "real": ""}
+CASES = {"clean": "", "calf": "calf_scale:scale=1.06", "slip": "foot_friction:mu=0.35", "real": "",
+         "tilt": "imu_mount_tilt:roll=2,pitch=-3"}  # fmt: skip
 
 
 def stretched_calf_model(scale: float, folder: Path) -> Path:
@@ -76,11 +78,11 @@ def true_scale(log: TwinLog, scale: float, folder: Path, nominal: RobotModel) ->
     return float(np.sum(v_true[keep, :2] * v_nom[keep, :2]) / np.sum(v_nom[keep, :2] ** 2))
 
 
-def figures(run: Run, robot: RobotModel, calibrate: bool) -> dict[str, object]:
-    """Return RMSE (smoothed, causal), path-length ratio and the calibration record of one estimate."""
+def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True) -> dict[str, object]:
+    """Return RMSE (smoothed, causal), path-length ratio, attitude error and the calibration record of one estimate."""
     start = time.perf_counter()
     # without the states: neither the calibration nor the slip gate (the estimator as it was before issue 15)
-    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate, slip_gate=calibrate))
+    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate, slip_gate=calibrate, imu_tilt=imu_tilt))
     wall = time.perf_counter() - start
     keep = out.t >= SKIP_S
     keep[-2:] = False
@@ -93,11 +95,14 @@ def figures(run: Run, robot: RobotModel, calibrate: bool) -> dict[str, object]:
         sub = pos[keep][:: max(1, round(0.2 * out.meta.sample_rate_hz))]  # 0.2 s steps: the walked path, not the sway
         return float(np.sum(np.linalg.norm(np.diff(sub[:, :2], axis=0), axis=1)))
 
+    # the trunk's up direction (trunk frame) against the truth's: the attitude error a tilted IMU leaves
+    up = np.cross(*(rotation_matrices(out.array(g)[keep])[:, 2] for g in ("est_quat", "gt_quat")))
     stage = out.meta.stage("estimate")
     calib = stage.params["calibration"][0] if stage is not None else {}  # type: ignore[index]
     return {"rmse_mps": round(rmse("est_linvel"), 5), "rmse_causal_mps": round(rmse("est_linvel_causal"), 5),
             "path_ratio": round(path(out.array("est_pos")) / path(out.array("gt_pos")), 5),
             "estimate_s": round(wall, 3),
+            "attitude_rms_deg": round(float(np.rad2deg(np.sqrt(np.mean(np.sum(up**2, axis=1))))), 4),
             "calibration": {k: v for k, v in calib.items() if k != "rows"}}  # type: ignore[union-attr]  # fmt: skip
 
 
@@ -127,10 +132,11 @@ def main(argv: list[str] | None = None) -> int:
             run = import_log(path, preset)
             scale = 1.06 if case == "calf" else 1.0
             with_states, without = figures(run, robot, True), figures(run, robot, False)
+            extra = {"states_without_tilt": figures(run, robot, True, imu_tilt=False)} if case == "tilt" else {}
             result[case] = {
                 "effect": effect or None, "sensors": "real" if case == "real" else "full", "fell": log.fell,
                 "simulate_s": round(sim_s, 2), "true_leg_scale": round(true_scale(log, scale, folder, robot), 5),
-                "with_states": with_states, "without_states": without,
+                "with_states": with_states, "without_states": without, **extra,
                 "rmse_ratio_with_over_without": round(float(with_states["rmse_mps"]) / float(without["rmse_mps"]), 4),  # type: ignore[arg-type]
             }  # fmt: skip
             print(json.dumps({case: result[case]}), file=sys.stderr)

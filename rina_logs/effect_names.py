@@ -48,6 +48,7 @@ TABLE: tuple[EffectName, ...] = (  # name, summary, twin, diagnose, old names
     EffectName("calf_scale", "calf length scale", True, ""),
     EffectName("leg_odometry_scale", "leg odometry reads long or short", False, "kinematic"),
     EffectName("accelerometer_bias", "constant accelerometer offset", False, "kinematic"),
+    EffectName("imu_mount_tilt", "IMU frame tilted against the trunk (roll, pitch)", True, "kinematic"),
 )  # fmt: skip
 EFFECT_NAMES: dict[str, EffectName] = {e.name: e for e in TABLE}
 OLD_NAMES: dict[str, str] = {old: e.name for e in TABLE for old in e.old_names}

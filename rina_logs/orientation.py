@@ -90,3 +90,25 @@ def rotate(rot: FloatArray, vec: FloatArray, *, inverse: bool = False) -> FloatA
     out = np.empty_like(v3)
     _rotate_into(np.ascontiguousarray(rot, dtype=np.float64), v3, inverse, out)
     return out.reshape(v.shape)
+
+
+def reframe_quaternions(quat_wxyz: FloatArray, mount: FloatArray) -> FloatArray:
+    """Return the orientations (N, 4, w x y z) of a frame fixed to the body by ``mount`` (3, 3, body from frame).
+
+    World-from-frame is ``R_n · mount``: an IMU mounted with ``mount`` reads ``mountᵀ v`` for a body-frame ``v``,
+    and its orientation is this. Signs are kept continuous.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rot = rotation_matrices(normalize_quaternions(quat_wxyz)) @ np.asarray(mount, dtype=np.float64)
+    xyzw = Rotation.from_matrix(rot).as_quat()
+    return normalize_quaternions(np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1))
+
+
+def mount_rotation(roll: float, pitch: float) -> FloatArray:
+    """Return ``R_x(roll) R_y(pitch)`` (3, 3): the body-from-sensor rotation of a sensor tilted by roll, then pitch
+    (rad)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    return np.asarray(rx @ ry, dtype=np.float64)

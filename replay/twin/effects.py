@@ -2,13 +2,15 @@
 
 An effect is plain data (:class:`EffectSpec`: kind, parameters, whether the log declares it). Kinds that change the
 physics live in the compiled MjModel (friction, springs, link mass, extra payload, foot friction); kinds that act on
-the motor command act in the loop (:class:`MotorModel`: torque scale, torque bias, command delay). Every effect
+the motor command act in the loop (:class:`MotorModel`: torque scale, torque bias, command delay); sensor kinds act
+on the recorded readings (:func:`imu_mount_rotation`: a tilted IMU). Every effect
 applied is written to the log's metadata as ground truth, with ``declared`` saying whether the log admits to it.
 """
 
 from __future__ import annotations
 
 import fnmatch
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -17,6 +19,7 @@ import numpy as np
 from rina_logs._optional import requires_extra
 from rina_logs.effect_names import check_registry, effect_name
 from rina_logs.errors import ConfigError
+from rina_logs.orientation import mount_rotation
 from rina_logs.run import JOINT_NAMES, LEGS, JSONValue
 
 with requires_extra("twin"):
@@ -123,6 +126,14 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
             "width": ParamSpec(0.001, "solimp width, m", 0.0, 0.1),
         },
     ),
+    # sensor effects: act on what the log records, not on the physics
+    "imu_mount_tilt": (
+        "IMU frame tilted against the trunk: gyro, accelerometer and IMU orientation read in the tilted frame",
+        {
+            "roll": ParamSpec(0.0, "tilt about the trunk's x axis, degrees", -15.0, 15.0),
+            "pitch": ParamSpec(0.0, "tilt about the trunk's y axis (after roll), degrees", -15.0, 15.0),
+        },
+    ),
 }
 MODEL_KINDS = (
     "joint_friction",
@@ -135,6 +146,7 @@ MODEL_KINDS = (
     "foot_contact",
 )
 MOTOR_KINDS = ("motor_scale", "torque_bias", "command_delay")
+SENSOR_KINDS = ("imu_mount_tilt",)
 check_registry(EFFECT_KINDS, "rina_logs.replay.twin.effects", "twin")
 
 
@@ -436,3 +448,18 @@ class MotorModel:
             command = self._buffer[self._k % (self.delay + 1)]
         out: np.ndarray = self.scale * command + self.bias
         return out
+
+
+def imu_mount_rotation(effects: Sequence[EffectSpec]) -> np.ndarray | None:
+    """Return the rotation (3, 3) from the IMU's frame to the trunk's of the ``imu_mount_tilt`` effects, or None.
+
+    Roll about the trunk's x axis, then pitch about the rolled y axis (``R = R_x(roll) R_y(pitch)``); several tilts
+    compose in order. A vector ``v`` in the trunk frame reads ``Rᵀ v`` in the IMU's.
+    """
+    out: np.ndarray | None = None
+    for e in effects:
+        if e.kind != "imu_mount_tilt":
+            continue
+        tilt = mount_rotation(math.radians(e.number("roll")), math.radians(e.number("pitch")))
+        out = tilt if out is None else out @ tilt
+    return out

@@ -20,9 +20,10 @@ import numpy as np
 
 from rina_logs._optional import requires_extra
 from rina_logs.errors import ConfigError
+from rina_logs.orientation import reframe_quaternions
 from rina_logs.replay.twin.compensator import Compensator
 from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
-from rina_logs.replay.twin.effects import MotorModel
+from rina_logs.replay.twin.effects import MotorModel, imu_mount_rotation
 from rina_logs.replay.twin.plant import Plant, build_plant
 from rina_logs.replay.twin.preset_models import EstimatedState, JointDrive, apply_plant_preset
 from rina_logs.replay.twin.presets import controller_config, get_preset
@@ -325,6 +326,12 @@ def simulate(
     log = log.truncated(k_end)
     log.t, log.b_ex = t[:k_end], b_ex[:k_end]
     log.contact = log.foot_force > CONTACT_THRESHOLD_N
+    mount = imu_mount_rotation(scenario.all_effects())
+    if mount is not None:
+        # a tilted IMU: the log records the readings in the IMU's frame (the controller was fed the trunk's; a
+        # real robot's own estimator would read the tilted IMU too, which only makes its gait lean slightly)
+        log.imu_gyro, log.imu_acc = log.imu_gyro @ mount, log.imu_acc @ mount  # rows: (mountᵀ v)ᵀ = vᵀ mount
+        log.imu_quat = reframe_quaternions(log.imu_quat, mount)
     log.fell, log.fell_at, log.fall_reason = fell_at is not None, fell_at, fall_reason
     log.timing = timing
     warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}

@@ -22,7 +22,16 @@ and it lowers the held-out error by at least MIN_GAIN; otherwise "no significant
 The scale and the foot radius are both fitted and both judged; when both pass, the one whose held-out error is
 lower by at least MIN_GAIN of the error before is named and the other is not; otherwise both stay found with a
 note that the log cannot tell them apart (on a steady trot the shank's pitch rate nearly follows the speed).
-IMU mounting tilt is not a separate candidate yet: on level walking it is absorbed by the accelerometer bias.
+- ``imu_mount_tilt`` (the IMU's frame rolled / pitched against the trunk's): fitted on the training blocks from the
+  stance feet's plane (:mod:`rina_logs.estimation.mount`; the feet of a robot on level ground share one height in
+  the trunk's true attitude), judged on the held-out blocks: with a reference attitude in the Run (``gt_quat``:
+  motion capture or twin ground truth), the RMS angle between the trunk's up direction and the reference's taking
+  the IMU's attitude as the trunk's (before) and the fitted tilt out of it (after); without one, the held-out
+  feet's-plane residual (the IMU's gravity against the legs' ground plane: m). Value: roll, pitch in degrees. The
+  estimator may already have rotated its attitude by a tilt (its stage records it); the candidate starts from the
+  IMU's own attitude again, so it reports the whole tilt, not what the estimator left. A horizontal accelerometer
+  bias misaligns an attitude held to gravity in the same way (``b / g``), so the report says the two are not
+  separable from roll and pitch.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from rina_logs.effect_names import check_registry
 from rina_logs.errors import MissingField
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
 from rina_logs.estimation.kalman import KalmanConfig, contact_trust
+from rina_logs.estimation.mount import MIN_TILT_RAD, fit_mount_tilt, mount_rotation, plane_rows
 from rina_logs.estimation.pipeline import GRAVITY, contact_point_offset
 from rina_logs.estimation.slip import filter_weights
 from rina_logs.orientation import normalize_quaternions, rotate, rotation_matrices
@@ -50,9 +60,11 @@ MIN_RADIUS_EFFECT = 0.003  # m: at a shank pitch rate of 3 rad/s, 3 mm rolls 9 m
 MIN_GAIN = 0.10  # share of the held-out error an effect must remove
 BLOCK_S = 2.0  # time blocks: every third one held out
 LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS = "leg_odometry_scale", "accelerometer_bias", "foot_radius"
-check_registry(
-    (LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS), "rina_logs.diagnose.kinematic", "diagnose", "kinematic"
-)
+IMU_MOUNT_TILT = "imu_mount_tilt"
+TILT_NOTE = ("roll, pitch in degrees (trunk from IMU); a horizontal accelerometer bias b misaligns a gravity-held "
+             "attitude the same way (by b / g), so the two are not separable from roll and pitch")  # fmt: skip
+check_registry((LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS, IMU_MOUNT_TILT), "rina_logs.diagnose.kinematic",
+               "diagnose", "kinematic")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -102,8 +114,29 @@ def _inputs(run: Run, robot: RobotModel, foot_radius: float) -> tuple[FloatArray
     # leg odometry is linear in the radius (the contact point is −r e_z from the centre): one step is exact
     step = 0.01
     d_radius = (odometry(foot_radius + step)[0] - v_leg) / step
-    acc = rotate(rot, run.array("imu_acc")) - np.array([0.0, 0.0, GRAVITY])
+    # imu_acc is in the IMU's frame: rotate it by the IMU's attitude (the estimate's, before any tilt it took out)
+    acc = rotate(imu_attitude(run, rot), run.array("imu_acc")) - np.array([0.0, 0.0, GRAVITY])
     return rot, v_leg, ok.astype(np.float64), acc, d_radius, np.array([dt])
+
+
+def applied_mounts(run: Run) -> FloatArray:
+    """Return the trunk-from-IMU rotation (N, 3, 3) the estimator applied per row (identity where none)."""
+    out = np.broadcast_to(np.eye(3), (len(run), 3, 3)).copy()
+    est = run.meta.stage("estimate")
+    records = est.params.get("calibration", []) if est is not None else []
+    for rec in records if isinstance(records, list) else []:
+        if not (isinstance(rec, dict) and rec.get("imu_tilt_applied")):
+            continue
+        rows, tilt = rec.get("rows"), rec.get("imu_tilt_deg")
+        if isinstance(rows, list) and len(rows) == 2 and isinstance(tilt, list) and len(tilt) == 2:
+            a, b = (int(v) for v in rows)  # type: ignore[arg-type]
+            out[a:b] = mount_rotation(*np.deg2rad([float(v) for v in tilt]))  # type: ignore[arg-type]
+    return out
+
+
+def imu_attitude(run: Run, rot: FloatArray) -> FloatArray:
+    """Return the IMU's world-from-IMU attitude (N, 3, 3) from the estimated trunk attitude ``rot`` (``R_b R_m``)."""
+    return np.asarray(rot @ applied_mounts(run), dtype=np.float64)
 
 
 def _gait_mean(a: FloatArray, ok: FloatArray, width: int) -> FloatArray:
@@ -158,7 +191,51 @@ def diagnose_kinematics(run: Run, robot: RobotModel, foot_radius: float = 0.02) 
     bias = KinematicEffect(ACCELEROMETER_BIAS, [float(v) for v in fit.acc_bias], [float(v) for v in fit.acc_bias_std],
                            "IMU-leg consistency residual (held-out), m/s", b_before, b_after,
                            bool(big_b and b_after <= (1 - MIN_GAIN) * b_before))  # fmt: skip
-    return [scale, bias, radius]
+    tilt = _tilt_candidate(run, robot, foot_radius, rot, okf, test)
+    return [scale, bias, radius, *([tilt] if tilt is not None else [])]
+
+
+def _tilt_candidate(run: Run, robot: RobotModel, foot_radius: float, rot: FloatArray, okf: FloatArray,
+                    test: npt.NDArray[np.bool_]) -> KinematicEffect | None:  # fmt: skip
+    """Return the ``imu_mount_tilt`` candidate fitted on the training blocks and judged on the held-out ones."""
+    rot_imu = imu_attitude(run, rot)
+    offset = contact_point_offset(rot, foot_radius)
+    base = leg_kinematics(robot, run.array("q"))
+    feet = (base if offset is None else base.shifted(offset)).foot_pos
+    dt = float(np.median(np.diff(run.t)))
+    planted = np.asarray(contact_trust(run.array("contact") > 0.5, dt, 0.02) >= 1.0) & np.isfinite(feet).all(axis=2)
+    finite_rot = np.asarray(np.isfinite(rot_imu).all(axis=(1, 2)), dtype=bool)
+    planted &= finite_rot[:, None]
+    feet, rot_imu = np.nan_to_num(feet), np.nan_to_num(rot_imu)
+    fit = fit_mount_tilt(rot_imu, feet, planted & ~test[:, None], dt, BLOCK_S)
+    if fit.rows < 16:
+        return None
+    mount = mount_rotation(*fit.tilt)
+    keep = test & (okf > 0.5) & finite_rot
+    if run.has("gt_quat") and np.any(keep & np.isfinite(run.array("gt_quat")).all(axis=1)):
+        keep &= np.isfinite(run.array("gt_quat")).all(axis=1)
+        up_ref = rotation_matrices(normalize_quaternions(run.array("gt_quat")[keep]))[:, 2, :]
+
+        def err(r: FloatArray) -> float:  # RMS angle between the trunk's up directions, degrees
+            cross = np.linalg.norm(np.cross(r[:, 2, :], up_ref), axis=1)
+            return float(np.rad2deg(np.sqrt(np.mean(np.arcsin(np.clip(cross, 0.0, 1.0)) ** 2))))
+
+        before, after = err(rot_imu[keep]), err(rot_imu[keep] @ mount.T)
+        metric = "trunk roll/pitch vs reference (gt_quat), held-out RMS angle, deg"
+    else:
+        up = rot_imu[:, 2, :]
+        held = planted & test[:, None]
+        y0 = plane_rows(up, feet, held)[1]
+        y1 = plane_rows(up @ mount.T, feet, held)[1]
+        if not y0.size:
+            return None
+        before, after = float(np.sqrt(np.mean(y0**2))), float(np.sqrt(np.mean(y1**2)))
+        metric = "stance feet's plane vs the IMU's gravity (held-out residual RMS), m"
+    big = bool(np.hypot(*fit.tilt) >= MIN_TILT_RAD and np.any(np.abs(fit.tilt) > 3 * fit.tilt_std))
+    found = bool(big and after <= (1 - MIN_GAIN) * before)
+    note = TILT_NOTE if found else ""
+    value, std = [float(v) for v in np.rad2deg(fit.tilt)], [float(v) for v in np.rad2deg(fit.tilt_std)]
+    return KinematicEffect(IMU_MOUNT_TILT, value, std, metric, before, after, found, note)
 
 
 def _choose(scale: KinematicEffect, radius: KinematicEffect) -> tuple[KinematicEffect, KinematicEffect]:
@@ -244,6 +321,7 @@ def kinematic_section(effects: list[KinematicEffect]) -> str:
         "",
         "foot_radius is the change Δr (m) from the estimator's foot radius." if effects else "",
         f"Held-out metric: {effects[0].metric}; accelerometer bias: {effects[1].metric}." if effects else "",
+        f"IMU mounting tilt (roll, pitch, deg): {effects[3].metric}." if len(effects) > 3 else "",
         "",
     ]
     return "\n".join(lines)

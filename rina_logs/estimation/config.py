@@ -35,6 +35,9 @@ class EstimateConfig:
         (:mod:`.calibration`; whole log for the smoother, windows so far for the causal filter).
     slip_gate: leave stance feet whose implied velocity departs from the IMU / other-feet reference out of the
         filter's velocity updates and the calibration (:mod:`.slip`).
+    imu_tilt: with ``calibrate``, fit the IMU's mounting tilt (roll, pitch against the trunk) from the stance
+        feet's plane and rotate the IMU readings and attitude into the trunk frame when it is significant
+        (:mod:`.mount`; assumes level ground on average, so switch it off for a log on a constant slope).
     calib_window_s: window of that fit (each window has its own unknown start velocity).
     attitude_time_constant_s: gravity correction of the gyro + accelerometer attitude filter used when
         the log has no IMU orientation.
@@ -55,6 +58,7 @@ class EstimateConfig:
     causal_only: bool = False
     calibrate: bool = True
     slip_gate: bool = True
+    imu_tilt: bool = True
     calib_window_s: float = 2.0
     attitude_time_constant_s: float = 2.0
     count_on: float = 0.3

@@ -30,10 +30,12 @@ from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
 from rina_logs.estimation.kalman import FilterInputs, FilterResult, KalmanConfig, contact_trust, run_filterpy, run_scan
 from rina_logs.estimation.kalman_banded import run_banded
+from rina_logs.estimation.mount import fit_mount_tilt
 from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
 from rina_logs.estimation.slip import filter_weights, slipping
 from rina_logs.orientation import (
     normalize_quaternions,
+    reframe_quaternions,
     rotate,
     rotation_matrices,
     tilt_from_gravity,
@@ -219,6 +221,20 @@ class Estimator:
                 quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
                 rot = rotation_matrices(quat)
                 kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
+        if cfg.calibrate and cfg.imu_tilt:
+            # the IMU's frame against the legs' (a tilted mount): the stance feet must lie on one level plane
+            tilt = fit_mount_tilt(rot, kin.foot_pos, trust >= 1.0, dt)
+            info.update(tilt.to_json())
+            if tilt.applied:
+                mount = tilt.rotation()
+                gyro, f_imu = gyro @ mount.T, f_imu @ mount.T  # rows: (R_m v)ᵀ, readings in the trunk frame
+                if imu_quat is not None:
+                    quat = reframe_quaternions(imu_quat, mount.T)
+                else:
+                    start = tilt_from_gravity(np.mean(f_imu[: max(1, min(len(f_imu), int(0.05 * rate)))], axis=0))
+                    quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
+                rot = rotation_matrices(quat)
+                kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
         info["gyro_bias"] = [round(float(v), 6) for v in bias_g]
         info["gyro_bias_std"] = [round(float(v), 6) if np.isfinite(v) else None for v in bias_g_std]
         info["gyro_bias_source"] = bias_src
@@ -335,6 +351,12 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
             "(the dynamics stage splits stance forces by minimum norm, not by them)"
         )
     for i in infos:
+        if i.get("imu_tilt_applied"):
+            out.append(
+                f"rows {i['rows']}: IMU frame tilted against the legs' by roll, pitch {i['imu_tilt_deg']} ± "
+                f"{i['imu_tilt_std_deg']} deg (stance feet's plane; a horizontal accelerometer bias looks the same): "
+                "IMU readings and attitude rotated into the trunk frame"
+            )
         if "leg_scale" in i:
             out.append(
                 f"rows {i['rows']}: leg-odometry scale {i['leg_scale']:.4f} ± {i['leg_scale_std']:.4f}, "

@@ -356,3 +356,98 @@ def test_twin_cli_writes_the_real_sensor_set(tmp_path: Path, capsys: pytest.Capt
                  "--out", str(tmp_path / "real.mcap")]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "--sensors real writes a CSV" in err and "\n" not in err
+
+
+# --- IMU mounting tilt --------------------------------------------------------------------------------------------
+
+
+def _trot_feet(n: int, rng: np.random.Generator) -> tuple[Any, Any]:
+    """Return trunk-frame contact points (N, 4, 3) of a trot on level ground under a swaying trunk, and the
+    trunk's attitude (N, 3, 3): the feet are put on the z = 0 plane and seen from the trunk."""
+    from rina_logs.orientation import mount_rotation
+
+    t = np.arange(n) * 0.002
+    roll, pitch, yaw = 0.03 * np.sin(9 * t), 0.02 * np.sin(7 * t + 1), 0.4 * t
+    rz = np.stack([np.stack([np.cos(yaw), -np.sin(yaw), 0 * t], 1), np.stack([np.sin(yaw), np.cos(yaw), 0 * t], 1),
+                   np.stack([0 * t, 0 * t, 1 + 0 * t], 1)], axis=1)  # fmt: skip
+    rot = rz @ np.stack([mount_rotation(float(r), float(p)) for r, p in zip(roll, pitch, strict=True)])
+    world = np.array([[0.19, -0.13, 0.0], [0.19, 0.13, 0.0], [-0.19, -0.13, 0.0], [-0.19, 0.13, 0.0]])
+    base = np.array([0.0, 0.0, 0.3]) + rng.normal(0, 0.01, (n, 3))
+    feet = np.einsum("nji,nlj->nli", rot, world[None] + rng.normal(0, 0.005, (n, 4, 3)) - base[:, None])
+    return feet + rng.normal(0, 0.002, feet.shape), rot
+
+
+def test_mount_tilt_fit_recovers_the_tilt_from_the_feet_plane() -> None:
+    from rina_logs.estimation.mount import fit_mount_tilt
+    from rina_logs.orientation import mount_rotation
+
+    rng = np.random.default_rng(5)
+    n = 5000
+    feet, rot = _trot_feet(n, rng)
+    phase = (np.arange(n) // 100) % 2
+    planted = np.stack([phase, 1 - phase, 1 - phase, phase], axis=1).astype(bool)  # two diagonals: roll and pitch
+    truth = np.deg2rad([1.5, -2.5])
+    tilted = fit_mount_tilt(rot @ mount_rotation(*truth), feet, planted, 0.002)  # world-from-IMU = R_b R_m
+    assert tilted.applied
+    np.testing.assert_allclose(tilted.tilt, truth, atol=np.deg2rad(0.05))
+    assert np.all(tilted.tilt_std < np.deg2rad(0.1))
+    assert tilted.residual_rms < 0.5 * tilted.residual_rms_untilted  # down to the feet's own 5 mm height noise
+    level = fit_mount_tilt(rot, feet, planted, 0.002)
+    assert not level.applied and np.hypot(*level.tilt) < np.deg2rad(0.1)
+    # one diagonal only (a pace-like gait on one pair): the other direction is not seen, the tilt has no footing
+    one = fit_mount_tilt(rot @ mount_rotation(*truth), feet, planted & np.array([True, False, False, True]), 0.002)
+    assert one.rows == np.count_nonzero(planted[:, 0])
+    assert json_ready(one.to_json())
+
+
+def json_ready(record: dict[str, Any]) -> bool:
+    import json
+
+    return bool(json.loads(json.dumps(record)) == record)
+
+
+@pytest.mark.acceptance  # ~30 s (a 12 s twin log, three estimates, three diagnoses); the fit, the twin effect and the
+# no-tilt case stay in make test
+def test_tilted_imu_is_fitted_estimated_and_diagnosed(robot: RobotModel, tmp_path: Path) -> None:
+    """An IMU 2° roll, −3° pitch off the trunk: the estimator takes it out, the diagnosis names it within 0.5°."""
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+    from rina_logs.orientation import normalize_quaternions, rotation_matrices
+
+    run = imported(twin_log("imu_mount_tilt:roll=2,pitch=-3"), tmp_path, real=False)
+    with_tilt = estimate_run(run, robot)
+    without = estimate_run(run, robot, EstimateConfig(imu_tilt=False))
+    calib = calibration(with_tilt)
+    print("tilt:", calib["imu_tilt_deg"], calib["imu_tilt_std_deg"], _rmse(with_tilt, "est_linvel"),
+          _rmse(without, "est_linvel"))  # fmt: skip
+    assert calib["imu_tilt_applied"]
+    np.testing.assert_allclose(calib["imu_tilt_deg"], [2.0, -3.0], atol=0.1)
+    assert any("IMU frame tilted" in note for note in with_tilt.meta.notes)
+    assert _rmse(with_tilt, "est_linvel") < 0.8 * _rmse(without, "est_linvel")
+    assert _rmse(with_tilt, "est_linvel_causal") < _rmse(without, "est_linvel_causal")
+
+    def attitude_error_deg(out: Run) -> float:
+        up = [rotation_matrices(normalize_quaternions(out.array(g)))[:, 2] for g in ("est_quat", "gt_quat")]
+        return float(np.rad2deg(np.sqrt(np.mean(np.sum(np.cross(*up) ** 2, axis=1)))))
+
+    assert attitude_error_deg(without) > 3.4 and attitude_error_deg(with_tilt) < 0.2  # 3.6° = hypot(2, 3)
+    bare = Run(table=with_tilt.table.drop(columns=[c for c in with_tilt.table.columns if c.startswith("gt_")]),
+               meta=with_tilt.meta, path=with_tilt.path)  # fmt: skip
+    for source in (with_tilt, without, bare):  # from the estimate that took the tilt out, one that did not, no gt
+        effects = {e.effect: e for e in diagnose_kinematics(source, robot)}
+        tilt = effects["imu_mount_tilt"]
+        assert tilt.found and "not separable" in tilt.note
+        np.testing.assert_allclose(tilt.value, [2.0, -3.0], atol=0.5)
+        assert tilt.after < 0.2 * tilt.before
+        assert ("gt_quat" in tilt.metric) == (source is not bare)
+        # taken out of the attitude, the accelerometer shows no phantom bias
+        assert not effects["accelerometer_bias"].found
+
+
+def test_no_tilt_is_reported_where_there_is_none(robot: RobotModel, tmp_path: Path) -> None:
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+
+    run = estimate_run(imported(twin_log("calf_scale:scale=1.06"), tmp_path, real=False), robot)
+    calib = calibration(run)
+    assert not calib["imu_tilt_applied"] and np.hypot(*calib["imu_tilt_deg"]) < 0.1
+    tilt = {e.effect: e for e in diagnose_kinematics(run, robot)}["imu_mount_tilt"]
+    assert not tilt.found and np.hypot(*tilt.value) < 0.1
