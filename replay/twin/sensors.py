@@ -39,6 +39,9 @@ class RealSensors:
         the last sample is held). acc_bias / gyro_bias: constant IMU biases, base frame (m/s², rad/s).
     count_gain / count_offset: per-leg foot sensor counts per newton and counts at zero force (FR FL RR RL).
     count_noise: standard deviation of the counts (white); counts are rounded to integers.
+    stamp_jitter_s: standard deviation of each row's stamp about its sample's time (a receive-time stamp; clipped to
+        ±0.4 of the control period so the stamps stay in order), s. drop_fraction: share of rows lost (the whole
+        row, at random; a real log's dropped messages). Both 0 by default: the stamps on the fixed control grid.
     """
 
     imu_rate_hz: float = 250.0
@@ -47,6 +50,8 @@ class RealSensors:
     count_gain: tuple[float, float, float, float] = (2.6, 3.1, 2.2, 2.9)
     count_offset: tuple[float, float, float, float] = (18.0, 42.0, 27.0, 35.0)
     count_noise: float = 3.0
+    stamp_jitter_s: float = 0.0
+    drop_fraction: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -54,12 +59,17 @@ class RealSensors:
             raise ConfigError(f"sensors: imu_rate_hz={self.imu_rate_hz!r} must be a positive number")
         if min(self.count_gain) <= 0 or self.count_noise < 0:
             raise ConfigError("sensors: count gains must be > 0 and count_noise >= 0")
+        if not (np.isfinite(self.stamp_jitter_s) and self.stamp_jitter_s >= 0):
+            raise ConfigError(f"sensors: stamp_jitter_s={self.stamp_jitter_s!r} must be a number >= 0")
+        if not (np.isfinite(self.drop_fraction) and 0 <= self.drop_fraction < 0.5):
+            raise ConfigError(f"sensors: drop_fraction={self.drop_fraction!r} must be in [0, 0.5)")
 
     def to_json(self) -> dict[str, JSONValue]:
         """Return the values for the log's metadata (ground truth for tests)."""
         return {"name": "real", "imu_rate_hz": self.imu_rate_hz, "acc_bias": list(self.acc_bias),
                 "gyro_bias": list(self.gyro_bias), "foot_force_unit": "counts", "count_gain": list(self.count_gain),
-                "count_offset": list(self.count_offset), "count_noise": self.count_noise}  # fmt: skip
+                "count_offset": list(self.count_offset), "count_noise": self.count_noise,
+                "stamp_jitter_s": self.stamp_jitter_s, "drop_fraction": self.drop_fraction}  # fmt: skip
 
 
 def held_rows(t: FloatArray, rate_hz: float) -> npt.NDArray[np.int64]:
@@ -91,6 +101,20 @@ def real_sensor_table(log: TwinLog, sensors: RealSensors | None = None) -> tuple
     return names, np.hstack([arr for _, arr in blocks])
 
 
+def irregular_stamps(t: FloatArray, sensors: RealSensors) -> tuple[npt.NDArray[np.int64], FloatArray]:
+    """Return the rows kept (the first and last always) and their stamps (s): ``t`` jittered and thinned as
+    ``sensors`` says (``t`` itself and every row when both are 0)."""
+    if sensors.stamp_jitter_s == 0 and sensors.drop_fraction == 0:
+        return np.arange(len(t)), t
+    rng = np.random.default_rng([sensors.seed, 16])
+    keep = rng.random(len(t)) >= sensors.drop_fraction
+    keep[0] = keep[-1] = True
+    rows = np.flatnonzero(keep)
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    jitter = np.clip(rng.normal(0.0, sensors.stamp_jitter_s, rows.size), -0.4 * period, 0.4 * period)
+    return rows, np.asarray(t[rows] + jitter, dtype=np.float64)
+
+
 def write_real_sensors(log: TwinLog, path: str | Path, sensors: RealSensors | None = None, *,
                        overwrite: bool = False) -> Path:  # fmt: skip
     """Write the real sensor set of ``log`` as a wide CSV (atomically); return the path."""
@@ -102,7 +126,9 @@ def write_real_sensors(log: TwinLog, path: str | Path, sensors: RealSensors | No
     s = sensors or RealSensors()
     names, values = real_sensor_table(log, s)
     meta = {**log.metadata, "sensor_set": s.to_json()}
-    t_ns = T0_NS + np.round(log.t * 1e9).astype(np.int64)  # int64: a float64 would round a 1.7e18 ns stamp
+    kept, t_s = irregular_stamps(log.t, s)
+    values = values[kept]
+    t_ns = T0_NS + np.round(t_s * 1e9).astype(np.int64)  # int64: a float64 would round a 1.7e18 ns stamp
     rows = np.char.add(np.char.add(t_ns.astype(str), ","), _format_rows(values))
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -71,6 +72,18 @@ def register(subparsers: Any) -> None:
         default="full",
         help="full: every channel, ideal units (default); real: a real robot's set (joint positions, "
         "biased IMU at 250 Hz held on the log clock, foot counts; CSV only; gt_* kept)",
+    )
+    r.add_argument(
+        "--stamp-jitter-ms",
+        type=float,
+        default=0.0,
+        help="with --sensors real: standard deviation of each row's stamp, ms (default 0)",
+    )
+    r.add_argument(
+        "--drop-fraction",
+        type=float,
+        default=0.0,
+        help="with --sensors real: share of rows lost at random, in [0, 0.5) (default 0)",
     )
     r.add_argument("--force", action="store_true", help="replace the output if it exists")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -157,6 +170,13 @@ def run_sim(args: argparse.Namespace) -> int:
         raise ConfigError(
             "--sensors real writes a CSV on the control clock: use --out FILE.csv and no --rate", path=out
         )
+    irregular = args.stamp_jitter_ms != 0 or args.drop_fraction != 0
+    if irregular and args.sensors != "real":
+        raise ConfigError("--stamp-jitter-ms and --drop-fraction need --sensors real", path=out)
+    if not (math.isfinite(args.stamp_jitter_ms) and 0 <= args.stamp_jitter_ms <= 100):
+        raise ConfigError(f"--stamp-jitter-ms {args.stamp_jitter_ms!r} must be in [0, 100] ms", path=out)
+    if not (math.isfinite(args.drop_fraction) and 0 <= args.drop_fraction < 0.5):
+        raise ConfigError(f"--drop-fraction {args.drop_fraction!r} must be in [0, 0.5)", path=out)
     start = time.perf_counter()
     log = simulate(
         scenario,
@@ -167,9 +187,10 @@ def run_sim(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     if args.sensors == "real":
-        from rina_logs.replay.twin.sensors import write_real_sensors
+        from rina_logs.replay.twin.sensors import RealSensors, write_real_sensors
 
-        write_real_sensors(log, out, overwrite=args.force)
+        sensors = RealSensors(stamp_jitter_s=args.stamp_jitter_ms / 1e3, drop_fraction=args.drop_fraction)
+        write_real_sensors(log, out, sensors, overwrite=args.force)
     else:
         log.write(out, overwrite=args.force, rate_hz=args.rate)
     print(f"{log.summary()}; {log.duration / wall:.1f}x real time; wrote {out}")

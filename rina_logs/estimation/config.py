@@ -24,7 +24,8 @@ class EstimateConfig:
     force_on_n / force_off_n: contact hysteresis on foot force, N (measured, or estimated from torques).
     height_on_m / height_off_m: contact hysteresis on foot height above the lowest foot, m (kinematics
         only, when the log has neither foot forces nor torques).
-    gap_factor: a time step longer than this many nominal periods splits the Run into segments.
+    gap_factor: a time step longer than this many nominal periods splits the Run into segments; shorter irregular
+        steps (jittered stamps, a few missing rows) are bridged on a uniform grid (:mod:`.stamps`).
     foot_radius_m: radius of the round feet (Go1: the 0.02 m foot spheres of go1.xml). A planted round
         foot rolls: its centre moves by about r·ω_leg (≈ 0.03 m/s in a 0.5 m/s trot) while the point
         at the bottom of the sphere stays put, so kinematics and contact forces use that point. 0: point feet.
@@ -52,7 +53,7 @@ class EstimateConfig:
     force_off_n: float = 6.0
     height_on_m: float = 0.015
     height_off_m: float = 0.03
-    gap_factor: float = 1.5
+    gap_factor: float = 10.0
     foot_radius_m: float = 0.02
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     causal_only: bool = False

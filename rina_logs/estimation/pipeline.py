@@ -33,6 +33,7 @@ from rina_logs.estimation.kalman_banded import run_banded
 from rina_logs.estimation.mount import fit_mount_tilt
 from rina_logs.estimation.sensors import detect_held, judge_foot_force, mahony
 from rina_logs.estimation.slip import filter_weights, slipping
+from rina_logs.estimation.stamps import back_to_rows, judge_stamps, resample_table, uniform_grid
 from rina_logs.orientation import (
     normalize_quaternions,
     reframe_quaternions,
@@ -166,7 +167,7 @@ class Estimator:
             groups["dq"] = np.full((len(run), 12), np.nan)
         if not has["ddq"]:
             groups["ddq"] = np.full((len(run), 12), np.nan)
-        infos = [self._segment(run, a, b, dt, has, source, groups) for a, b in segs]
+        infos = [self._stamped_segment(run, a, b, dt, has, source, groups) for a, b in segs]
         notes.extend(_sensor_notes(infos))
         params: dict[str, JSONValue] = {**self.config.params(), "contact_source": source, "kalman_impl": self.kalman,
                                      "dt_s": dt, "segments": [[a, b] for a, b in segs],
@@ -180,6 +181,31 @@ class Estimator:
             # trot's diagonal pair (the pair always shares the load), and wrong newtons would bias the force split
             params["foot_force_use"] = "contacts only (raw counts; dynamics and diagnosis do not read them as newtons)"
         return Estimate(groups=groups, segments=segs, notes=notes, params=params)
+
+    def _stamped_segment(self, run: Run, a: int, b: int, dt: float, has: dict[str, bool], source: str,
+                         groups: dict[str, FloatArray]) -> dict[str, JSONValue]:  # fmt: skip
+        """Estimate rows [a, b) into ``groups``: on the rows when their stamps are regular, else on a uniform grid
+        (:mod:`.stamps`); return the segment's record."""
+        t = run.t[a:b]
+        stamps = judge_stamps(t)
+        if not stamps.irregular:
+            return {**self._segment(run, a, b, dt, has, source, groups), **stamps.to_json()}
+        grid = uniform_grid(t, stamps.period_s)
+        held = [[*columns("imu_gyro"), *columns("imu_acc")], columns("q")]
+        table = resample_table(run.table.iloc[a:b], t, grid, held, [columns("imu_quat")] if has["imu_quat"] else [])
+        on_grid = {g: np.full((grid.size, arr.shape[1]), np.nan) for g, arr in groups.items()}
+        info = self._segment(Run(table=table, meta=run.meta, path=run.path), 0, grid.size, stamps.period_s, has,
+                             source, on_grid)  # fmt: skip
+        for g, arr in on_grid.items():
+            groups[g][a:b] = back_to_rows(grid, arr, t, "quat" if g == "est_quat" else "flag" if g == "contact" else "")
+        # the sensors' hold as the log has it (the grid was filled from fresh rows only)
+        imu = np.hstack([run.array("imu_gyro")[a:b], run.array("imu_acc")[a:b]])
+        _, imu_held = detect_held(t, imu)
+        info["imu_held_share"], info["imu_rate_hz"] = round(imu_held.share, 4), round(imu_held.rate_hz, 3)
+        info["imu_held_interpolated"] = imu_held.filled
+        info["q_held_share"] = round(detect_held(t, run.array("q")[a:b])[1].share, 4)
+        info.update(rows=[a, b], grid_rows=int(grid.size), stamps_note=stamps.note(a, b))
+        return {**info, **stamps.to_json()}
 
     def _segment(self, run: Run, a: int, b: int, dt: float, has: dict[str, bool], source: str,
                  groups: dict[str, FloatArray]) -> dict[str, JSONValue]:  # fmt: skip
@@ -351,6 +377,8 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
             "(the dynamics stage splits stance forces by minimum norm, not by them)"
         )
     for i in infos:
+        if isinstance(i.get("stamps_note"), str):
+            out.append(str(i["stamps_note"]))
         if i.get("imu_tilt_applied"):
             out.append(
                 f"rows {i['rows']}: IMU frame tilted against the legs' by roll, pitch {i['imu_tilt_deg']} ± "

@@ -8,6 +8,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import pandas as pd
 import pytest
 
 from rina_logs.errors import ConfigError
@@ -451,3 +452,88 @@ def test_no_tilt_is_reported_where_there_is_none(robot: RobotModel, tmp_path: Pa
     assert not calib["imu_tilt_applied"] and np.hypot(*calib["imu_tilt_deg"]) < 0.1
     tilt = {e.effect: e for e in diagnose_kinematics(run, robot)}["imu_mount_tilt"]
     assert not tilt.found and np.hypot(*tilt.value) < 0.1
+
+
+# --- irregular stamps ---------------------------------------------------------------------------------------------
+
+
+def test_stamps_judged_resampled_and_put_back() -> None:
+    from rina_logs.estimation.stamps import back_to_rows, judge_stamps, resample_table, uniform_grid
+
+    rng = np.random.default_rng(2)
+    regular = np.arange(2000) * 0.002
+    assert not judge_stamps(regular).irregular and judge_stamps(regular).missing_rows == 0
+    keep = np.sort(rng.choice(2000, 1800, replace=False))
+    t = regular[keep] + rng.normal(0, 0.0003, keep.size)
+    t.sort()
+    rep = judge_stamps(t)
+    assert rep.irregular and rep.period_s == pytest.approx(0.002, rel=0.02)
+    assert rep.jitter_s == pytest.approx(0.0003 * np.sqrt(2), rel=0.25)  # a step is the difference of two stamps
+    assert 150 < rep.missing_rows < 260  # 200 rows dropped (a jittered step sometimes hides or fakes one)
+    grid = uniform_grid(t, rep.period_s)
+    assert np.all(np.abs(np.diff(grid) - rep.period_s) < 1e-12) and grid[-1] <= t[-1]
+    sine = np.sin(3 * t)
+    held = np.repeat(np.sin(3 * t[::3]), 3)[: t.size]  # a sensor held over three rows
+    table = pd.DataFrame({"t_ns": np.round(t * 1e9).astype(np.int64), "t": t, "a": sine, "h": held})
+    res = resample_table(table, t, grid, [["h"]], [])
+    np.testing.assert_allclose(res["a"], np.sin(3 * grid), atol=2e-4)
+    # the hold's staircase is not interpolated into the grid: fresh rows only (lagging by the hold's phase)
+    assert np.max(np.abs(np.diff(res["h"].to_numpy()))) < 3 * 0.002 * 3 * 1.5
+    back = back_to_rows(grid, res[["a"]].to_numpy(), t)
+    np.testing.assert_allclose(back[:, 0], sine, atol=2e-4)
+    flags = back_to_rows(grid, (np.sin(3 * grid) > 0).astype(float)[:, None], t, "flag")
+    assert np.mean(flags[:, 0] == (sine > 0)) > 0.99
+
+
+def test_jittered_and_dropped_stamps_estimate_as_well_as_regular_ones(robot: RobotModel, tmp_path: Path) -> None:
+    """Real sensor set, stamps jittered by σ 0.3 ms (15 % of the period) and 10 % of the rows lost."""
+    from rina_logs.importers.pipeline import import_log
+    from rina_logs.importers.presets import get_preset
+    from rina_logs.replay.twin.sensors import RealSensors, write_real_sensors
+
+    log = twin_log("calf_scale:scale=1.06")
+    sensors = RealSensors(stamp_jitter_s=0.0003, drop_fraction=0.1)
+    path = write_real_sensors(log, tmp_path / "irregular.csv", sensors)
+    run = import_log(path, get_preset("ros2-standard"))
+    assert 0.88 * len(log) < len(run) < 0.92 * len(log) and np.all(np.diff(run.t) > 0)
+    regular = estimate_run(imported(log, tmp_path, real=True), robot)
+    out = estimate_run(run, robot)
+    stage = out.meta.stage("estimate")
+    assert stage is not None and stage.params["segments"] == [[0, len(run)]]  # one segment: nothing split or lost
+    calib = calibration(out)
+    assert calib["stamps_resampled"] and not calibration(regular)["stamps_resampled"]
+    assert 0.35 < calib["stamp_jitter_ms"] < 0.55 and calib["stamp_missing_rows"] > 0.08 * len(log)
+    assert calib["imu_held_interpolated"]  # the 250 Hz hold is still seen through the lost rows
+    notes = [n for n in out.meta.notes if "irregular stamps" in n]
+    assert len(notes) == 1 and "ms period" in notes[0] and "missing" in notes[0]
+    print("irregular:", _rmse(out, "est_linvel"), "regular:", _rmse(regular, "est_linvel"))
+    assert np.isfinite(out.array("est_linvel")).all()
+    assert _rmse(out, "est_linvel") <= 0.05
+    assert _rmse(out, "est_linvel") <= 1.2 * _rmse(regular, "est_linvel")
+    assert _rmse(out, "est_linvel_causal") <= 1.2 * _rmse(regular, "est_linvel_causal")
+    assert abs(calib["leg_scale"] - calibration(regular)["leg_scale"]) < 0.01
+    q = np.linalg.norm(out.array("est_quat"), axis=1)
+    np.testing.assert_allclose(q, 1.0, atol=1e-9)
+
+
+def test_twin_cli_writes_irregular_stamps(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rina_logs.cli import main
+
+    out = tmp_path / "irregular.csv"
+    argv = ["twin", "run", "--scenario", "mount", "--profile", "stand", "--duration", "0.6", "--sensors", "real",
+            "--stamp-jitter-ms", "0.2", "--drop-fraction", "0.2", "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    lines = out.read_text().splitlines()
+    assert '"drop_fraction": 0.2' in lines[0] and '"stamp_jitter_s": 0.0002' in lines[0]
+    stamps = np.array([int(line.split(",")[0]) for line in lines[2:]])
+    assert 0.7 * 300 < stamps.size < 0.9 * 300 and np.all(np.diff(stamps) > 0)
+    assert np.std(np.diff(stamps)[np.diff(stamps) < 3e6]) > 1e5  # ns: jittered, not on the 2 ms grid
+    for flags, message in ((["--drop-fraction", "0.7"], "--drop-fraction 0.7 must be in [0, 0.5)"),
+                           (["--stamp-jitter-ms", "-1"], "--stamp-jitter-ms -1.0 must be in [0, 100] ms"),
+                           (["--stamp-jitter-ms", "0.1", "--sensors", "full"], "need --sensors real")):  # fmt: skip
+        capsys.readouterr()
+        argv = ["twin", "run", "--scenario", "mount", "--duration", "0.2", "--sensors", "real", "--no-progress",
+                "--force", "--out", str(out), *flags]  # fmt: skip
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and message in err and "\n" not in err, err
