@@ -3,10 +3,14 @@
 Cases, each trotting the indoor profile (or ``--duration`` seconds of it) on the nominal controller:
 clean plant; calves 6 % longer than the model; a μ = 0.35 floor (feet slip); the clean plant written with a real
 robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts); an IMU mounted 2° roll,
-−3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``). For each, the
+−3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``); the real sensor set
+with irregular stamps (``irregular``: σ 0.3 ms jitter, 10 % of the rows lost; against the regular real set of the same
+log, estimated in the same process); feet of 35 mm against the model's 20 mm (``radius``). For each, the
 base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
 (``calibrate=False, slip_gate=False``, the baseline in the same process), the path-length ratio and the fitted
 leg-odometry scale.
+Every case also gives the feet's stance slip from the ground truth (``stance_slip``: the forward world velocity of
+each stance foot's contact point, with the plant's true foot radius; zero for a foot that rolls without sliding).
 The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
 (an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
 
@@ -35,7 +39,7 @@ from rina_logs.importers.presets import get_preset
 from rina_logs.orientation import rotation_matrices
 from rina_logs.replay.twin.effects import parse_effect
 from rina_logs.replay.twin.scenarios import get_scenario
-from rina_logs.replay.twin.sensors import write_real_sensors
+from rina_logs.replay.twin.sensors import RealSensors, write_real_sensors
 from rina_logs.replay.twin.sim import simulate
 from rina_logs.replay.twin.twinlog import TwinLog
 from rina_logs.robots.kinematics import foot_measurements, leg_kinematics
@@ -44,7 +48,10 @@ from rina_logs.run import Run
 
 SKIP_S = 0.5
 CASES = {"clean": "", "calf": "calf_scale:scale=1.06", "slip": "foot_friction:mu=0.35", "real": "",
-         "tilt": "imu_mount_tilt:roll=2,pitch=-3"}  # fmt: skip
+         "tilt": "imu_mount_tilt:roll=2,pitch=-3", "irregular": "", "radius": "foot_radius:radius=0.035"}  # fmt: skip
+#: the irregular case: the real sensor set with stamps jittered by σ 0.3 ms (15 % of the 2 ms period), 10 % rows lost
+IRREGULAR = RealSensors(stamp_jitter_s=0.0003, drop_fraction=0.1)
+PLANT_RADIUS = {"radius": 0.035}
 
 
 def stretched_calf_model(scale: float, folder: Path) -> Path:
@@ -78,6 +85,22 @@ def true_scale(log: TwinLog, scale: float, folder: Path, nominal: RobotModel) ->
     return float(np.sum(v_true[keep, :2] * v_nom[keep, :2]) / np.sum(v_nom[keep, :2] ** 2))
 
 
+def stance_slip(robot: RobotModel, log: TwinLog, radius: float) -> dict[str, float]:
+    """Return the mean and RMS forward velocity (m/s) of the stance feet's contact points (true attitude, twist, dq),
+    while walking (|commanded vx| > 0.2 m/s, after 1 s), and the share of stance samples sliding faster than 5 cm/s."""
+    rot = rotation_matrices(log.gt_quat)
+    kin = leg_kinematics(robot, log.q, contact_point_offset(rot, radius))
+    ours = {int(v): i for i, v in enumerate(robot.v_index)}
+    cols = np.array([[ours[int(c)] for c in leg] for leg in kin.leg_cols])
+    _, implied = foot_measurements(rot, kin, log.dq[:, cols], log.gt_angvel)  # base velocity each foot implies
+    fwd = np.einsum("nla,na->nl", log.gt_linvel[:, None, :] - implied, rot[:, :, 0])  # the contact point's own
+    stance = (contact_trust(log.contact, float(log.t[1] - log.t[0]), 0.02) >= 1.0) & (
+        (log.t > 1.0) & (np.abs(log.b_ex[:, 0]) > 0.2))[:, None]  # fmt: skip
+    s = fwd[stance]
+    return {"mean_mps": round(float(np.mean(s)), 4), "rms_mps": round(float(np.sqrt(np.mean(s**2))), 4),
+            "share_over_5cm_s": round(float(np.mean(np.abs(s) > 0.05)), 4)}  # fmt: skip
+
+
 def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True) -> dict[str, object]:
     """Return RMSE (smoothed, causal), path-length ratio, attitude error and the calibration record of one estimate."""
     start = time.perf_counter()
@@ -96,7 +119,9 @@ def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True)
         return float(np.sum(np.linalg.norm(np.diff(sub[:, :2], axis=0), axis=1)))
 
     # the trunk's up direction (trunk frame) against the truth's: the attitude error a tilted IMU leaves
-    up = np.cross(*(rotation_matrices(out.array(g)[keep])[:, 2] for g in ("est_quat", "gt_quat")))
+    up = np.cross(
+        rotation_matrices(out.array("est_quat")[keep])[:, 2], rotation_matrices(out.array("gt_quat")[keep])[:, 2]
+    )
     stage = out.meta.stage("estimate")
     calib = stage.params["calibration"][0] if stage is not None else {}  # type: ignore[index]
     return {"rmse_mps": round(rmse("est_linvel"), 5), "rmse_causal_mps": round(rmse("est_linvel_causal"), 5),
@@ -117,25 +142,37 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, object] = {"benchmark": "estimator_realism", "profile": "indoor", "duration_s": args.duration}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        logs: dict[str, TwinLog] = {}
         for case in args.cases.split(","):
             effect = CASES[case]
             scenario = get_scenario("mount").with_overrides(
                 twin="legacy", effects=(parse_effect(effect, declared=False),) if effect else ()
             )
             t0 = time.perf_counter()
-            log = simulate(scenario, duration=args.duration, seed=0)
+            if effect not in logs:  # the same plant's log is simulated once (clean, real and irregular share it)
+                logs[effect] = simulate(scenario, duration=args.duration, seed=0)
+            log = logs[effect]
             sim_s = time.perf_counter() - t0
-            if case == "real":
-                path = write_real_sensors(log, folder / f"{case}.csv")
+            if case in ("real", "irregular"):
+                path = write_real_sensors(log, folder / f"{case}.csv", IRREGULAR if case == "irregular" else None)
             else:
                 path = log.write(folder / f"{case}.mcap")
             run = import_log(path, preset)
             scale = 1.06 if case == "calf" else 1.0
             with_states, without = figures(run, robot, True), figures(run, robot, False)
-            extra = {"states_without_tilt": figures(run, robot, True, imu_tilt=False)} if case == "tilt" else {}
+            extra: dict[str, object] = {}
+            if case == "tilt":
+                extra["states_without_tilt"] = figures(run, robot, True, imu_tilt=False)
+            if case == "irregular":  # the same log's regular real sensor set, estimated here as the baseline
+                regular = figures(import_log(write_real_sensors(log, folder / "regular.csv"), preset), robot, True)
+                extra["regular_stamps"] = regular
+                extra["rmse_ratio_irregular_over_regular"] = round(float(with_states["rmse_mps"]) /  # type: ignore[arg-type]
+                                                                   float(regular["rmse_mps"]), 4)  # type: ignore[arg-type]  # fmt: skip
             result[case] = {
-                "effect": effect or None, "sensors": "real" if case == "real" else "full", "fell": log.fell,
-                "simulate_s": round(sim_s, 2), "true_leg_scale": round(true_scale(log, scale, folder, robot), 5),
+                "effect": effect or None, "sensors": "real" if case in ("real", "irregular") else "full",
+                "fell": log.fell, "simulate_s": round(sim_s, 2),
+                "true_leg_scale": round(true_scale(log, scale, folder, robot), 5),
+                "stance_slip": stance_slip(robot, log, PLANT_RADIUS.get(case, 0.02)),
                 "with_states": with_states, "without_states": without, **extra,
                 "rmse_ratio_with_over_without": round(float(with_states["rmse_mps"]) / float(without["rmse_mps"]), 4),  # type: ignore[arg-type]
             }  # fmt: skip

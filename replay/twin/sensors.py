@@ -42,6 +42,8 @@ class RealSensors:
     stamp_jitter_s: standard deviation of each row's stamp about its sample's time (a receive-time stamp; clipped to
         ±0.4 of the control period so the stamps stay in order), s. drop_fraction: share of rows lost (the whole
         row, at random; a real log's dropped messages). Both 0 by default: the stamps on the fixed control grid.
+    commanded_torque: also write the torque the controller commanded (``tau_cmd``; a low-level command log has
+        it, a state-only recording does not). Off by default.
     """
 
     imu_rate_hz: float = 250.0
@@ -52,6 +54,7 @@ class RealSensors:
     count_noise: float = 3.0
     stamp_jitter_s: float = 0.0
     drop_fraction: float = 0.0
+    commanded_torque: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -69,7 +72,8 @@ class RealSensors:
         return {"name": "real", "imu_rate_hz": self.imu_rate_hz, "acc_bias": list(self.acc_bias),
                 "gyro_bias": list(self.gyro_bias), "foot_force_unit": "counts", "count_gain": list(self.count_gain),
                 "count_offset": list(self.count_offset), "count_noise": self.count_noise,
-                "stamp_jitter_s": self.stamp_jitter_s, "drop_fraction": self.drop_fraction}  # fmt: skip
+                "stamp_jitter_s": self.stamp_jitter_s, "drop_fraction": self.drop_fraction,
+                "commanded_torque": self.commanded_torque}  # fmt: skip
 
 
 def held_rows(t: FloatArray, rate_hz: float) -> npt.NDArray[np.int64]:
@@ -97,6 +101,8 @@ def real_sensor_table(log: TwinLog, sensors: RealSensors | None = None) -> tuple
         ([f"gt_pos_{a}" for a in XYZ], log.gt_pos), ([f"gt_quat_{a}" for a in WXYZ], log.gt_quat),
         ([f"gt_linvel_{a}" for a in XYZ], log.gt_linvel), ([f"gt_angvel_{a}" for a in XYZ], log.gt_angvel),
     ]  # fmt: skip
+    if s.commanded_torque:
+        blocks.append((columns("tau_cmd"), log.tau_cmd))
     names = [c for cols, _ in blocks for c in cols]
     return names, np.hstack([arr for _, arr in blocks])
 

@@ -537,3 +537,17 @@ def test_twin_cli_writes_irregular_stamps(tmp_path: Path, capsys: pytest.Capture
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("error: ") and message in err and "\n" not in err, err
+
+
+# --- foot radius: the twin's larger feet slide ----------------------------------------------------------------------
+
+
+@pytest.mark.acceptance  # ~10 s: two 5 s twin logs
+def test_twin_feet_roll_without_sliding_but_larger_feet_slide(robot: RobotModel) -> None:
+    """The stance feet's contact points (true radius, true state): still on the nominal plant, sliding back on 35 mm
+    feet (why the foot-radius correction does not lower the error against ground truth on that plant)."""
+    nominal = bench.stance_slip(robot, twin_log("", 5.0), 0.02)
+    larger = bench.stance_slip(robot, twin_log("foot_radius:radius=0.035", 5.0), 0.035)
+    print("stance slip, nominal feet:", nominal, "35 mm feet:", larger)
+    assert abs(nominal["mean_mps"]) < 0.005 and nominal["rms_mps"] < 0.01 and nominal["share_over_5cm_s"] < 0.01
+    assert larger["mean_mps"] < -0.01 and larger["rms_mps"] > 3 * nominal["rms_mps"]
