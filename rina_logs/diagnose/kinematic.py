@@ -37,6 +37,7 @@ note that the log cannot tell them apart (on a steady trot the shank's pitch rat
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -325,6 +326,26 @@ def kinematic_section(effects: list[KinematicEffect]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+NO_TORQUE = (
+    "the Run has no commanded torques (tau_cmd_*): the dynamic effects (payload, link masses, friction, "
+    "springs, motors, command delay) need them and were not fitted; only the estimation effects were judged"
+)
+
+
+def estimation_only(effects: list[KinematicEffect], *, name: str, source: str) -> dict[str, Any] | None:
+    """Return the diagnosis summary (``record``, ``section``, ``line``) of a Run without commanded torques: its
+    estimation effects alone, with the warning that the dynamic ones were not fitted; None without candidates."""
+    if not effects:
+        return None
+    found = ", ".join(e.effect for e in effects if e.found) or "no significant effect"
+    record = {"run": source, "significant": False, "effects": [], "dynamic_effects": "not fitted (no tau_cmd)",
+              "files": {}, "confidence": "low", "warnings": [NO_TORQUE],
+              "estimation_effects": [e.to_json() for e in effects]}  # fmt: skip
+    section = "\n".join([f"## {name}", "", f"Run: `{source}`", "", f"**Warning (confidence lowered):** {NO_TORQUE}.",
+                         "", kinematic_section(effects)])  # fmt: skip
+    return {"record": record, "section": section, "line": f"{source}: estimation effects only (no tau_cmd): {found}"}
 
 
 def observability_warnings(run: Run) -> list[str]:

@@ -14,11 +14,17 @@ from typing import Any
 import numpy as np
 
 from rina_logs.diagnose.augment import augmented_residual, model_effects, write_augmented
-from rina_logs.diagnose.kinematic import KinematicEffect, diagnose_kinematics, observability_warnings
+from rina_logs.diagnose.kinematic import (
+    KinematicEffect,
+    diagnose_kinematics,
+    estimation_only,
+    observability_warnings,
+)
 from rina_logs.diagnose.pipeline import DiagnoseConfig, RunDiagnosis, diagnose_run
 from rina_logs.diagnose.regressors import DynamicsTerms
 from rina_logs.diagnose.report import RunReport, report_markdown, run_section, write_plots
 from rina_logs.errors import OutputExists, RinaLogsError
+from rina_logs.estimation.pipeline import estimate_run
 from rina_logs.files import atomic_write_bytes, temp_prefix
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run, run_filename
@@ -135,15 +141,24 @@ def diagnose_into_folder(
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(folder), dir=folder.parent))
     try:
-        rep = diagnose_to_folder(run, robot, config, tmp, name=name, source=source, overwrite=True, cli_dir=folder)
-        found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
-        summary: dict[str, Any] = {
-            # through JSON once, so that a fresh summary and one read back from RECORD_FILE are equal
-            "record": json.loads(json.dumps(rep.to_json(), default=float)),
-            "section": run_section(rep),
-            "line": f"{source}: {found}; held-out joint RMSE {rep.joint_rmse(False):.4f} -> "
-            f"{rep.joint_rmse(True):.4f} N*m",
-        }
+        only = None
+        if not run.has("tau_cmd") and all(run.has(g) for g in ("q", "imu_gyro", "imu_acc")):
+            # a raw log is estimated here with the defaults: the estimation effects are judged on an estimate
+            estimated = run if run.meta.stage("estimate") is not None else estimate_run(run, robot)
+            only = estimation_only(_kinematic(estimated, robot), name=name, source=source)
+        if only is not None:  # a state-only recording: the estimation effects need no torques
+            summary: dict[str, Any] = json.loads(json.dumps(only, default=float))
+        else:
+            rep = diagnose_to_folder(run, robot, config, tmp, name=name, source=source, overwrite=True,
+                                     cli_dir=folder)  # fmt: skip
+            found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
+            summary = {
+                # through JSON once, so that a fresh summary and one read back from RECORD_FILE are equal
+                "record": json.loads(json.dumps(rep.to_json(), default=float)),
+                "section": run_section(rep),
+                "line": f"{source}: {found}; held-out joint RMSE {rep.joint_rmse(False):.4f} -> "
+                f"{rep.joint_rmse(True):.4f} N*m",
+            }
         atomic_write_bytes(tmp / RECORD_FILE, json.dumps(summary, indent=1).encode())
         _replace_folder(tmp, folder)
     except BaseException:

@@ -2,7 +2,7 @@
 
 Joint positions only (no velocities), foot sensors in raw counts, no IMU orientation, a biased IMU at 250 Hz
 sample-and-held on the log clock, jittered stamps with lost rows, and an IMU mounted 2° roll, −3° pitch off the
-trunk: ``import``, ``estimate`` and ``diagnose`` with no flags.
+trunk: ``import``, ``estimate`` and ``diagnose`` with no flags, with the commanded torques and without them.
 """
 
 from __future__ import annotations
@@ -50,3 +50,17 @@ def test_a_real_recording_imports_estimates_and_diagnoses_without_flags(tmp_path
     assert tilt_found["found"] and tilt_found["heldout_after"] < 0.5 < 3.0 < tilt_found["heldout_before"]
     assert "gt_quat" in tilt_found["heldout_metric"]
     assert "imu_mount_tilt" in (tmp_path / "diag" / "report.md").read_text()
+
+    # the same recording without the commanded torques (a state-only log): the estimation effects alone, said so
+    (tmp_path / "state").mkdir()
+    bare = write_real_sensors(
+        log, tmp_path / "state" / "walk.csv", RealSensors(stamp_jitter_s=0.0003, drop_fraction=0.1)
+    )
+    assert main(["diagnose", str(bare), "--out", str(tmp_path / "diag_state")]) == 0  # a raw log: imported, estimated
+    state = json.loads((tmp_path / "diag_state" / "results.json").read_text())["runs"][0]
+    assert state["effects"] == [] and state["dynamic_effects"] == "not fitted (no tau_cmd)"
+    assert state["confidence"] == "low" and "no commanded torques" in state["warnings"][0]
+    tilt_state = {e["effect"]: e for e in state["estimation_effects"]}["imu_mount_tilt"]
+    assert tilt_state["found"] and tilt_state["value"] == pytest.approx(tilt_found["value"], abs=0.05)
+    report = (tmp_path / "diag_state" / "report.md").read_text()
+    assert "no commanded torques" in report and "imu_mount_tilt" in report

@@ -551,3 +551,25 @@ def test_twin_feet_roll_without_sliding_but_larger_feet_slide(robot: RobotModel)
     print("stance slip, nominal feet:", nominal, "35 mm feet:", larger)
     assert abs(nominal["mean_mps"]) < 0.005 and nominal["rms_mps"] < 0.01 and nominal["share_over_5cm_s"] < 0.01
     assert larger["mean_mps"] < -0.01 and larger["rms_mps"] > 3 * nominal["rms_mps"]
+
+
+def test_state_only_recording_is_diagnosed_for_the_estimation_effects(tmp_path: Path) -> None:
+    """No commanded torques: diagnose judges the kinematic and sensor candidates and says the rest was not fitted."""
+    import json
+
+    from rina_logs.cli import main
+    from rina_logs.replay.twin.sensors import write_real_sensors
+
+    raw = write_real_sensors(twin_log("calf_scale:scale=1.06"), tmp_path / "state.csv")
+    assert main(["diagnose", str(raw), "--out", str(tmp_path / "diag")]) == 0  # a raw log: imported, estimated here
+    record = json.loads((tmp_path / "diag" / "results.json").read_text())["runs"][0]
+    assert record["effects"] == [] and record["dynamic_effects"] == "not fitted (no tau_cmd)"
+    assert record["confidence"] == "low" and "no commanded torques" in record["warnings"][0]
+    names = [e["effect"] for e in record["estimation_effects"]]
+    assert names == ["leg_odometry_scale", "accelerometer_bias", "foot_radius", "imu_mount_tilt"]
+    assert all("heldout_before" in e and "heldout_after" in e for e in record["estimation_effects"])
+    report = (tmp_path / "diag" / "report.md").read_text()
+    assert "no commanded torques" in report and "Estimation effects" in report
+    # a second run over the same folder (resumed from its summary) gives the same record
+    assert main(["diagnose", str(raw), "--out", str(tmp_path / "diag")]) == 0
+    assert json.loads((tmp_path / "diag" / "results.json").read_text())["runs"][0] == record
