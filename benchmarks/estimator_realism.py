@@ -2,19 +2,20 @@
 
 Cases, each trotting the indoor profile (or ``--duration`` seconds of it) on the nominal controller:
 clean plant; calves 6 % longer than the model; a μ = 0.35 floor (feet slip); the clean plant written with a real
-robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts); an IMU mounted 2° roll,
-−3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``); the real sensor set
-with irregular stamps (``irregular``: σ 0.3 ms jitter, 10 % of the rows lost; against the regular real set of the same
-log, estimated in the same process); feet of 35 mm against the model's 20 mm (``radius``). For each, the
-base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
-(``calibrate=False, slip_gate=False``, the baseline in the same process), the path-length ratio and the fitted
+robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, foot counts); an IMU mounted
+2° roll, −3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``, and the
+``imu_mount_tilt`` diagnosis, given on ``clean`` too); the real sensor set with irregular stamps (``irregular``:
+σ 0.3 ms jitter, 10 % of the rows lost; against the regular real set of the same log, estimated in the same
+process); feet of 35 mm against the model's 20 mm (``radius``). For each, the base-velocity RMSE against ground
+truth (smoothed and causal) with the learned calibration states and without (``calibrate=False,
+slip_gate=False``, the baseline in the same process), the path-length ratio, the attitude error and the fitted
 leg-odometry scale.
 Every case also gives the feet's stance slip from the ground truth (``stance_slip``: the forward world velocity of
 each stance foot's contact point, with the plant's true foot radius; zero for a foot that rolls without sliding).
 The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
 (an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
 
-    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real,tilt]
+    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real,tilt,irregular,radius]
 """
 
 from __future__ import annotations
@@ -101,6 +102,18 @@ def stance_slip(robot: RobotModel, log: TwinLog, radius: float) -> dict[str, flo
             "share_over_5cm_s": round(float(np.mean(np.abs(s) > 0.05)), 4)}  # fmt: skip
 
 
+def tilt_diagnosis(run: Run, robot: RobotModel) -> dict[str, object]:
+    """Return the ``imu_mount_tilt`` candidate of the kinematic diagnosis, against the reference and without it."""
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+
+    bare = Run(table=run.table.drop(columns=[c for c in run.table.columns if c.startswith("gt_")]), meta=run.meta)
+    out: dict[str, object] = {}
+    for key, source in (("reference", run), ("no_reference", bare)):
+        tilt = next(e for e in diagnose_kinematics(source, robot) if e.effect == "imu_mount_tilt")
+        out[key] = {k: v for k, v in tilt.to_json().items() if k != "note"}
+    return out
+
+
 def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True) -> dict[str, object]:
     """Return RMSE (smoothed, causal), path-length ratio, attitude error and the calibration record of one estimate."""
     start = time.perf_counter()
@@ -163,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
             extra: dict[str, object] = {}
             if case == "tilt":
                 extra["states_without_tilt"] = figures(run, robot, True, imu_tilt=False)
+            if case in ("tilt", "clean"):
+                extra["tilt_diagnosis"] = tilt_diagnosis(estimate_run(run, robot), robot)
             if case == "irregular":  # the same log's regular real sensor set, estimated here as the baseline
                 regular = figures(import_log(write_real_sensors(log, folder / "regular.csv"), preset), robot, True)
                 extra["regular_stamps"] = regular
