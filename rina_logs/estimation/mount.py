@@ -28,7 +28,10 @@ What tells the tilt apart (the estimator fits it; :mod:`rina_logs.diagnose.kinem
 A tilt is applied only when it is large enough to matter (MIN_TILT_RAD), at least three cluster-robust standard
 deviations from zero, and lowers the leave-one-window-out plane residual by MIN_CV_GAIN: each window is predicted
 by the fit of the other windows (a single stretch of uneven ground does not pass). Windows are clusters because
-samples within a stance are correlated.
+samples within a stance are correlated. Like the gyro bias, the tilt is fitted over the whole log and the causal
+filter is fed the rotated readings too: it is a fixed property of the robot's build, which a filter running on the
+robot would take from an earlier calibration log, not learn online (so the causal figures are not strictly causal
+in the tilt).
 """
 
 from __future__ import annotations
