@@ -14,8 +14,6 @@ map; the columns it lacks are simply absent.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.errors import ConfigError
+from rina_logs.files import atomic_write
 from rina_logs.replay.twin.csv_writer import _format_rows
 from rina_logs.replay.twin.twinlog import T0_NS, TwinLog
 from rina_logs.run import CMD_FIELDS, LEGS, WXYZ, XYZ, JSONValue, columns
@@ -136,14 +135,9 @@ def write_real_sensors(log: TwinLog, path: str | Path, sensors: RealSensors | No
     values = values[kept]
     t_ns = T0_NS + np.round(t_s * 1e9).astype(np.int64)  # int64: a float64 would round a 1.7e18 ns stamp
     rows = np.char.add(np.char.add(t_ns.astype(str), ","), _format_rows(values))
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(f"# rina_logs: {json.dumps(meta, sort_keys=True)}\n")
-            fh.write(",".join(["t_ns", *names]) + "\n")
-            fh.write("\n".join(rows.tolist()) + "\n")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = "".join(
+        (f"# rina_logs: {json.dumps(meta, sort_keys=True)}\n", ",".join(["t_ns", *names]) + "\n",
+         "\n".join(rows.tolist()) + "\n")
+    )  # fmt: skip
+    atomic_write(out, lambda tmp: tmp.write_text(text, encoding="utf-8", newline=""))
     return out
