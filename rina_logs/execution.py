@@ -379,19 +379,25 @@ def _distributed(tasks: Sequence[Task], jobs: int, address: str | None, finish: 
 
 
 def _sweep_partial(tasks: Sequence[Task]) -> None:
-    """Remove temporary files a killed worker left beside the outputs (atomic writes name them ``.<name>.*``)."""
+    """Remove temporary files a killed worker left beside the outputs (atomic writes name them ``.<name>.*``).
+
+    Each output folder (and its ``.tasks``) is listed once, however many outputs it holds.
+    """
+    folders: dict[str, tuple[Location, set[str]]] = {}
     for task in tasks:
         if task.output is None:
             continue
-        side = sidecar_path(task.output)
-        for loc in (task.output, side):
-            with contextlib.suppress(OSError, RinaLogsError):
-                folder, name = storage.parent(loc), storage.name_of(loc)
-                if not storage.is_dir(folder):
-                    continue
-                for child, _ in storage.entries(folder):
-                    if storage.name_of(child).startswith(f".{name}."):
-                        storage.remove(child, recursive=True)
+        for loc in (task.output, sidecar_path(task.output)):
+            folder = storage.parent(loc)
+            folders.setdefault(str(folder), (folder, set()))[1].add(f".{storage.name_of(loc)}.")
+    for folder, prefixes in folders.values():
+        with contextlib.suppress(OSError, RinaLogsError):
+            if not storage.is_dir(folder):
+                continue
+            for child, _ in storage.entries(folder):
+                name = storage.name_of(child)
+                if name.startswith(".") and any(name.startswith(p) for p in prefixes):
+                    storage.remove(child, recursive=True)
 
 
 # --- reporting ------------------------------------------------------------------------------------------------

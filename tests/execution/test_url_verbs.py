@@ -65,10 +65,14 @@ def test_import_between_urls_equals_serial_resumes_and_leaves_nothing_partial(tm
     assert sorted(p.name for p in (out / SIDECAR_DIR).iterdir()) == [f"log{i}.parquet.json" for i in range(3)]
     sources = {f"log{i}.parquet": url(tmp_path, f"logs/log{i}.mcap") for i in range(3)}
     assert_same_runs_from(tmp_path / "serial", out, sources)
+    # what a worker killed mid-put leaves (a temporary name beside the output or its record) goes with the next run
+    (out / ".log0.parquet.999-upload").write_bytes(b"half a Run")
+    (out / SIDECAR_DIR / ".log0.parquet.json.999-upload").write_bytes(b"{")
     # resume: the inputs' sha256 streamed at their URL, the records read at the output's
     assert main(argv) == 1
     cap = capsys.readouterr()
     assert "samples" not in cap.out and "import: skipped 3 of 4" in cap.err
+    assert not [p for p in [*out.iterdir(), *(out / SIDECAR_DIR).iterdir()] if p.name.endswith("-upload")]
     (logs / "log1.mcap").write_bytes((logs / "log0.mcap").read_bytes())  # an input changed where it lies
     assert main(argv) == 1
     cap = capsys.readouterr()
