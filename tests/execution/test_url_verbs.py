@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -42,11 +43,12 @@ def assert_same_runs_from(a: Path, b: Path, source_of: dict[str, str]) -> None:
         for col in ta.column_names:
             ca, cb = ta.column(col).combine_chunks(), tb.column(col).combine_chunks()
             assert ca.buffers()[1].to_pybytes() == cb.buffers()[1].to_pybytes(), (name, col)
-        ma, mb = strip_times(ta.schema.metadata[PARQUET_META_KEY]), strip_times(tb.schema.metadata[PARQUET_META_KEY])
-        src_a, src_b = ma.pop("sources"), mb.pop("sources")  # type: ignore[union-attr]
+        ma: dict[str, Any] = strip_times(ta.schema.metadata[PARQUET_META_KEY])
+        mb: dict[str, Any] = strip_times(tb.schema.metadata[PARQUET_META_KEY])
+        src_a, src_b = ma.pop("sources"), mb.pop("sources")
         assert ma == mb
-        assert [s["path"] for s in src_b] == [source_of[name]]  # type: ignore[index]
-        assert [{**s, "path": ""} for s in src_a] == [{**s, "path": ""} for s in src_b]  # type: ignore[dict-item]
+        assert [s["path"] for s in src_b] == [source_of[name]]  # the log it came from, as the user named it
+        assert [{**s, "path": ""} for s in src_a] == [{**s, "path": ""} for s in src_b]
 
 
 def test_import_between_urls_equals_serial_resumes_and_leaves_nothing_partial(tmp_path: Path, capsys) -> None:
