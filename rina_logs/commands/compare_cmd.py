@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 from rina_logs.commands import command_help, command_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
-from rina_logs.commands.selection import add_execution_args, add_where_args, select_runs_from_args
+from rina_logs.commands.selection import add_execution_args, add_where_args, no_match, select_runs_from_args
 from rina_logs.errors import ConfigError
 from rina_logs.storage import location
 
@@ -114,8 +114,11 @@ def run(args: argparse.Namespace) -> int:
         from rina_logs.replay.compare_report import OpenLoopOptions, open_loop_compare
 
         selection = argparse.Namespace(runs=args.open_loop, where=args.where, catalog=args.catalog)
+        runs = tuple(select_runs_from_args(selection))
+        if not runs:
+            return no_match("compare")
         opts = OpenLoopOptions(
-            out=out, runs=tuple(select_runs_from_args(selection)), models=tuple(args.model), laws=tuple(args.law),
+            out=out, runs=runs, models=tuple(args.model), laws=tuple(args.law),
             command=command_line("compare", args, [], skip=["force", *CLOSED_LOOP_ONLY]), jobs=args.jobs,
             scheduler=args.scheduler,
         )  # fmt: skip

@@ -36,3 +36,20 @@ def test_open_loop_compare_takes_runs_at_urls(replay_files: dict[str, Path], tmp
     assert list(runs) == [f"{label} (oood.parquet)", f"{label} (r.parquet)"]
     here, there = runs.values()
     assert here == there  # the same Run read where it lies: the same metrics
+
+
+def test_compare_open_loop_cli_selects_runs_at_urls_with_where(
+    replay_files: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    from rina_logs.cli import main
+
+    (tmp_path / "runs").mkdir()
+    shutil.copy(replay_files["run"], tmp_path / "runs" / "a.parquet")
+    folder = f"dir://runs::{tmp_path.as_uri()}"
+    base = ["compare", "--open-loop", folder, "--model", str(replay_files["rina"]), "--law", "ls", "--jobs", "1"]
+    assert main([*base, "--where", "samples > 0", "--out", str(tmp_path / "all")]) == 0
+    (name,) = json.loads((tmp_path / "all" / "results.json").read_text())["runs"]
+    assert name.endswith("(a.parquet)")
+    capsys.readouterr()
+    assert main([*base, "--where", "samples < 0", "--out", str(tmp_path / "none")]) == 0  # nothing selected: said
+    assert capsys.readouterr().err == "compare: no Run matches --where\n" and not (tmp_path / "none").exists()
