@@ -46,6 +46,7 @@ TABLE: tuple[EffectName, ...] = (  # name, summary, twin, diagnose, old names
     EffectName("foot_contact", "foot-ground contact softness", True, ""),
     EffectName("foot_radius", "foot sphere radius", True, "kinematic"),
     EffectName("calf_scale", "calf length scale", True, ""),
+    EffectName("joint_armature", "reflected rotor inertia of the geared joint motors", False, ""),
     EffectName("leg_odometry_scale", "leg odometry reads long or short", False, "kinematic"),
     EffectName("accelerometer_bias", "constant accelerometer offset", False, "kinematic"),
     EffectName("imu_mount_tilt", "IMU frame tilted against the trunk (roll, pitch)", True, "kinematic"),

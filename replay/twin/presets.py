@@ -22,6 +22,9 @@ if TYPE_CHECKING:
     from rina_logs.replay.twin.controller import ControllerConfig
 
 
+RESIDUAL_BASE_ACC: tuple[str, ...] = ("imu", "diff")
+
+
 @dataclass(frozen=True)
 class EstimateError:
     """Error model of the robot's base-velocity estimate: lag, correlated (AR(1)) noise and yaw drift."""
@@ -53,6 +56,14 @@ class TwinPreset:
     joint_kp: float = 0.0  # N·m/rad, 1 kHz joint PD on the controller's joint targets (0: torque only)
     joint_kd: float = 0.0  # N·m·s/rad
     estimate: EstimateError = field(default_factory=EstimateError)
+    # how the loop's residual probe gets the base's linear acceleration for a_act: "imu" (the accelerometer, as the
+    # real robot measures it) or "diff" (the step difference of the controller's base-velocity estimate)
+    residual_base_acc: str = "diff"
+
+    def __post_init__(self) -> None:
+        if self.residual_base_acc not in RESIDUAL_BASE_ACC:
+            raise ConfigError(f"twin preset {self.name!r}: residual_base_acc {self.residual_base_acc!r} unknown; "
+                              f"known: {', '.join(RESIDUAL_BASE_ACC)}")  # fmt: skip
 
     def as_dict(self) -> dict[str, object]:
         """Return the preset as plain values (for run metadata)."""
@@ -67,6 +78,7 @@ class TwinPreset:
             "full_torque_speed": self.full_torque_speed,
             "joint_kp": self.joint_kp,
             "joint_kd": self.joint_kd,
+            "residual_base_acc": self.residual_base_acc,
             "estimate": {
                 "lag_s": est.lag_s,
                 "sigma": est.sigma,
@@ -103,6 +115,9 @@ TWIN_PRESETS: dict[str, TwinPreset] = {
         joint_kp=3.0,
         joint_kd=0.3,
         estimate=EstimateError(lag_s=0.02, sigma=0.04, sigma_z=0.02, tau_s=0.1, yaw_drift=0.005),
+        # the step difference of that estimate put 3.5-6 N·m rms of noise on every joint's residual; the
+        # accelerometer 1-2.4 (0 lb, 6 s, README issue 16)
+        residual_base_acc="imu",
     ),
 }
 DEFAULT_PRESET = "go1"

@@ -41,6 +41,7 @@ FALL_TILT_SUSTAINED = 0.8  # rad, |roll| or |pitch| above which the robot has fa
 FALL_TILT_HOLD_S = 0.1
 FALL_GEOM_PARTS = ("trunk", "hip", "thigh")  # a ground contact on a geom of these bodies is a fall
 CONTACT_THRESHOLD_N = 1.0  # a foot is in contact when its normal force exceeds this
+_GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
 class Controller(Protocol):
@@ -145,30 +146,44 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 class _ResidualProbe:
     """y(t−1) = a_act(t−1) − a_ex(t−1) from the measured motion and the NOMINAL model (rina_logs.dynamics)."""
 
-    def __init__(self, robot: RobotModel, dt: float) -> None:
+    def __init__(self, robot: RobotModel, dt: float, base_acc: str = "diff") -> None:
         from rina_logs.dynamics import actual_torque_sample
 
         self._a_act: Callable[..., np.ndarray] = actual_torque_sample
         self.robot, self.data, self.dt = robot, robot.new_data(), dt
-        self.prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.base_acc = base_acc  # "imu": the base's linear acceleration from the accelerometer; "diff": v steps
+        self.prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def update(
-        self, obs: ControllerObs, a_ex: np.ndarray, contact: np.ndarray, foot_force: np.ndarray | None = None
+        self,
+        obs: ControllerObs,
+        a_ex: np.ndarray,
+        contact: np.ndarray,
+        foot_force: np.ndarray | None = None,
+        imu_acc: np.ndarray | None = None,
     ) -> np.ndarray | None:
         """Return y(t−1) (None on the first step) and remember this step.
 
         ``foot_force``: the feet's normal forces over the step just simulated (the robot's foot sensors), which
-        settle how the load splits between stance feet in a_act(t−1).
+        settle how the load splits between stance feet in a_act(t−1). ``imu_acc``: the accelerometer's specific
+        force (base frame) over that step; with it the base's linear acceleration is the IMU's, as on the real
+        robot (paper Sec. III: p̈ from the IMU), instead of the difference of two velocity estimates, whose
+        error's increments (a 20 ms-lagged, correlated estimate) would put several N·m of noise on every joint.
         """
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, obs.base_quat_wxyz)
+        rot_m = rot.reshape(3, 3)
         q = self.robot.configuration(obs.base_pos, obs.base_quat_wxyz, obs.q)
-        v = self.robot.velocity(rot.reshape(3, 3).T @ obs.base_linvel_world, obs.base_angvel_body, obs.dq)
+        v = self.robot.velocity(rot_m.T @ obs.base_linvel_world, obs.base_angvel_body, obs.dq)
         y = None
         if self.prev is not None:
-            q0, v0, a0, c0 = self.prev
-            y = self._a_act(self.robot, self.data, q0, v0, (v - v0) / self.dt, c0, foot_force) - a0
-        self.prev = (q, v, a_ex.copy(), contact.copy())
+            q0, v0, a0, c0, r0 = self.prev
+            vdot = (v - v0) / self.dt
+            if imu_acc is not None:
+                # Pinocchio's free-flyer v̇ is the derivative of the body twist: R0ᵀ p̈ − ω × v_b, p̈ = R0 f + g
+                vdot[:3] = np.asarray(imu_acc, dtype=np.float64) + r0.T @ _GRAVITY - np.cross(v0[3:6], v0[:3])
+            y = self._a_act(self.robot, self.data, q0, v0, vdot, c0, foot_force) - a0
+        self.prev = (q, v, a_ex.copy(), contact.copy(), rot_m.copy())
         return y
 
 
@@ -224,7 +239,7 @@ def simulate(
     probe = None
     if compensator is not None:
         compensator.reset()
-        probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt)
+        probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt, preset.residual_base_acc)
 
     # a compensator with feed "mpc" hands its stance-leg prediction to the MPC as a disturbance instead of torque
     feed_mpc = (
@@ -283,7 +298,8 @@ def simulate(
         t2 = time.perf_counter()
         yhat = np.zeros(12)
         if compensator is not None and probe is not None:
-            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), log.foot_force[k])
+            imu = acc if probe.base_acc == "imu" else None
+            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), log.foot_force[k], imu)
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
         if feed_mpc:  # stance legs' share goes to the MPC as a known wrench (next tick); swing legs get torque

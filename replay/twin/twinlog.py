@@ -17,7 +17,7 @@ import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.files import sha256_file
-from rina_logs.replay.twin.presets import DEFAULT_PRESET, get_preset
+from rina_logs.replay.twin.presets import DEFAULT_PRESET, TwinPreset, get_preset
 from rina_logs.replay.twin.scenarios import MOUNT_MASS, Scenario
 from rina_logs.replay.twin.terrain import get_terrain
 from rina_logs.replay.twin.writers import LogStreams, write_log
@@ -269,6 +269,21 @@ def _payload_truth(scenario: Scenario) -> tuple[dict[str, JSONValue], dict[str, 
     return declared, {"name": "payload", "params": params}
 
 
+def _preset_truth(preset: TwinPreset) -> list[JSONValue]:
+    """Return the ground-truth records of what the preset adds to every plant joint (friction, armature)."""
+    out: list[JSONValue] = []
+    source = f"twin preset {preset.name}"
+    if preset.coulomb or preset.viscous:
+        out.append({"name": "joint_friction", "params": {"joints": "*", "coulomb": preset.coulomb,
+                    "viscous": preset.viscous, "declared": False, "source": source}})  # fmt: skip
+    if any(preset.armature):
+        hip, thigh, calf = (float(a) for a in preset.armature)
+        # the twin's controller model knows it (as the real controller's does); the nominal model of the logs not
+        out.append({"name": "joint_armature", "params": {"hip": hip, "thigh": thigh, "calf": calf,
+                    "declared": False, "source": source}})  # fmt: skip
+    return out
+
+
 def twin_metadata(
     scenario: Scenario,
     plant: Plant,
@@ -284,6 +299,7 @@ def twin_metadata(
     """Return the /rina_logs/metadata record: declared payload (if declared), terrain, effects (ground truth)..."""
     declared, payload_effect = _payload_truth(scenario)
     effects: list[JSONValue] = [payload_effect, *(e.to_json() for e in scenario.all_effects())]
+    effects += _preset_truth(get_preset(scenario.twin))
     meta: dict[str, JSONValue] = {
         "terrain": scenario.terrain,
         "terrain_params": cast("JSONValue", get_terrain(scenario.terrain).to_json()),

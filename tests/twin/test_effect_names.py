@@ -92,7 +92,8 @@ def test_twin_run_with_an_old_name_notes_it_and_writes_the_same_log(
         assert notes == expected
         logs[name] = import_log(out, get_preset("ros2-standard"))
     old, new = logs["friction"], logs["joint_friction"]
-    assert [e.name for e in old.meta.effects] == [e.name for e in new.meta.effects] == ["payload", "joint_friction"]
+    names = ["payload", "joint_friction", "joint_friction", "joint_armature"]  # then the go1 preset's own two
+    assert [e.name for e in old.meta.effects] == [e.name for e in new.meta.effects] == names
     assert old.table.equals(new.table)
 
 

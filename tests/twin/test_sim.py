@@ -13,6 +13,7 @@ from rina_logs.importers.pipeline import import_log
 from rina_logs.importers.presets import get_preset
 from rina_logs.replay.twin.controller import ControllerObs
 from rina_logs.replay.twin.effects import parse_effect
+from rina_logs.replay.twin.presets import get_preset as twin_preset
 from rina_logs.replay.twin.scenarios import LB, PayloadEvent, get_scenario
 from rina_logs.replay.twin.sim import simulate
 from rina_logs.robots.model import load_robot
@@ -129,8 +130,18 @@ def test_metadata_declares_only_what_the_scenario_declares(standing_pd: Standing
         "offset_m": pytest.approx(com, abs=1e-6),
     }
     effects = meta["effects"]
-    assert [e["name"] for e in effects] == ["payload", "joint_friction"]  # type: ignore[index]
+    # the scenario's hidden friction, then what the go1 preset adds to every plant joint (the logs' nominal model
+    # lacks both, so diagnose should find them as undeclared effects, not as surprises)
+    names = ["payload", "joint_friction", "joint_friction", "joint_armature"]
+    assert [e["name"] for e in effects] == names  # type: ignore[index]
     assert effects[1]["params"]["declared"] is False  # type: ignore[index]
+    go1 = twin_preset("go1")
+    assert effects[2]["params"] == {"joints": "*", "coulomb": go1.coulomb, "viscous": go1.viscous,  # type: ignore[index]
+                                    "declared": False, "source": "twin preset go1"}  # fmt: skip
+    arm = effects[3]["params"]  # type: ignore[index]
+    assert [arm["hip"], arm["thigh"], arm["calf"]] == list(go1.armature) and arm["declared"] is False  # type: ignore[index]
+    legacy = simulate(s.with_overrides(twin="legacy"), duration=0.1, controller=standing_pd).metadata
+    assert [e["name"] for e in legacy["effects"]] == ["payload", "joint_friction"]  # type: ignore[index,union-attr]
     assert meta["terrain"] == "concrete" and meta["scenario"]["name"] == "7.5lb-F"  # type: ignore[index]
     meta = simulate(s.with_overrides(declare_payload=False), duration=0.1, controller=standing_pd).metadata
     assert "payload" not in meta
@@ -165,7 +176,8 @@ def test_log_round_trip_through_the_importer(tmp_path: Path, suffix: str, standi
     np.testing.assert_allclose(run.array("gt_linvel"), log.gt_linvel, atol=1e-9)
     np.testing.assert_allclose(run.array("foot_force"), log.foot_force, atol=1e-9)
     assert run.meta.payload.label == "10lb" and run.meta.payload.mass_kg == pytest.approx(1.5 + 10 * LB)
-    assert [e.name for e in run.meta.effects] == ["payload", "command_delay"]
+    # the go1 preset's own joint friction and armature travel with the log as ground truth
+    assert [e.name for e in run.meta.effects] == ["payload", "command_delay", "joint_friction", "joint_armature"]
 
 
 def test_foot_forces_match_mujoco_contact_force(standing_pd: StandingPD) -> None:
