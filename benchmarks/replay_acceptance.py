@@ -12,7 +12,7 @@
 
     .venv/bin/python benchmarks/replay_acceptance.py --work outputs/replay_acceptance [--train-s 60] [--steps N]
         [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]
-        [--no-physics] [--eq5] [--drop-duration S]
+        [--no-physics] [--eq5] [--drop-duration S] [--adapt "COMPARE ADAPTATION OPTIONS"]
 
 The twin preset is the scenarios' default (``go1``): training data, held-out runs and the comparison all run on it.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -120,6 +121,11 @@ def main() -> int:
         help="also run RINA with the paper's literal residual (Eq. 5, compensator rina-eq5)",
     )
     p.add_argument("--drop-duration", type=float, default=None, help="length of the payload-drop run (compare's)")
+    p.add_argument(
+        "--adapt",
+        default="",
+        help="adaptation options for compare, one string (e.g. '--ridge 1e4 --kalman-forget 0.01'; default: compare's)",
+    )
     a = p.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     work: Path = a.work
@@ -155,6 +161,8 @@ def main() -> int:
             "--force"]  # fmt: skip
     if a.conditions:
         argv += ["--conditions", *a.conditions]
+    argv += shlex.split(a.adapt)
+    figures["compare_adaptation"] = a.adapt or "compare's defaults"
     if not a.no_oracle:
         argv.append("--oracle")
     if a.drop_duration is not None:

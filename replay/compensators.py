@@ -8,7 +8,7 @@ gait schedule can hold) instead of a torque added after the controller; swing le
 
 ``FACTORIES`` maps each kind to ``factory(MODEL_FOLDER)``: the caller passes them to the twin
 (``make_compensator(spec, FACTORIES)``; ``rina_logs.plugins`` gathers every part's). The adaptation uses
-``AdaptationConfig()`` defaults; ``rina-logs compare`` passes its own options.
+``CLOSED_LOOP_ADAPTATION`` (the loop's defaults, models.adaptation); ``rina-logs compare`` passes its own options.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from functools import lru_cache, partial
 from pathlib import Path
 
 from rina_logs.errors import ConfigError
-from rina_logs.models.adaptation import AdaptationConfig
+from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
 from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
 from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.replay.twin.compensator import Compensator, CompensatorFactory
@@ -49,7 +49,7 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     if model.kind != "rina":
         raise ConfigError(f"compensator {kind!r} needs a rina model; {model_path} is {model.kind!r}")
     law = "kalman" if kind == "rina-kalman" else "ls"
-    cfg = config or AdaptationConfig()
+    cfg = config or CLOSED_LOOP_ADAPTATION
     if cfg.law != law:
         cfg = AdaptationConfig(**{**cfg.__dict__, "law": law})
     comp = RinaCompensator(

@@ -11,6 +11,7 @@ from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
 from rina_logs.commands.selection import add_execution_args, add_where_args, select_runs_from_args
 from rina_logs.errors import ConfigError
+from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION
 from rina_logs.storage import location
 
 if TYPE_CHECKING:
@@ -73,7 +74,7 @@ def register(sub: Any) -> None:
         metavar="RUN",
         help="instead of the twin: residual prediction over these residual Runs (paths or fsspec URLs, or folders)",
     )
-    add_adaptation_args(p)
+    add_adaptation_args(p, CLOSED_LOOP_ADAPTATION)
     add_execution_args(p)
     add_where_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")

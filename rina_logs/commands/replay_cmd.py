@@ -14,9 +14,9 @@ from rina_logs.models.adaptation import LAWS, AdaptationConfig
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
 
 
-def add_adaptation_args(p: argparse.ArgumentParser) -> None:
-    """Add the options of the adaptation law (shared by replay and compare)."""
-    d = AdaptationConfig()
+def add_adaptation_args(p: argparse.ArgumentParser, defaults: AdaptationConfig | None = None) -> None:
+    """Add the options of the adaptation law (shared by replay and compare; ``defaults``: AdaptationConfig())."""
+    d = defaults or AdaptationConfig()
     g = p.add_argument_group("adaptation (Algorithm 2)")
     g.add_argument("--K", type=int, default=d.K, help=f"samples per M update; M is re-solved every K steps "
                    f"(default {d.K}: 100 Hz at 500 Hz)")  # fmt: skip
@@ -28,7 +28,8 @@ def add_adaptation_args(p: argparse.ArgumentParser) -> None:
         default=d.ridge,
         help=f"ridge rho of the M* solve (default {d.ridge:g}); 0 with W < 16 gives minimum-norm LS",
     )
-    g.add_argument("--window", type=int, default=None, help="rows W >= K in each M* solve (default K, as in the paper)")
+    g.add_argument("--window", type=int, default=d.window,
+                   help=f"rows W >= K in each M* solve (default {d.window or 'K, as in the paper'})")  # fmt: skip
     g.add_argument(
         "--kalman-q", type=float, default=d.kalman_q, help=f"Kalman law process noise (default {d.kalman_q:g})"
     )
