@@ -144,3 +144,36 @@ def test_singular_plain_solve_is_a_config_error() -> None:
     Z = np.ones((50, 16))  # every row identical: ZZᵀ has rank 1
     with pytest.raises(ConfigError, match="singular"):
         adapt_batch(Z, np.ones((50, 12)), AdaptationConfig(ridge=0.0))
+
+
+def _loop_with_unseen_compensation(cfg: AdaptationConfig, steps: int = 5000) -> np.ndarray:
+    """Return ŷ (steps, 12) of ``cfg`` in a loop whose residual counts the hips' applied ŷ again (unseen by sensors).
+
+    The closed loop learns y + ŷ(t−1) = p. On a joint whose applied compensation the residual probe cannot see
+    (a stance foot's torque that only changes internal contact forces), y stays p and y + ŷ = p + ŷ: there is no
+    fixed point, the law integrates. Payload torque p = 2 N·m on every joint, 1.5 N·m of measurement noise.
+    """
+    rng = np.random.default_rng(0)
+    p, unseen = np.full(12, 2.0), np.zeros(12)
+    unseen[0::3] = 1.0
+    adapter = OnlineAdapter(cfg, 16, 12)
+    out, prev = np.zeros((steps, 12)), np.zeros(12)
+    for t in range(steps):
+        z = np.append(np.abs(rng.normal(0.0, 8.0, 15)) * (1.0 + np.sin(t / 50)), 1.0)  # a trained Ψ's scale
+        y_left = None if t == 0 else p + unseen * prev + rng.normal(0.0, 1.5, 12)
+        out[t] = prev = adapter.step(z, y_left)
+    return out
+
+
+def test_closed_loop_kalman_forgetting_bounds_what_the_loop_cannot_see() -> None:
+    from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION
+
+    assert CLOSED_LOOP_ADAPTATION.kalman_forget > 0  # AdaptationConfig()'s 0 made the go1 twin fall at 1.7 s
+    kalman = AdaptationConfig(**{**CLOSED_LOOP_ADAPTATION.__dict__, "law": "kalman"})
+    bounded = _loop_with_unseen_compensation(kalman)
+    windup = _loop_with_unseen_compensation(AdaptationConfig(law="kalman"))
+    hips, seen = [0, 3, 6, 9], [1, 2, 4, 5]
+    assert np.abs(windup[-500:, hips]).mean() > 20.0  # no forgetting: 2 N·m of payload becomes tens of N·m
+    assert np.abs(bounded[-500:, hips]).mean() < 6.0
+    assert np.abs(bounded[:, hips]).max() < 0.2 * np.abs(windup[:, hips]).max()
+    assert 0.2 < np.abs(bounded[-500:, seen]).mean() < 2.5  # what the loop sees is still learned, not forgotten
