@@ -174,6 +174,21 @@ def test_replay_uses_the_same_default_laws_as_compare() -> None:
     assert replay.law == compare.law == ["ls", "kalman"]
 
 
+def test_compare_defaults_to_the_closed_loop_adaptation_and_replay_to_the_open_loop_one() -> None:
+    from rina_logs.commands.replay_cmd import adaptation_from_args
+    from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
+
+    replay = build_parser(["replay"]).parse_args(["replay", "r.parquet", "--model", "m", "--out", "o"])
+    compare = build_parser(["compare"]).parse_args(["compare", "--out", "o"])
+    assert adaptation_from_args(replay) == AdaptationConfig()
+    assert adaptation_from_args(compare) == CLOSED_LOOP_ADAPTATION
+    assert (compare.ridge, compare.kalman_forget) == (1e4, 0.002)  # README issue 16: evidence for both
+    assert (
+        adaptation_from_args(build_parser(["compare"]).parse_args(["compare", "--out", "o", "--ridge", "1e3"])).ridge
+        == 1e3
+    )
+
+
 def _equal_stamp_mcap(path: Path) -> Path:
     with path.open("wb") as f:
         w = McapWriter(f)
