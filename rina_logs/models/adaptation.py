@@ -129,9 +129,9 @@ class AdaptationConfig:
 # - kalman_forget 0.002 (M decays to 0 over ~1 s): with 0 M winds up along basis directions the gait rarely excites
 #   (the ŷ the feet cannot turn into motion is measured again as residual) and the robot fell at 1.7 s (r = 1e4:
 #   3.2 s); 0.002 stays up (linear +11 %, angular −21 % against WBIC), 0.01 adapts too little (+0 %).
-# - ridge 1e4: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 28; 1e3 compensates harder (residual left
-#   1.43 against 2.00 N·m) but rocks the trunk (three-axis angular −63 %, roll 0.17 -> 0.46 rad/s); 1e4 keeps the
-#   angular error within 3 % of WBIC's at +10 % linear.
+# - ridge 1e4: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 30; 1e3 compensates harder (residual left
+#   1.43 against 2.00 N·m) but rocks the trunk (three-axis angular −63 %; 3e3: −32 %); 1e4 keeps the angular error
+#   within 3 % of WBIC's at +10 % linear (benchmarks/compensation_variants.py).
 CLOSED_LOOP_ADAPTATION = AdaptationConfig(ridge=1e4, kalman_forget=0.002)
 
 

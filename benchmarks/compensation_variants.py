@@ -1,0 +1,88 @@
+"""One closed-loop twin trial per compensator variant on one payload condition; prints one JSON line per trial.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/compensation_variants.py --condition 7.5lb-FL --duration 20 \
+        --models outputs/ra_go1 wbic=none rina=rina:M/model_rina "r1e3=rina:M/model_rina|ridge=1e3" \
+        "diff=rina:M/model_rina|probe=diff" "kal0=rina-kalman:M/model_rina|kalman_forget=0"
+
+Each variant is ``NAME=SPEC[|OPTION=VALUE,...]``: SPEC is a compare method (``none``, ``rina:MODEL``,
+``rina-kalman:MODEL``, ``rina-eq5:MODEL``, ``mlp:MODEL``; ``M/`` stands for ``--models``), the options change the
+closed loop's adaptation law (``CLOSED_LOOP_ADAPTATION``: ridge, beta, gamma, window, kalman_r, kalman_q,
+kalman_forget, …) and ``probe=imu|diff`` how the go1 twin's residual probe gets the base's linear acceleration.
+Figures per trial: the paper's three-axis linear / angular RMSE against the truth (``lin3``, ``ang3``) and against
+the robot's estimate (``lin3_est``), the commanded-axes linear RMSE (``lin_xy``), the per-axis body-frame errors,
+the residual left in the loop (N·m rms) and when the robot fell. Issue 16's evidence for the loop's defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+INT_OPTIONS = ("K", "window")
+
+
+def parse_variant(text: str, models: str) -> tuple[str, str, str, dict[str, float | int]]:
+    """Return (name, compare spec, probe source, adaptation overrides) of ``NAME=SPEC[|KEY=VALUE,...]``."""
+    name, sep, rest = text.partition("=")
+    if not sep or not name:
+        raise SystemExit(f"error: variant {text!r}: expected NAME=SPEC[|KEY=VALUE,...]")
+    spec, _, opts = rest.partition("|")
+    probe = "imu"
+    overrides: dict[str, float | int] = {}
+    for item in filter(None, opts.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise SystemExit(f"error: variant {name!r}: option {item!r} is not KEY=VALUE")
+        if key == "probe":
+            probe = value
+        else:
+            overrides[key] = int(value) if key in INT_OPTIONS else float(value)
+    return name, spec.replace("M/", models.rstrip("/") + "/"), probe, overrides
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every variant and print its figures."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--condition", default="7.5lb-FL")
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--models", default="outputs/ra_go1", help="folder that M/ in a spec stands for")
+    ap.add_argument("variants", nargs="+")
+    args = ap.parse_args(argv)
+
+    from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
+    from rina_logs.replay.compare import MethodSpec, Trial, run_trial
+    from rina_logs.replay.twin import presets
+
+    go1 = presets.TWIN_PRESETS["go1"]
+    for text in args.variants:
+        name, spec, probe, overrides = parse_variant(text, args.models)
+        config = AdaptationConfig(**{**CLOSED_LOOP_ADAPTATION.__dict__, **overrides})
+        presets.TWIN_PRESETS["go1"] = dataclasses.replace(go1, residual_base_acc=probe)
+        try:
+            start = time.perf_counter()
+            r = run_trial(
+                Trial(args.condition, "concrete", MethodSpec(spec), args.seed, duration=args.duration), config
+            )
+        finally:
+            presets.TWIN_PRESETS["go1"] = go1
+        row = {
+            "variant": name, "spec": spec, "probe": probe, "adaptation": overrides, "condition": args.condition,
+            "lin3": r.extra.get("paper_linear"), "ang3": r.extra.get("paper_angular"),
+            "lin3_est": r.extra.get("paper_linear_est"), "lin_xy": r.linear, "lin_axes": r.linear_axes,
+            "ang_axes": r.angular_axes, "residual_rms": r.residual_rmse, "fell_at": r.fell_at, "error": r.error,
+            "wall_s": round(time.perf_counter() - start, 1),
+        }  # fmt: skip
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
