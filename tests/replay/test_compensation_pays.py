@@ -10,10 +10,10 @@ ground changes the contact force more than the motion, and the residual probe re
 decides whether compensation pays: with "command" the residual left in the loop goes to zero; with "nominal" as
 much is left as is compensated.
 
-The legacy preset runs it: in the go1 preset the controller and the probe see the estimated base velocity, whose
-lag and noise put a residual of several N·m on every joint, and a constant basis then integrates that on all 12
-joints (with no Frobenius bound the robot falls within 0.3 s; with the default bound of 10 over half the updates
-are clipped, which scales the whole ŷ down).
+The legacy preset runs it: in the go1 preset the controller runs on the estimated base velocity, and a constant
+basis integrates what is left of its error in the residual on all 12 joints. (Before the go1 probe read the IMU's
+acceleration it differenced that estimate, several N·m of residual noise per joint: with no Frobenius bound the
+robot fell within 0.3 s; test_residual_probe.py.)
 """
 
 from __future__ import annotations
