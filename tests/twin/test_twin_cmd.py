@@ -60,7 +60,9 @@ def test_run_walks_and_writes_a_log(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert line.startswith("7.5lb-F: 3.00 s simulated, no fall, tracking RMSE linear") and "wrote" in line
     run = import_log(out, get_preset("ros2-standard"))
     assert not run.meta.payload.declared
-    assert [(e.name, e.params["declared"]) for e in run.meta.effects] == [("payload", False), ("joint_friction", False)]
+    # the hidden payload and friction, then the go1 preset's own joint friction and armature (ground truth too)
+    expected = [("payload", False), ("joint_friction", False), ("joint_friction", False), ("joint_armature", False)]
+    assert [(e.name, e.params["declared"]) for e in run.meta.effects] == expected
     vx = run.table["gt_linvel_x"].to_numpy()
     assert np.mean(vx[run.t > 2.0]) > 0.3  # it walks forward at about the commanded 0.5 m/s
     assert main(["twin", "run", "--scenario", "mount", "--duration", "1", "--out", str(out)]) == 2
