@@ -11,7 +11,7 @@ from rina_logs.commands.outputs import check_out_folder
 from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_args
 from rina_logs.commands.selection import add_execution_args, add_where_args, select_runs_from_args
 from rina_logs.errors import ConfigError
-from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION
+from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
 from rina_logs.storage import location
 
 if TYPE_CHECKING:
@@ -74,7 +74,7 @@ def register(sub: Any) -> None:
         metavar="RUN",
         help="instead of the twin: residual prediction over these residual Runs (paths or fsspec URLs, or folders)",
     )
-    add_adaptation_args(p, CLOSED_LOOP_ADAPTATION)
+    add_adaptation_args(p, open_loop_defaults=False)
     add_execution_args(p)
     add_where_args(p)
     p.add_argument("--out", required=True, type=Path, help="output folder")
@@ -97,6 +97,16 @@ def _method_specs(args: argparse.Namespace) -> list[str]:
     return specs + list(args.methods)
 
 
+def adaptation_of(args: argparse.Namespace, law: str = "ls") -> AdaptationConfig:
+    """Return the adaptation law the options give, options not given at the defaults of the mode that runs.
+
+    The twin's closed loop (ŷ acts back on what is measured) has its own defaults (``CLOSED_LOOP_ADAPTATION``);
+    ``--open-loop`` over recorded Runs keeps ``replay``'s.
+    """
+    defaults = AdaptationConfig() if args.open_loop is not None else CLOSED_LOOP_ADAPTATION
+    return adaptation_from_args(args, law, defaults)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and write table, plots and report; return 0, or 1 when some trials failed."""
     out: Path = args.out
@@ -106,9 +116,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.model and not args.methods and not args.oracle:
         raise ConfigError("nothing to compare with the uncompensated controller: give --model MODEL (rina and/or "
                           "mlp folders), --methods SPEC (e.g. physics:PARAMS.json) or --oracle")  # fmt: skip
-    config = adaptation_from_args(args)
+    config = adaptation_of(args)
     for law in args.law:
-        adaptation_from_args(args, law)
+        adaptation_of(args, law)
     if args.open_loop is not None:
         if args.oracle:
             raise ConfigError("--oracle needs the twin's closed loop; it has no meaning with --open-loop")

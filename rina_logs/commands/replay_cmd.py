@@ -10,49 +10,57 @@ from typing import Any, cast
 from rina_logs.commands import command_help, command_line, error_line
 from rina_logs.commands.outputs import check_out_folder
 from rina_logs.errors import RinaLogsError
-from rina_logs.models.adaptation import LAWS, AdaptationConfig
+from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, LAWS, AdaptationConfig
 from rina_logs.run import JSONValue, read_run, run_filename, write_run
 
+_ADAPTATION_FIELDS = ("K", "beta", "gamma", "ridge", "window", "kalman_q", "kalman_r", "kalman_p0", "kalman_forget")
 
-def add_adaptation_args(p: argparse.ArgumentParser, defaults: AdaptationConfig | None = None) -> None:
-    """Add the options of the adaptation law (shared by replay and compare; ``defaults``: AdaptationConfig())."""
-    d = defaults or AdaptationConfig()
+
+def add_adaptation_args(p: argparse.ArgumentParser, open_loop_defaults: bool = True) -> None:
+    """Add the options of the adaptation law (shared by replay and compare).
+
+    With ``open_loop_defaults`` (replay) the options default to AdaptationConfig()'s; without (compare) they default
+    to None and :func:`adaptation_from_args` fills in the defaults of the mode that runs: the closed loop's
+    (``CLOSED_LOOP_ADAPTATION``) or, for ``compare --open-loop``, the open loop's.
+    """
+    d, c = AdaptationConfig(), CLOSED_LOOP_ADAPTATION
+
+    def default(name: str) -> str:
+        open_value, closed = getattr(d, name), getattr(c, name)
+        if open_loop_defaults or open_value == closed:
+            return f"default {open_value:g}"
+        return f"default {closed:g} in the twin's closed loop, {open_value:g} with --open-loop"
+
+    def value(name: str) -> object:
+        return getattr(d, name) if open_loop_defaults else None
+
     g = p.add_argument_group("adaptation (Algorithm 2)")
-    g.add_argument("--K", type=int, default=d.K, help=f"samples per M update; M is re-solved every K steps "
-                   f"(default {d.K}: 100 Hz at 500 Hz)")  # fmt: skip
-    g.add_argument("--beta", type=float, default=d.beta, help=f"blend weight of a new M* in (0, 1] (default {d.beta})")
-    g.add_argument("--gamma", type=float, default=d.gamma, help=f"Frobenius bound on M* (default {d.gamma:g})")
-    g.add_argument(
-        "--ridge",
-        type=float,
-        default=d.ridge,
-        help=f"ridge rho of the M* solve (default {d.ridge:g}); 0 with W < 16 gives minimum-norm LS",
-    )
-    g.add_argument("--window", type=int, default=d.window,
-                   help=f"rows W >= K in each M* solve (default {d.window or 'K, as in the paper'})")  # fmt: skip
-    g.add_argument(
-        "--kalman-q", type=float, default=d.kalman_q, help=f"Kalman law process noise (default {d.kalman_q:g})"
-    )
-    g.add_argument(
-        "--kalman-r", type=float, default=d.kalman_r, help=f"Kalman law measurement noise (default {d.kalman_r:g})"
-    )
-    g.add_argument(
-        "--kalman-p0", type=float, default=d.kalman_p0, help=f"Kalman law initial covariance (default {d.kalman_p0:g})"
-    )
-    g.add_argument(
-        "--kalman-forget",
-        type=float,
-        default=d.kalman_forget,
-        help=f"Kalman law decay of M per step in [0, 1) (default {d.kalman_forget:g})",
-    )
+    g.add_argument("--K", type=int, default=value("K"), help=f"samples per M update; M is re-solved every K steps "
+                   f"({default('K')}: 100 Hz at 500 Hz)")  # fmt: skip
+    g.add_argument("--beta", type=float, default=value("beta"), help=f"blend weight of a new M* in (0, 1] "
+                   f"({default('beta')})")  # fmt: skip
+    g.add_argument("--gamma", type=float, default=value("gamma"), help=f"Frobenius bound on M* ({default('gamma')})")
+    g.add_argument("--ridge", type=float, default=value("ridge"), help=f"ridge rho of the M* solve "
+                   f"({default('ridge')}); 0 with W < 16 gives minimum-norm LS")  # fmt: skip
+    g.add_argument("--window", type=int, default=None, help="rows W >= K in each M* solve (default K, as in the paper)")
+    g.add_argument("--kalman-q", type=float, default=value("kalman_q"),
+                   help=f"Kalman law process noise ({default('kalman_q')})")  # fmt: skip
+    g.add_argument("--kalman-r", type=float, default=value("kalman_r"),
+                   help=f"Kalman law measurement noise ({default('kalman_r')})")  # fmt: skip
+    g.add_argument("--kalman-p0", type=float, default=value("kalman_p0"),
+                   help=f"Kalman law initial covariance ({default('kalman_p0')})")  # fmt: skip
+    g.add_argument("--kalman-forget", type=float, default=value("kalman_forget"),
+                   help=f"Kalman law decay of M per step in [0, 1) ({default('kalman_forget')})")  # fmt: skip
 
 
-def adaptation_from_args(args: argparse.Namespace, law: str = "ls") -> AdaptationConfig:
-    """Return the validated AdaptationConfig the options describe."""
-    return AdaptationConfig(
-        law=law, K=args.K, beta=args.beta, gamma=args.gamma, ridge=args.ridge, window=args.window,
-        kalman_q=args.kalman_q, kalman_r=args.kalman_r, kalman_p0=args.kalman_p0, kalman_forget=args.kalman_forget,
-    )  # fmt: skip
+def adaptation_from_args(
+    args: argparse.Namespace, law: str = "ls", defaults: AdaptationConfig | None = None
+) -> AdaptationConfig:
+    """Return the validated AdaptationConfig the options describe; options left None take ``defaults``'s values."""
+    base = defaults or AdaptationConfig()
+    given = {name: getattr(args, name) for name in _ADAPTATION_FIELDS}
+    values = {name: getattr(base, name) if v is None and name != "window" else v for name, v in given.items()}
+    return AdaptationConfig(law=law, **values)
 
 
 def register(sub: Any) -> None:

@@ -181,12 +181,23 @@ def test_compare_defaults_to_the_closed_loop_adaptation_and_replay_to_the_open_l
     replay = build_parser(["replay"]).parse_args(["replay", "r.parquet", "--model", "m", "--out", "o"])
     compare = build_parser(["compare"]).parse_args(["compare", "--out", "o"])
     assert adaptation_from_args(replay) == AdaptationConfig()
-    assert adaptation_from_args(compare) == CLOSED_LOOP_ADAPTATION
-    assert (compare.ridge, compare.kalman_forget) == (1e4, 0.002)  # README issue 16: evidence for both
-    assert (
-        adaptation_from_args(build_parser(["compare"]).parse_args(["compare", "--out", "o", "--ridge", "1e3"])).ridge
-        == 1e3
-    )
+    assert adaptation_from_args(compare, defaults=CLOSED_LOOP_ADAPTATION) == CLOSED_LOOP_ADAPTATION
+    assert (CLOSED_LOOP_ADAPTATION.ridge, CLOSED_LOOP_ADAPTATION.kalman_forget) == (1e4, 0.002)  # README issue 16
+    assert compare.ridge is None  # filled in by the mode that runs: compare --open-loop keeps the open loop's
+    given = build_parser(["compare"]).parse_args(["compare", "--out", "o", "--ridge", "1e3", "--kalman-forget", "0"])
+    cfg = adaptation_from_args(given, "kalman", CLOSED_LOOP_ADAPTATION)
+    assert (cfg.ridge, cfg.kalman_forget, cfg.law, cfg.beta) == (1e3, 0.0, "kalman", CLOSED_LOOP_ADAPTATION.beta)
+
+
+def test_compare_open_loop_keeps_the_open_loop_adaptation() -> None:
+    from rina_logs.commands.compare_cmd import adaptation_of
+    from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
+
+    parse = build_parser(["compare"]).parse_args
+    assert adaptation_of(parse(["compare", "--out", "o"])) == CLOSED_LOOP_ADAPTATION
+    assert adaptation_of(parse(["compare", "--open-loop", "r.parquet", "--out", "o"])) == AdaptationConfig()
+    opened = adaptation_of(parse(["compare", "--open-loop", "r.parquet", "--out", "o", "--ridge", "1e4"]), "kalman")
+    assert (opened.ridge, opened.law, opened.kalman_forget) == (1e4, "kalman", 0.0)
 
 
 def _equal_stamp_mcap(path: Path) -> Path:
