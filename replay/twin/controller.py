@@ -145,6 +145,8 @@ class WBICController:
             if cfg.force_planner == "mpc"
             else None
         )
+        if self.mpc is not None:
+            self.mpc.reference = reference
         self._mpc_block: int | None = None
         self._mpc_forces = np.zeros((4, 3))
         self._z_target = cfg.body_height

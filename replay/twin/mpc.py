@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.replay.twin.force_qp import friction_constraints, solve_dense_qp
+from rina_logs.replay.twin.task_kernels import mpc_condense_kernel
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.controller import ControllerObs
@@ -85,6 +86,7 @@ class ConvexMPC:
         self.q_diag = np.tile(np.asarray(weights, dtype=float), self.horizon)
         self.alpha, self.mu, self.fz_max, self.gravity = float(alpha), float(mu), float(fz_max), float(gravity)
         self.solves = 0
+        self.reference = False  # True: condense with the numpy loops below instead of the compiled kernel
 
     def _dynamics(self, yaw: float) -> tuple[Mat, Mat]:
         """Return the discrete A (12, 12) and affine term c (12,) linearised about ``yaw``."""
@@ -109,15 +111,48 @@ class ConvexMPC:
             aff = aff.copy()
             aff[6:9] += i_world_inv @ prob.wrench[3:] * self.dt
             aff[9:12] += prob.wrench[:3] * (self.dt / self.mass)
-        powers = [np.eye(NX)]
-        for _ in range(n_steps):
-            powers.append(a @ powers[-1])
         counts = prob.stance.sum(axis=1)
         offsets = np.concatenate([[0], np.cumsum(3 * counts)])
         n_var = int(offsets[-1])
         forces = np.zeros((n_steps, 4, 3))
         if n_var == 0:
             return forces
+        if self.reference:
+            gamma, free = self._condense(a, aff, i_world_inv, prob, counts, offsets)
+        else:
+            gamma, free = mpc_condense_kernel(
+                a, aff, i_world_inv, prob.x0.astype(float), prob.stance, prob.r_feet, self.dt, self.mass,
+                offsets.astype(np.int64),
+            )  # fmt: skip
+        gq = gamma.T * self.q_diag
+        hess = gq @ gamma
+        hess.flat[:: n_var + 1] += self.alpha
+        grad = gq @ (free - prob.x_ref).reshape(-1)
+        c_fr, d_fr = friction_constraints(n_var // 3, self.mu, 0.0, self.fz_max)
+        u = solve_dense_qp(hess, grad, c_fr, d_fr)
+        self.solves += 1
+        if u is None:  # the pyramid with 0 <= fz <= fz_max always holds u = 0; kept as a safe fallback
+            u = np.zeros(n_var)
+            u[2::3] = self.mass * self.gravity / max(1, int(counts[0]))
+        for j in range(n_steps):
+            legs = np.flatnonzero(prob.stance[j])
+            forces[j, legs] = u[offsets[j] : offsets[j + 1]].reshape(-1, 3)
+        return forces
+
+    def _condense(
+        self,
+        a: Mat,
+        aff: Mat,
+        i_world_inv: Mat,
+        prob: MPCProblem,
+        counts: npt.NDArray[np.int64],
+        offsets: npt.NDArray[np.int64],
+    ) -> tuple[Mat, Mat]:
+        """Return (Γ, free) with x_1..x_N = Γ u + free: the reference (numpy) of ``mpc_condense_kernel``."""
+        n_steps, n_var = self.horizon, int(offsets[-1])
+        powers = [np.eye(NX)]
+        for _ in range(n_steps):
+            powers.append(a @ powers[-1])
         # B_j: the force inputs of step j (stance legs only) -> state increment
         b_steps = []
         for j in range(n_steps):
@@ -136,20 +171,7 @@ class ConvexMPC:
             for j in range(k + 1):
                 if counts[j]:
                     gamma[NX * k : NX * k + NX, offsets[j] : offsets[j + 1]] = powers[k - j] @ b_steps[j]
-        gq = gamma.T * self.q_diag
-        hess = gq @ gamma
-        hess.flat[:: n_var + 1] += self.alpha
-        grad = gq @ (free - prob.x_ref).reshape(-1)
-        c_fr, d_fr = friction_constraints(n_var // 3, self.mu, 0.0, self.fz_max)
-        u = solve_dense_qp(hess, grad, c_fr, d_fr)
-        self.solves += 1
-        if u is None:  # the pyramid with 0 <= fz <= fz_max always holds u = 0; kept as a safe fallback
-            u = np.zeros(n_var)
-            u[2::3] = self.mass * self.gravity / max(1, int(counts[0]))
-        for j in range(n_steps):
-            legs = np.flatnonzero(prob.stance[j])
-            forces[j, legs] = u[offsets[j] : offsets[j + 1]].reshape(-1, 3)
-        return forces
+        return gamma, free
 
 
 def mpc_problem(

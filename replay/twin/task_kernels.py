@@ -148,3 +148,70 @@ def leg_tasks_kernel(
             task_acc[i_sw + r] = a_ref[r] + kp_sw * (p_ref[r] - feet[i, r]) + kd_sw * (v_ref[r] - jv)
         i_sw += 3
     return task_jac, task_drift, task_acc, rows, jc, jc_drift
+
+
+@kernel
+def mpc_condense_kernel(
+    a: Mat,
+    aff: Mat,
+    i_world_inv: Mat,
+    x0: Mat,
+    stance: npt.NDArray[np.bool_],
+    r_feet: Mat,
+    dt: float,
+    mass: float,
+    offsets: npt.NDArray[np.int64],
+) -> tuple[Mat, Mat]:
+    """Return the condensed MPC's (Γ, free): the states x_1..x_N = Γ u + free, stacked (12N, n_var) and (N, 12).
+
+    The loops of ``ConvexMPC.solve`` (powers of A, each step's force-input matrix B_j over its stance legs, the
+    blocks Γ_kj = A^(k-j) B_j for j <= k), compiled; the products are summed in another order than numpy's.
+    """
+    nx = a.shape[0]
+    n_steps = stance.shape[0]
+    n_var = offsets[n_steps]
+    powers = np.empty((n_steps + 1, nx, nx))
+    powers[0] = np.eye(nx)
+    for k in range(n_steps):
+        for r in range(nx):
+            for c in range(nx):
+                s = 0.0
+                for p in range(nx):
+                    s += a[r, p] * powers[k, p, c]
+                powers[k + 1, r, c] = s
+    b_all = np.zeros((nx, n_var))  # B_j in the columns offsets[j]:offsets[j+1]
+    for j in range(n_steps):
+        col = offsets[j]
+        for leg in range(4):
+            if not stance[j, leg]:
+                continue
+            rx, ry, rz = r_feet[j, leg, 0], r_feet[j, leg, 1], r_feet[j, leg, 2]
+            sk = ((0.0, -rz, ry), (rz, 0.0, -rx), (-ry, rx, 0.0))
+            for r in range(3):
+                for c in range(3):
+                    s = 0.0
+                    for p in range(3):
+                        s += i_world_inv[r, p] * sk[p][c]
+                    b_all[6 + r, col + c] = s * dt
+                b_all[9 + r, col + r] = dt / mass
+            col += 3
+    gamma = np.zeros((nx * n_steps, n_var))
+    free = np.empty((n_steps, nx))
+    x = x0.copy()
+    for k in range(n_steps):
+        xn = np.empty(nx)
+        for r in range(nx):
+            s = 0.0
+            for p in range(nx):
+                s += a[r, p] * x[p]
+            xn[r] = s + aff[r]
+        x = xn
+        free[k] = x
+        for j in range(k + 1):
+            for r in range(nx):
+                for c in range(offsets[j], offsets[j + 1]):
+                    s = 0.0
+                    for p in range(nx):
+                        s += powers[k - j, r, p] * b_all[p, c]
+                    gamma[nx * k + r, c] = s
+    return gamma, free
