@@ -508,6 +508,7 @@ class WBICController:
                 mpc.horizon,
                 mpc.dt,
                 self.disturbance,
+                self.reference,
             )
             self._mpc_forces = mpc.solve(problem)[0]
         out: Vec = self._mpc_forces[gait.stance]

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rina_logs.replay.twin.force_qp import friction_constraints, solve_dense_qp
-from rina_logs.replay.twin.task_kernels import mpc_condense_kernel
+from rina_logs.replay.twin.task_kernels import mpc_condense_kernel, mpc_schedule_kernel
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.controller import ControllerObs
@@ -192,8 +192,11 @@ def mpc_problem(
     horizon: int,
     dt: float,
     wrench: Mat | None = None,
+    reference: bool = False,
 ) -> MPCProblem:
     """Return the MPC problem from the current state, the commanded velocity and the trot schedule ahead.
+
+    ``reference``: the schedule and foot positions by the numpy loop instead of ``mpc_schedule_kernel``.
 
     The xy reference starts at the measured CoM each solve (no integral action on velocity); yaw follows the
     controller's integrated yaw target, height its height target. Feet in stance now keep their positions; a
@@ -212,11 +215,17 @@ def mpc_problem(
     x_ref[:, 5] = z_target + (com[2] - float(obs.base_pos[2]))
     x_ref[:, 8] = cmd[2]
     x_ref[:, 9:12] = v_ref
+    t_mid = t_block + (np.arange(horizon) + 0.5) * dt
+    if not reference:
+        stance, r_feet = mpc_schedule_kernel(
+            com, v_ref, feet, stance_now, hips, yaw, ground, t_mid, t_gait, gait.period, gait.duty,
+            np.asarray(gait.offsets, dtype=float), gait.stance_time,
+        )  # fmt: skip
+        return MPCProblem(x0=x0, x_ref=x_ref, stance=stance, r_feet=r_feet, wrench=wrench)
     stance = np.empty((horizon, 4), dtype=bool)
     r_feet = np.empty((horizon, 4, 3))
     c, s = math.cos(yaw), math.sin(yaw)
     rz2 = np.array([[c, -s], [s, c]])
-    t_mid = t_block + (np.arange(horizon) + 0.5) * dt
     for j in range(horizon):
         stance[j] = gait.state(float(t_mid[j])).stance
         com_j = com + v_ref * (t_mid[j] - t_gait)

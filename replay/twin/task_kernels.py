@@ -215,3 +215,50 @@ def mpc_condense_kernel(
                         s += powers[k - j, r, p] * b_all[p, c]
                     gamma[nx * k + r, c] = s
     return gamma, free
+
+
+@kernel
+def mpc_schedule_kernel(
+    com: Mat,
+    v_ref: Mat,
+    feet: Mat,
+    stance_now: npt.NDArray[np.bool_],
+    hips: Mat,
+    yaw: float,
+    ground: float,
+    t_mid: Mat,
+    t_gait: float,
+    period: float,
+    duty: float,
+    offsets: Mat,
+    stance_time: float,
+) -> tuple[npt.NDArray[np.bool_], Mat]:
+    """Return the MPC horizon's stance schedule (N, 4) and feet relative to the CoM (N, 4, 3) (``mpc_problem``).
+
+    The trot schedule of ``TrotScheduler.state`` at each step's mid time ``t_mid`` (all legs in stance before the
+    gait starts); a foot in stance now and then keeps its place, any other goes under its hip half a stance ahead.
+    """
+    n_steps = t_mid.shape[0]
+    n_legs = offsets.shape[0]
+    stance = np.empty((n_steps, n_legs), dtype=np.bool_)
+    r_feet = np.empty((n_steps, n_legs, 3))
+    c, s = math.cos(yaw), math.sin(yaw)
+    half = 0.5 * stance_time
+    for j in range(n_steps):
+        t = t_mid[j]
+        for leg in range(n_legs):
+            stance[j, leg] = True if t < 0.0 else (t / period + offsets[leg]) % 1.0 < duty
+        dt_j = t - t_gait
+        com_j = np.empty(3)
+        for r in range(3):
+            com_j[r] = com[r] + v_ref[r] * dt_j
+        for leg in range(n_legs):
+            if stance_now[leg] and stance[j, leg]:
+                for r in range(3):
+                    r_feet[j, leg, r] = feet[leg, r] - com_j[r]
+            else:
+                hx, hy = hips[leg, 0], hips[leg, 1]
+                r_feet[j, leg, 0] = com_j[0] + (c * hx - s * hy) + v_ref[0] * half - com_j[0]
+                r_feet[j, leg, 1] = com_j[1] + (s * hx + c * hy) + v_ref[1] * half - com_j[1]
+                r_feet[j, leg, 2] = ground - com_j[2]
+    return stance, r_feet
