@@ -215,7 +215,7 @@ def mpc_problem(
     x_ref[:, 5] = z_target + (com[2] - float(obs.base_pos[2]))
     x_ref[:, 8] = cmd[2]
     x_ref[:, 9:12] = v_ref
-    t_mid = t_block + (np.arange(horizon) + 0.5) * dt
+    t_mid = np.asarray(t_block + (np.arange(horizon) + 0.5) * dt, dtype=np.float64)
     if not reference:
         stance, r_feet = mpc_schedule_kernel(
             com, v_ref, feet, stance_now, hips, yaw, ground, t_mid, t_gait, gait.period, gait.duty,
