@@ -37,6 +37,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from rina_logs.errors import ConfigError, OutputExists
+from rina_logs.replay.twin.cdr_columns import stream_rows
 from rina_logs.replay.twin.csv_writer import write_csv
 from rina_logs.replay.twin.lcm_writer import write_lcm
 from rina_logs.run import JSONValue
@@ -311,20 +312,44 @@ def _merged(topics: dict[str, tuple[str, Iterator[Message]]]) -> Iterator[tuple[
         yield topic, tn, msg
 
 
+def _cdr_messages(ts: Typestore, s: LogStreams) -> dict[str, tuple[str, Iterator[Message]]]:
+    """Return :func:`_messages` (ROS 2) with the high-rate streams already serialised: (t_ns, CDR bytes) items.
+
+    ``cdr_columns.stream_rows`` builds a stream's messages as rows of one byte matrix (the bytes
+    ``serialize_cdr`` gives, tests/twin/test_cdr_columns.py), instead of one message object and one
+    serialisation per sample; the topics keep their order, so the merged order of the bag is unchanged.
+    """
+    topics = _messages(ts, s, ros1=False)
+    stamps = {
+        "/joint_states": s.joint_t_ns, "/joint_commands": s.cmd_t_ns, "/imu": s.imu_t_ns,
+        "/foot_contacts": s.contacts_t_ns, "/ground_truth/odom": s.odom_t_ns,
+    }  # fmt: skip
+    for topic, rows in stream_rows(s).items():
+        t_ns = stamps[topic]
+        assert t_ns is not None
+        topics[topic] = (topics[topic][0], zip(t_ns.tolist(), rows, strict=True))
+    return topics
+
+
+def _cdr(ts: Typestore, msg: Any, msgtype: str) -> bytes:
+    """Return the CDR bytes of ``msg`` (already bytes for a pre-serialised stream)."""
+    return msg if isinstance(msg, bytes) else bytes(ts.serialize_cdr(msg, msgtype))
+
+
 def _write_ros2(bagdir: Path, s: LogStreams, storage: StoragePlugin) -> None:
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    topics = _messages(ts, s, ros1=False)
+    topics = _cdr_messages(ts, s)
     with Writer2(bagdir, version=9, storage_plugin=storage) as writer:
         conns = {topic: writer.add_connection(topic, mt, typestore=ts) for topic, (mt, _) in topics.items()}
         types = {topic: mt for topic, (mt, _) in topics.items()}
         for topic, tn, msg in _merged(topics):
-            writer.write(conns[topic], tn, ts.serialize_cdr(msg, types[topic]))
+            writer.write(conns[topic], tn, _cdr(ts, msg, types[topic]))
 
 
 def _write_mcap(path: Path, s: LogStreams) -> None:
     """Write a bare MCAP (ROS 2 profile) with the mcap library, so that chunks carry CRCs rosbags' writer omits."""
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    topics = _messages(ts, s, ros1=False)
+    topics = _cdr_messages(ts, s)
     with open(path, "wb") as fh:
         writer = McapWriter(fh, compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="rina-logs")
@@ -340,7 +365,7 @@ def _write_mcap(path: Path, s: LogStreams) -> None:
             writer.add_message(
                 channels[topic],
                 log_time=tn,
-                data=bytes(ts.serialize_cdr(msg, types[topic])),
+                data=_cdr(ts, msg, types[topic]),
                 publish_time=tn,
                 sequence=seq & 0xFFFFFFFF,
             )
