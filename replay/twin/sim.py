@@ -105,7 +105,8 @@ def _body_on_ground(d: mujoco.MjData, fall_geom: list[str | None], floor: int) -
 def _noisy_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     out = np.empty(4)
     dq = np.empty(4)
-    mujoco.mju_axisAngle2Quat(dq, rotvec / (np.linalg.norm(rotvec) or 1.0), float(np.linalg.norm(rotvec)))
+    angle = float(np.linalg.norm(rotvec))
+    mujoco.mju_axisAngle2Quat(dq, rotvec / (angle or 1.0), angle)
     mujoco.mju_mulQuat(out, quat, dq)
     return out
 
@@ -247,43 +248,55 @@ def simulate(
     qpos, qvel = d.qpos, d.qvel
     qsel, vsel = _as_slice(idx.qadr), _as_slice(idx.dofadr)  # a view instead of a gather when contiguous (Go1)
     noisy = any(float(getattr(noise, k)) > 0 for k in ("q", "dq", "gyro", "acc"))
+    quat_noise = noise.quat > 0
+    # the loop runs 500 times a simulated second: MjData's arrays (pybind11 views of fixed buffers), the noise
+    # rows and the clock are looked up once here rather than per step
+    ctrl, sensordata, qfrc_actuator = d.ctrl, d.sensordata, d.qfrc_actuator
+    act = _as_slice(idx.actuator)
+    nz_q, nz_dq, nz_tau, nz_gyro, nz_acc, nz_quat = (nz[k] for k in ("q", "dq", "tau", "gyro", "acc", "quat"))
+    t_list = t.tolist()
+    no_yhat = np.zeros(12)
+    t_logging = t_controller = t_compensator = t_physics = 0.0
+    perf_counter = time.perf_counter
     for k in range(n):
-        t0 = time.perf_counter()
-        while events and events[0].t <= t[k]:
+        t0 = perf_counter()
+        tk = t_list[k]
+        while events and events[0].t <= tk:
             sim_plant.set_plates(events.pop(0).action == "attach")
         pos, quat, linvel, angvel = qpos[:3].copy(), qpos[3:7].copy(), qvel[:3].copy(), qvel[3:6].copy()
         q_meas, dq_meas, gyro = qpos[qsel].copy(), qvel[vsel].copy(), angvel.copy()
-        acc = d.sensordata[acc_adr : acc_adr + 3].copy()
+        acc = sensordata[acc_adr : acc_adr + 3].copy()
         if noisy:
-            q_meas += nz["q"][k]
-            dq_meas += nz["dq"][k]
-            gyro += nz["gyro"][k]
-            acc += nz["acc"][k]
-        quat_meas = _noisy_quat(quat, nz["quat"][k]) if noise.quat > 0 else quat
+            q_meas += nz_q[k]
+            dq_meas += nz_dq[k]
+            gyro += nz_gyro[k]
+            acc += nz_acc[k]
+        quat_meas = _noisy_quat(quat, nz_quat[k]) if quat_noise else quat
         linvel_est = linvel
         if preset.estimate.active:
-            quat_meas, linvel_est = estimator.estimate(k, float(t[k]), quat_meas, linvel)
-        _foot_normal_forces(m, d, foot_of_geom, elliptic, log.foot_force[k])
+            quat_meas, linvel_est = estimator.estimate(k, tk, quat_meas, linvel)
+        foot_force = log.foot_force[k]
+        _foot_normal_forces(m, d, foot_of_geom, elliptic, foot_force)
         obs = ControllerObs(
-            t=float(t[k]),
+            t=tk,
             base_pos=pos,
             base_quat_wxyz=quat_meas,
             base_linvel_world=linvel_est,
             base_angvel_body=gyro,
             q=q_meas,
             dq=dq_meas,
-            foot_force=log.foot_force[k],
+            foot_force=foot_force,
         )
         log.record_state(k, obs, quat, angvel, acc, linvel=linvel)
-        t1 = time.perf_counter()
+        t1 = perf_counter()
         if k == 0:
             controller.reset(obs)
         out = controller.step(obs, b_ex[k])
         a_ex = np.asarray(out.tau, dtype=float)
-        t2 = time.perf_counter()
-        yhat = np.zeros(12)
+        t2 = perf_counter()
+        yhat = no_yhat
         if compensator is not None and probe is not None:
-            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), log.foot_force[k])
+            y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), foot_force)
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
         if feed_mpc:  # stance legs' share goes to the MPC as a known wrench (next tick); swing legs get torque
@@ -293,16 +306,16 @@ def simulate(
         if k == 0:
             motor.reset(command)
         tau_ff = motor.apply(command)
-        t3 = time.perf_counter()
+        t3 = perf_counter()
         if drive.active:  # the joint PD and the torque-speed limit act at the physics rate
             for _ in range(n_sub):
-                d.ctrl[idx.actuator] = drive.torque(tau_ff, qpos[qsel], qvel[vsel], out.q_des, out.dq_des)
+                ctrl[act] = drive.torque(tau_ff, qpos[qsel], qvel[vsel], out.q_des, out.dq_des)
                 mujoco.mj_step(m, d)
         else:
-            d.ctrl[idx.actuator] = tau_ff
+            ctrl[act] = tau_ff
             mujoco.mj_step(m, d, n_sub)
-        t4 = time.perf_counter()
-        log.record_command(k, a_ex, yhat, command, d.qfrc_actuator[vsel] + nz["tau"][k], out.contact_plan)
+        t4 = perf_counter()
+        log.record_command(k, a_ex, yhat, command, qfrc_actuator[vsel] + nz_tau[k], out.contact_plan)
         roll, pitch = _roll_pitch(quat)
         fall_reason = falls.check(
             pos[2] - sim_plant.ground_height(pos[0], pos[1]),
@@ -311,16 +324,17 @@ def simulate(
             _body_on_ground(d, fall_geom, idx.floor_geom) if d.ncon else None,
         )
         if fall_reason is not None:
-            fell_at, k_end = float(t[k]), k + 1
+            fell_at, k_end = tk, k + 1
         if bar is not None and k % 250 == 249:
             bar.update(round(250 * dt, 1))
-        t5 = time.perf_counter()
-        timing["logging"] += (t1 - t0) + (t5 - t4)
-        timing["controller"] += t2 - t1
-        timing["compensator"] += t3 - t2
-        timing["physics"] += t4 - t3
+        t5 = perf_counter()
+        t_logging += (t1 - t0) + (t5 - t4)
+        t_controller += t2 - t1
+        t_compensator += t3 - t2
+        t_physics += t4 - t3
         if fell_at is not None:
             break
+    timing.update(physics=t_physics, controller=t_controller, compensator=t_compensator, logging=t_logging)
     if bar is not None:
         bar.close()
     log = log.truncated(k_end)
