@@ -1,13 +1,17 @@
 """Print JSON: real-time factor of a whole ``rina-logs twin run`` command (start-up included) on one core, per preset.
 
     .venv/bin/python benchmarks/twin_command_speed.py [--duration 60] [--presets legacy go1] [--repeat 1]
+        [--against GIT_REV]
 
 Runs ``rina-logs twin run --scenario mount --twin PRESET --duration D --out RUN.mcap`` as a child process pinned to
 one CPU with one BLAS thread, for each preset, and reports its wall time and its CPU time (user + system of the
 child, from ``wait4``). On a shared machine the wall clock includes waiting for the core; the CPU time is what the
 wall clock would read on an idle one, so ``real_time_factor_cpu`` (simulated s / child CPU s) is the figure to
 compare with the goal (>= 3) and ``ratio_cpu_vs_legacy`` the ratio against the ``legacy`` preset run in the same
-process. ``--cprofile N`` adds, per preset, the N functions with the most own time of an in-process run of
+process. ``--against REV`` also runs each preset's command with the code of git revision REV (exported with
+``git archive`` into a temporary folder laid out as the installed package, first on ``PYTHONPATH``), alternating
+with the current code's runs so that both see the same load, and reports ``ratio_cpu_vs_against`` (current CPU
+time / REV's). ``--cprofile N`` adds, per preset, the N functions with the most own time of an in-process run of
 ``--cprofile-s`` simulated seconds (Pinocchio's Boost.Python calls are counted in their callers' own time).
 """
 
@@ -23,21 +27,48 @@ import cProfile  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
 import pstats  # noqa: E402
+import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tarfile  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
-def run_command(preset: str, duration: float, out_dir: Path, cpu: int) -> dict[str, float]:
-    """Return wall and CPU seconds of one ``twin run`` child process pinned to ``cpu``."""
+def export_revision(rev: str, folder: Path) -> Path:
+    """Return a folder that imports as the package ``rina_logs`` at git revision ``rev`` (pyproject's package-dir)."""
+    repo = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(["git", "-C", str(repo), "archive", rev], capture_output=True, check=False)
+    if archive.returncode != 0:
+        raise SystemExit(f"error: --against {rev}: {archive.stderr.decode(errors='replace').strip()}")
+    src, pkg = folder / "src", folder / "pkg"
+    with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+        tar.extractall(src, filter="data")
+    shutil.copytree(src / "rina_logs", pkg / "rina_logs")
+    for sub in ("replay", "importers"):  # installed as rina_logs.replay / rina_logs.importers
+        shutil.copytree(src / sub, pkg / "rina_logs" / sub)
+    return pkg
+
+
+def run_command(
+    preset: str, duration: float, out_dir: Path, cpu: int, pythonpath: Path | None = None
+) -> dict[str, float]:
+    """Return wall and CPU seconds of one ``twin run`` child process pinned to ``cpu`` (code from ``pythonpath``)."""
     out = out_dir / f"{preset}.mcap"
     cmd = [sys.executable, "-m", "rina_logs", "twin", "run", "--scenario", "mount", "--twin", preset,
            "--duration", str(duration), "--out", str(out), "--no-progress", "--force"]  # fmt: skip
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), *filter(None, [env.get("PYTHONPATH")])])
     start = time.perf_counter()
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=lambda: os.sched_setaffinity(0, {cpu})
+        cmd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+        cwd=out_dir,  # not the repository: its replay/ and importers/ folders would shadow the exported ones
+        preexec_fn=lambda: os.sched_setaffinity(0, {cpu}),
     )
     assert proc.stderr is not None
     err = proc.stderr.read()
@@ -80,14 +111,20 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per command (default 60)")
     parser.add_argument("--presets", nargs="+", default=["legacy", "go1"])
     parser.add_argument("--repeat", type=int, default=1, help="runs per preset; the least CPU time is kept")
+    parser.add_argument("--against", metavar="GIT_REV", help="also time the code of this git revision")
     parser.add_argument("--cprofile", type=int, default=0, metavar="N", help="also list N hot spots per preset")
     parser.add_argument("--cprofile-s", type=float, default=5.0, help="simulated seconds of the profiled run")
     args = parser.parse_args()
     cpu = sorted(os.sched_getaffinity(0))[-1]
     results: dict[str, dict[str, object]] = {}
     with tempfile.TemporaryDirectory() as tmp:
+        old_code = export_revision(args.against, Path(tmp) / "against") if args.against else None
         for preset in args.presets:
-            runs = [run_command(preset, args.duration, Path(tmp), cpu) for _ in range(args.repeat)]
+            runs, old_runs = [], []
+            for _ in range(args.repeat):  # alternate: both codes see the same load
+                runs.append(run_command(preset, args.duration, Path(tmp), cpu))
+                if old_code is not None:
+                    old_runs.append(run_command(preset, args.duration, Path(tmp), cpu, old_code))
             best = min(runs, key=lambda r: r["cpu_s"])
             results[preset] = {
                 "wall_s": round(best["wall_s"], 2),
@@ -95,6 +132,15 @@ def main() -> None:
                 "real_time_factor": round(args.duration / best["wall_s"], 2),
                 "real_time_factor_cpu": round(args.duration / best["cpu_s"], 2),
             }
+            if old_runs:
+                old = min(old_runs, key=lambda r: r["cpu_s"])
+                results[preset]["against"] = {
+                    "revision": args.against,
+                    "wall_s": round(old["wall_s"], 2),
+                    "cpu_s": round(old["cpu_s"], 2),
+                    "real_time_factor_cpu": round(args.duration / old["cpu_s"], 2),
+                }
+                results[preset]["ratio_cpu_vs_against"] = round(best["cpu_s"] / old["cpu_s"], 3)
     if "legacy" in results:
         base = float(results["legacy"]["cpu_s"])  # type: ignore[arg-type]
         for r in results.values():
