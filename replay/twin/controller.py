@@ -74,6 +74,13 @@ class ControlOutput:
     dq_des: Vec | None = None  # (12,) joint velocity targets
 
 
+def _as_slice(index: npt.NDArray[np.int64]) -> slice | npt.NDArray[np.int64]:
+    """Return a slice equal to ``index`` when it is a contiguous ascending run, else ``index`` itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def with_armature(robot: RobotModel, armature: tuple[float, float, float]) -> RobotModel:
     """Return ``robot`` itself without armature, else a copy whose Pinocchio model has it (hip, thigh, calf)."""
     if not any(armature):
@@ -111,6 +118,9 @@ class WBICController:
         self._zero_a = np.zeros(nv)
         self._foot_ids = [self.robot.foot_frames[leg] for leg in LEGS]
         self._joint_cols = self.robot.v_index - 6  # our joint k is column joint_cols[k] of the actuated block
+        # the same selections as slices where they are contiguous runs (the bundled Go1): a view, not a gather
+        self._q_sel, self._v_sel = _as_slice(self.robot.q_index), _as_slice(self.robot.v_index)
+        self._joint_sel = _as_slice(self._joint_cols)
         self._tau_max_model = np.empty(12)
         self._tau_max_model[self._joint_cols] = np.tile(vec(cfg.tau_max), 4)
         self._j_ori = np.zeros((3, nv))
@@ -193,10 +203,10 @@ class WBICController:
         q[:3] = obs.base_pos
         w, x, y, z = obs.base_quat_wxyz
         q[3:7] = (x, y, z, w)
-        q[self.robot.q_index] = obs.q
+        q[self._q_sel] = obs.q
         v[:3] = rot.T @ np.asarray(obs.base_linvel_world, dtype=float)
         v[3:6] = obs.base_angvel_body
-        v[self.robot.v_index] = obs.dq
+        v[self._v_sel] = obs.dq
         model, data = self.model, self.data
         # only the terms used below (computeAllTerms would add energies, CoM Jacobian, centroidal terms)
         pin.forwardKinematics(model, data, q, v, self._zero_a)  # data.a = 0 -> classical acceleration = J̇v
@@ -270,16 +280,15 @@ class WBICController:
             cfg.wbic_w_force,
         )
         t_end = clock()
-        for part, dt in zip(
-            TIMING_PARTS,
-            (t_model - t_start, t_plan - t_model, t_force - t_plan, t_tasks - t_force, t_end - t_tasks),
-            strict=True,
-        ):
-            timing[part] += dt
+        timing["model"] += t_model - t_start  # TIMING_PARTS
+        timing["plan"] += t_plan - t_model
+        timing["force_qp"] += t_force - t_plan
+        timing["wbic_tasks"] += t_tasks - t_force
+        timing["wbic_qp"] += t_end - t_tasks
         self.steps += 1
         forces = np.zeros((4, 3))
         forces[gait.stance] = res.forces
-        ddq = res.vdot[6:][self._joint_cols]  # the whole-body step's joint accelerations: next tick's targets
+        ddq = res.vdot[6:][self._joint_sel]  # the whole-body step's joint accelerations: next tick's targets
         dq = np.asarray(obs.dq, dtype=float)
         dt = self.dt
         return ControlOutput(
@@ -420,8 +429,7 @@ class WBICController:
             drifts[i] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
         j_pos = self._j_pos
         j_pos[:, :3] = rot
-        wx, wy, wz = (float(x) for x in v[3:6])
-        ux, uy, uz = (float(x) for x in v[:3])
+        ux, uy, uz, wx, wy, wz = v[:6].tolist()
         w_cross_v = np.array([wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux])
         params = self._task_params
         params[3] = self.ground_z + cfg.foot_radius - cfg.touchdown_depth
