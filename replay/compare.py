@@ -24,6 +24,7 @@ import numpy as np
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import AdaptationConfig, FloatArray
 from rina_logs.run import JSONValue
+from rina_logs.storage import Location
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.compensator import Compensator, Factories
@@ -247,13 +248,13 @@ def _spec_inputs(trial: Trial) -> tuple[Path, ...]:
     return (Path(arg),) if arg and Path(arg).exists() else ()
 
 
-def run_trial_to(trial: Trial, config: AdaptationConfig, target: Path | None) -> TrialResult:
-    """Return the trial's result; a successful one is also written to ``target`` (JSON, atomically)."""
-    from rina_logs.files import atomic_write_bytes
+def run_trial_to(trial: Trial, config: AdaptationConfig, target: Location | None) -> TrialResult:
+    """Return the trial's result; a successful one is also written to ``target`` (JSON, atomically; a path or URL)."""
+    from rina_logs import storage
 
     result = _safe_trial((trial, config))
     if target is not None and result.error is None:
-        atomic_write_bytes(target, json.dumps(asdict(result), sort_keys=True).encode(), overwrite=True)
+        storage.write_bytes(target, json.dumps(asdict(result), sort_keys=True).encode())
     return result
 
 
@@ -263,20 +264,20 @@ def run_trials(
     *,
     jobs: int | None = 1,
     scheduler: str | None = None,
-    store: Path | None = None,
+    store: Location | None = None,
     desc: str = "compare",
 ) -> list[TrialResult]:
     """Return the results of all trials, in order, through the execution layer (``jobs`` workers or ``scheduler``).
 
-    With ``store``, each finished trial is kept as ``store/<trial_name>.json`` with its inputs' hashes and
-    parameters; a rerun with the same trials reads those back and runs only the rest.
+    With ``store`` (a folder's path or URL), each finished trial is kept as ``store/<trial_name>.json`` with its
+    inputs' hashes and parameters; a rerun with the same trials reads those back and runs only the rest.
     """
-    from rina_logs import execution
+    from rina_logs import execution, storage
     from rina_logs._version import __version__
 
     tasks = []
     for trial in trials:
-        target = None if store is None else store / f"{trial_name(trial)}.json"
+        target = None if store is None else storage.join(store, f"{trial_name(trial)}.json")
         params: dict[str, JSONValue] = {
             "trial": repr(trial),
             "adaptation": repr(config),
@@ -289,8 +290,8 @@ def run_trials(
     execution.report(batch, verb="compare")
     out: list[TrialResult] = []
     for trial, task, outcome in zip(trials, tasks, batch.outcomes, strict=True):
-        if outcome.skipped and isinstance(task.output, Path):
-            out.append(TrialResult(**json.loads(task.output.read_text())))
+        if outcome.skipped and task.output is not None:
+            out.append(TrialResult(**json.loads(storage.read_bytes(task.output))))
         elif outcome.error is not None:  # the worker died RETRIES times: a failed trial, like one that raised
             out.append(_failed(trial, outcome.error))
         else:

@@ -30,7 +30,7 @@ from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
 from rina_logs.run import JSONValue
-from rina_logs.storage import Location
+from rina_logs.storage import Location, join, name_of, write_bytes
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.compensator import Factories
@@ -57,7 +57,7 @@ class ClosedLoopOptions:
     the report gives to regenerate it (the caller's: a CLI command, a script).
     """
 
-    out: Path
+    out: Location  # a path or a URL (rina_logs.storage): trials/ and the report files are written there
     command: str = ""
     table: str = "indoor"
     conditions: tuple[str, ...] | None = None
@@ -77,7 +77,7 @@ class ClosedLoopOptions:
 class OpenLoopOptions:
     """What ``open_loop_compare`` replays (the residual Runs, already selected; the model folders) and where."""
 
-    out: Path
+    out: Location
     runs: tuple[Location, ...]
     models: tuple[Path, ...]
     laws: tuple[str, ...] = ("ls", "kalman")
@@ -128,16 +128,19 @@ def closed_loop_compare(
         conditions, terrains, methods, list(opts.seeds), profile=profile, realism=opts.realism, duration=opts.duration
     )
     # each finished trial is kept under trials/: an interrupted compare resumes where it stopped
-    results = run_trials(trials, config, jobs=opts.jobs, scheduler=opts.scheduler, store=out / "trials",
+    results = run_trials(trials, config, jobs=opts.jobs, scheduler=opts.scheduler, store=join(out, "trials"),
                          desc=f"compare {opts.table}")  # fmt: skip
     labels = _labels(methods)
     table = table_data(results, conditions, labels)
     md_table = table_markdown(results, conditions, labels)
     groups: list[str | None] = [None] if len(terrains) == 1 else list(terrains)
     fig = "Fig. 3" if opts.table == "indoor" else "Fig. 5"
-    radar = atomic_write_bytes(
-        out / "radar.png", radar_png(results, labels, groups, f"{fig} analogue: per-axis RMSE"), overwrite=True
-    )
+    radar = join(out, "radar.png")
+    png = radar_png(results, labels, groups, f"{fig} analogue: per-axis RMSE")
+    if isinstance(radar, Path):
+        atomic_write_bytes(radar, png, overwrite=True)
+    else:
+        write_bytes(radar, png)
     drops: list[dict[str, Any]] = []
     if opts.drop_at is not None:
         for m in methods:
@@ -162,7 +165,7 @@ def closed_loop_compare(
     }
     repeated = seeds_repeat(results)
     write_json(
-        out / "results.json",
+        join(out, "results.json"),
         {"command": cmd, "parameters": params, "table": table, "trials": results_json(results),
          "payload_drop": cast("JSONValue", drops), "seeds_repeat_exactly": repeated},
         overwrite=True,
@@ -185,7 +188,7 @@ def closed_loop_compare(
         "",
         md_table,
         "",
-        f"![radar]({radar.name})",
+        f"![radar]({name_of(radar)})",
         "",
     ]
     if drops:
@@ -219,9 +222,9 @@ def closed_loop_compare(
             "",
         ]
     lines += ["## Parameters", "", "```json", json.dumps(params, indent=2), "```", ""]
-    write_text(out / "report.md", "\n".join(lines), overwrite=True)
+    write_text(join(out, "report.md"), "\n".join(lines), overwrite=True)
     print(md_table)
-    print(f"wrote {out / 'report.md'}")
+    print(f"wrote {join(out, 'report.md')}")
     return 1 if errors else 0
 
 
@@ -293,8 +296,8 @@ def open_loop_compare(opts: OpenLoopOptions, config: AdaptationConfig) -> int:
     ]
     doc: dict[str, JSONValue] = {"command": cmd, "runs": cast("JSONValue", per_run),
                                  "average_rmse": cast("JSONValue", avg)}  # fmt: skip
-    write_json(out / "results.json", doc, overwrite=True)
-    write_text(out / "report.md", "\n".join(lines), overwrite=True)
+    write_json(join(out, "results.json"), doc, overwrite=True)
+    write_text(join(out, "report.md"), "\n".join(lines), overwrite=True)
     print(md)
-    print(f"wrote {out / 'report.md'}")
+    print(f"wrote {join(out, 'report.md')}")
     return 1 if failed else 0

@@ -8,16 +8,23 @@ from pathlib import Path
 
 from rina_logs.files import atomic_write_bytes
 from rina_logs.run import JSONValue
+from rina_logs.storage import Location, write_bytes
 
 
-def write_json(path: Path, data: Mapping[str, JSONValue], *, overwrite: bool) -> Path:
-    """Write ``data`` as indented JSON atomically."""
+def write_json(path: Location, data: Mapping[str, JSONValue], *, overwrite: bool) -> Location:
+    """Return ``path`` after writing ``data`` there as indented JSON, atomically (see ``write_text``)."""
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"
-    return atomic_write_bytes(path, text.encode(), overwrite=overwrite)
+    return write_text(path, text, overwrite=overwrite)
 
 
-def write_text(path: Path, text: str, *, overwrite: bool) -> Path:
-    """Write text atomically."""
+def write_text(path: Location, text: str, *, overwrite: bool) -> Location:
+    """Return ``path`` after writing ``text`` there atomically: a path, or a URL where it is put whole.
+
+    At a URL (``rina_logs.storage``) an existing file is replaced: the caller has checked ``--force`` before.
+    """
+    if not isinstance(path, Path):
+        write_bytes(path, text.encode())
+        return path
     return atomic_write_bytes(path, text.encode(), overwrite=overwrite)
 
 

@@ -12,7 +12,7 @@ from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_a
 from rina_logs.commands.selection import add_execution_args, add_where_args, no_match, select_runs_from_args
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
-from rina_logs.storage import location
+from rina_logs.storage import join, location
 
 if TYPE_CHECKING:
     from rina_logs.replay.compare_report import ClosedLoopOptions
@@ -77,7 +77,9 @@ def register(sub: Any) -> None:
     add_adaptation_args(p, open_loop_defaults=False)
     add_execution_args(p)
     add_where_args(p)
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: a path or an fsspec URL (trials/, report.md, results.json, "
+                   "radar.png)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.set_defaults(func=run)
 
@@ -109,10 +111,9 @@ def adaptation_of(args: argparse.Namespace, law: str = "ls") -> AdaptationConfig
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and write table, plots and report; return 0, or 1 when some trials failed."""
-    out: Path = args.out
-    report = out / "report.md"
-    local = [p for p in map(location, args.open_loop or []) if isinstance(p, Path)]
-    check_out_folder(out, force=args.force, inputs=[*args.model, *local], targets=[report])
+    out = location(args.out)
+    inputs = [*args.model, *map(location, args.open_loop or [])]
+    check_out_folder(out, force=args.force, inputs=inputs, targets=[join(out, "report.md")])
     if not args.model and not args.methods and not args.oracle:
         raise ConfigError("nothing to compare with the uncompensated controller: give --model MODEL (rina and/or "
                           "mlp folders), --methods SPEC (e.g. physics:PARAMS.json) or --oracle")  # fmt: skip
@@ -147,7 +148,7 @@ def closed_loop_options(args: argparse.Namespace) -> ClosedLoopOptions:
     from rina_logs.replay.compare_report import ClosedLoopOptions
 
     return ClosedLoopOptions(
-        out=args.out, command=command_line("compare", args, [], skip=["force"]), table=args.table,
+        out=location(args.out), command=command_line("compare", args, [], skip=["force"]), table=args.table,
         conditions=None if args.conditions is None else tuple(args.conditions),
         terrains=None if args.terrains is None else tuple(args.terrains), seeds=tuple(args.seeds),
         duration=args.duration, realism=args.realism, laws=tuple(args.law), drop_at=args.drop_at,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import shlex
+import tempfile
 from pathlib import Path
 from typing import Any, cast
 
@@ -22,7 +23,7 @@ from rina_logs.diagnose.pipeline import DiagnoseConfig
 from rina_logs.errors import ConfigError, RinaLogsError
 from rina_logs.robots.model import RobotModel, load_robot, robot_for
 from rina_logs.run import JSONValue
-from rina_logs.storage import Location, local_input, location
+from rina_logs.storage import Location, exists, join, local_input, location, named_as, send
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -38,7 +39,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     add_run_selection_args(p, runs_help="Runs (.parquet) or raw logs; none with --catalog: every catalogued Run "
                            "--where selects")  # fmt: skip
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--out", metavar="DIR", help="output folder: a path or an fsspec URL (each Run's folder is made "
+                   "locally and sent whole, then report.md and results.json)")  # fmt: skip
     p.add_argument("--robot", type=Path, metavar="PATH", help="nominal robot model (MJCF/URDF), default bundled Go1")
     p.add_argument("--effects", metavar="A,B", help="comma-separated effects to test (default: all)")
     p.add_argument("--list-effects", action="store_true", help="list the effect registry and exit")
@@ -110,14 +112,24 @@ def _config(args: argparse.Namespace) -> DiagnoseConfig:
 _ROBOTS: dict[str, RobotModel] = {}  # per process (each worker keeps its own): a model is loaded once
 
 
-def diagnose_one(path: Location, name: str, robot: Path | None, config: DiagnoseConfig, folder: Path) -> dict[str, Any]:
+def diagnose_one(
+    path: Location, name: str, robot: Path | None, config: DiagnoseConfig, folder: Location
+) -> dict[str, Any]:
     """Return one Run's diagnosis summary after writing its folder (the task a worker runs; a path in, a path out).
 
-    ``path`` may be a URL (``rina_logs.storage``): the worker copies the Run in; the report names the URL.
+    ``path`` and ``folder`` may be URLs (``rina_logs.storage``): the worker copies the Run in, makes the folder in a
+    local temporary one and sends it whole (nothing is sent when the diagnosis fails); the report names the URLs.
     """
-    with local_input(path) as local:
+    with local_input(path) as local, named_as(local, path):  # a bad input is named as the user gave it
         run_ = load_for_diagnosis(local)
-    return diagnose_into_folder(run_, robot_for(run_, robot, _ROBOTS), config, folder, name=name, source=str(path))
+    model = robot_for(run_, robot, _ROBOTS)
+    if isinstance(folder, Path):
+        return diagnose_into_folder(run_, model, config, folder, name=name, source=str(path))
+    with tempfile.TemporaryDirectory(prefix="rina-logs-diagnose-") as tmp:
+        staged = Path(tmp) / name
+        summary = diagnose_into_folder(run_, model, config, staged, name=name, source=str(path), cli_dir=folder)
+        send(staged, folder)
+    return summary
 
 
 def run(args: argparse.Namespace) -> int:
@@ -129,36 +141,39 @@ def run(args: argparse.Namespace) -> int:
     args.runs = select_runs_from_args(args, raw_logs=True)
     if not args.runs:
         return no_match("diagnose")
-    out: Path = args.out
+    out = location(args.out)
     check_out_folder(out, force=True, inputs=args.runs)  # a file, or an input, as --out
     config = _config(args)
     if args.robot is not None:
         load_robot(args.robot)  # a bad --robot fails before any Run is read
-    tasks = diagnose_tasks(args, config)
+    tasks = diagnose_tasks(args, config, out)
     if not args.force and any(_stale(t) for t in tasks):
         check_output_folder(out, args.force)  # an old report from other inputs or options needs --force
     with removed_if_empty(out):
         batch = execution.run_tasks(tasks, jobs=args.jobs, scheduler=args.scheduler, desc="diagnose",
                                     on_outcome=_echo)  # fmt: skip
         execution.report(batch, verb="diagnose")
-        summaries = [read_summary(t.output) if o.skipped and isinstance(t.output, Path) else o.value
+        summaries = [read_summary(t.output) if o.skipped and t.output is not None else o.value
                      for t, o in zip(tasks, batch.outcomes, strict=True) if o.error is None]  # fmt: skip
         if not summaries:
             return batch.exit_code()
         failures = [str(o.error) for o in batch.failed]
         write_summary(out, summaries, failures, config, reproducing_command(args), overwrite=True)
-    print(f"report: {out / 'report.md'}")
+    print(f"report: {join(out, 'report.md')}")
     return batch.exit_code()
 
 
-def diagnose_tasks(args: argparse.Namespace, config: DiagnoseConfig) -> list[execution.Task]:
-    """Return one task per Run: it carries the Run's path, its folder and the options, never the data."""
+def diagnose_tasks(
+    args: argparse.Namespace, config: DiagnoseConfig, out: Location | None = None
+) -> list[execution.Task]:
+    """Return one task per Run into ``out`` (default ``--out``; a path or URL): paths and options, never the data."""
+    out = location(args.out) if out is None else out
     config_json = cast("JSONValue", config.to_json())
     params: dict[str, JSONValue] = {"stage": "diagnose", "version": __version__, "config": config_json,
                                     "robot": str(args.robot)}  # fmt: skip
     return [
-        execution.Task(str(path), diagnose_one, (path, name, args.robot, config, args.out / name),
-                       output=args.out / name, inputs=(path, *([args.robot] if args.robot else [])),
+        execution.Task(str(path), diagnose_one, (path, name, args.robot, config, join(out, name)),
+                       output=join(out, name), inputs=(path, *([args.robot] if args.robot else [])),
                        params={**params, "name": name}, force=args.force, describe=error_line)
         for path, name in zip(map(location, args.runs), run_names([str(p) for p in args.runs]), strict=True)
     ]  # fmt: skip
@@ -172,7 +187,7 @@ def _echo(outcome: execution.Outcome) -> None:
 
 def _stale(task: execution.Task) -> bool:
     """Return whether the task's output exists but was not made from these inputs and options."""
-    if not isinstance(task.output, Path) or not task.output.exists():
+    if task.output is None or not exists(task.output):
         return False
     try:
         return not execution.is_current(task)

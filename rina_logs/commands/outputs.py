@@ -38,20 +38,32 @@ def _not_an_input(out: Path, inputs: Sequence[Path], flag: str) -> None:
 
 
 def check_out_folder(
-    out: Path, *, force: bool, inputs: Sequence[Path | str] = (), targets: Iterable[Path] = (), flag: str = "--out"
-) -> None:
+    out: Location, *, force: bool, inputs: Sequence[Path | str] = (), targets: Iterable[Location] = (),
+    flag: str = "--out",
+) -> None:  # fmt: skip
     """Check a folder that will receive ``targets`` (files or subfolders); return None or raise ``OutputExists``.
 
     ``out`` must not be an existing file nor an input; no target may be an input; an existing target
-    needs ``force``.
+    needs ``force``. At a URL (``rina_logs.storage``) the same checks are made there, an input by its URL.
     """
+    if not isinstance(out, Path):
+        if storage.exists(out) and not storage.is_dir(out):
+            raise OutputExists(f"{flag} names an existing file, but it must be a folder; give a folder name",
+                               path=out, replaceable=False)  # fmt: skip
+        urls = {str(p) for p in inputs}
+        for target in [out, *targets]:
+            if str(target) in urls:
+                raise OutputExists(f"{flag} is also an input; choose another {flag}", path=target, replaceable=False)
+            if target != out and storage.exists(target) and not force:
+                raise OutputExists("output exists", path=target)
+        return
     ins = [Path(p) for p in inputs]
     if out.exists() and not out.is_dir():
         raise OutputExists(
             f"{flag} names an existing file, but it must be a folder; give a folder name", path=out, replaceable=False
         )
     _not_an_input(out, ins, flag)
-    for target in targets:
+    for target in map(Path, targets):
         for inp in ins:
             if _same(target, inp):
                 raise OutputExists(
@@ -123,26 +135,30 @@ def run_targets(out: Location, names: Sequence[str], *, flag: str = "--out") -> 
     return storage.parent(out), [out]
 
 
-def runs_in(paths: Iterable[Path | str]) -> list[Path]:
+def runs_in(paths: Iterable[Location]) -> list[Location]:
     """Return the Run files named by ``paths``: files as given, folders expanded to their ``*.parquet`` (sorted).
 
+    A path or a URL (``rina_logs.storage``; a str is a path unless it is a URL): a folder at a URL is listed there.
     A raw log (or a folder of raw logs and no Runs) raises ``UnsupportedFormat`` saying to import it first.
     """
     from rina_logs.importers.base import LOG_SUFFIXES  # the suffixes `import` reads
 
-    found: list[Path] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            runs = sorted(c for c in p.iterdir() if c.is_file() and c.suffix.lower() == ".parquet")
+    found: list[Location] = []
+    for p in map(storage.location, paths):
+        suffix = Path(storage.name_of(p)).suffix.lower()
+        if storage.is_dir(p):
+            children = storage.entries(p)
+            runs = [c for c, folder in children if not folder and Path(storage.name_of(c)).suffix.lower() == ".parquet"]
             if not runs:
-                raw = (p / "metadata.yaml").is_file() or any(c.suffix.lower() in LOG_SUFFIXES for c in p.iterdir())
+                names = [storage.name_of(c) for c, folder in children if not folder]
+                raw = "metadata.yaml" in names or any(Path(n).suffix.lower() in LOG_SUFFIXES for n in names)
                 what = "raw logs, not Runs" if raw else "no Runs (.parquet files)"
                 hint = f"; import them first: rina-logs import {p} --out DIR" if raw else ""
                 raise UnsupportedFormat(f"folder holds {what}{hint}", path=p)
             found.extend(runs)
-        elif p.suffix.lower() in LOG_SUFFIXES:
+        elif suffix in LOG_SUFFIXES:
             raise UnsupportedFormat(
-                f"this is a raw {p.suffix.lstrip('.')} log, not a Run; import it first: rina-logs import {p} --out DIR",
+                f"this is a raw {suffix.lstrip('.')} log, not a Run; import it first: rina-logs import {p} --out DIR",
                 path=p,
             )
         else:
@@ -151,24 +167,24 @@ def runs_in(paths: Iterable[Path | str]) -> list[Path]:
 
 
 @contextlib.contextmanager
-def removed_if_empty(out: Path) -> Iterator[None]:
-    """Yield; afterwards remove ``out`` if it did not exist before and holds no output now (a failed run).
+def removed_if_empty(out: Location) -> Iterator[None]:
+    """Yield; afterwards remove ``out`` (a path or a URL) if it did not exist before and holds no output now.
 
     The batch layer's empty resume folder (``.tasks``) does not count as output.
     """
     from rina_logs.execution import SIDECAR_DIR
 
-    existed = out.exists()
+    existed = storage.exists(out)
     try:
         yield
     finally:
-        if not existed and out.is_dir():
-            tasks = out / SIDECAR_DIR
-            with contextlib.suppress(OSError):
-                if tasks.is_dir() and not any(tasks.iterdir()):
-                    tasks.rmdir()
-                if not any(out.iterdir()):
-                    out.rmdir()
+        with contextlib.suppress(OSError, RinaLogsError):
+            if not existed and storage.is_dir(out):
+                tasks = storage.join(out, SIDECAR_DIR)
+                if storage.is_dir(tasks) and not storage.entries(tasks):
+                    storage.remove(tasks)
+                if not storage.entries(out):
+                    storage.remove(out)
 
 
 __all__ = [

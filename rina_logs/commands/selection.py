@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from rina_logs.catalog import select_runs
 from rina_logs.commands.outputs import runs_in
 from rina_logs.execution import JOBS_ENV, SCHEDULER_ENV
-from rina_logs.storage import Location, location, runs_at
+from rina_logs.storage import Location, exists, is_dir, join, location
 
 
 def add_execution_args(parser: argparse.ArgumentParser) -> None:
@@ -49,14 +48,14 @@ def select_runs_from_args(args: argparse.Namespace, *, raw_logs: bool = False) -
 
     A RUN or ``--catalog`` may be a path or a URL (``file://`` is its local path; a folder at another protocol's
     URL is listed there; ``--where`` reads each Run's footer where it lies). ``raw_logs``: the verb also takes raw
-    logs (it imports them itself), so names are used as given.
+    logs (it imports them itself), so files and ROS 2 bag folders are used as given; other folders are expanded.
     """
     given: list[Location] = []
     for place in map(location, args.runs):
-        if raw_logs:
-            given.append(place)
+        if raw_logs and not (is_dir(place) and not exists(join(place, "metadata.yaml"))):
+            given.append(place)  # a file, or a ROS 2 bag folder: the verb imports a raw log itself
         else:
-            given += runs_in([place]) if isinstance(place, Path) else runs_at(place)
+            given += runs_in([place])  # a folder with no Runs is an error here as at a path
     catalog = location(args.catalog) if args.catalog is not None else None
     return select_runs(given, args.where, catalog)
 

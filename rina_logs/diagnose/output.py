@@ -28,6 +28,8 @@ from rina_logs.estimation.pipeline import estimate_run
 from rina_logs.files import atomic_write_bytes, temp_prefix
 from rina_logs.robots.model import RobotModel
 from rina_logs.run import Run, run_filename
+from rina_logs.storage import Location, exists, is_url, join, read_bytes, write_bytes
+from rina_logs.storage import stem as file_stem
 
 RECORD_FILE = "diagnosis.json"  # per Run folder: its results.json record, report section and summary line
 
@@ -92,12 +94,12 @@ def diagnose_to_folder(
     name: str,
     source: str,
     overwrite: bool = False,
-    cli_dir: Path | None = None,
+    cli_dir: Location | None = None,
 ) -> RunReport:
     """Return the report of one Run after writing its augmented model, params JSON and plots into ``out_dir``.
 
     ``cli_dir`` is the folder the report's suggested commands name (default ``out_dir``; another one when
-    ``out_dir`` is a temporary folder that is renamed onto it afterwards).
+    ``out_dir`` is a temporary folder that is renamed onto it afterwards, or sent to a URL).
     """
     rd = diagnose_run(run, robot, config)
     written = write_and_recompute(
@@ -115,8 +117,8 @@ def diagnose_to_folder(
             "augmented_model": f"{name}/{xml_path.name}",
             "params": f"{name}/{json_path.name}",
             # the commands the report suggests are run from the user's cwd, not from the report's
-            "augmented_model_cli": str((cli_dir or out_dir) / xml_path.name),
-            "params_cli": str((cli_dir or out_dir) / json_path.name),
+            "augmented_model_cli": str(join(cli_dir or out_dir, xml_path.name)),
+            "params_cli": str(join(cli_dir or out_dir, json_path.name)),
         },
         edits=edits,
         kinematic=_kinematic(run, robot),
@@ -129,14 +131,22 @@ def diagnose_to_folder(
 
 
 def diagnose_into_folder(
-    run: Run, robot: RobotModel, config: DiagnoseConfig, folder: Path, *, name: str, source: str
+    run: Run,
+    robot: RobotModel,
+    config: DiagnoseConfig,
+    folder: Path,
+    *,
+    name: str,
+    source: str,
+    cli_dir: Location | None = None,
 ) -> dict[str, Any]:
     """Return the Run's summary (``record``, ``section``, ``line``) after writing ``folder`` whole, atomically.
 
     Everything is written into a temporary folder beside ``folder`` (named as ``temp_prefix`` names temp files,
     so a killed writer's leftovers are swept), which then replaces ``folder``: a reader never sees half a Run's
     outputs. The summary is small (a results.json record and some text); it is also kept in the folder as
-    ``RECORD_FILE`` so that a resumed batch reads it back instead of diagnosing the Run again.
+    ``RECORD_FILE`` so that a resumed batch reads it back instead of diagnosing the Run again. ``cli_dir``: the
+    folder the report names (default ``folder``; the URL a local ``folder`` is sent to afterwards).
     """
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(folder), dir=folder.parent))
@@ -150,7 +160,7 @@ def diagnose_into_folder(
             summary: dict[str, Any] = json.loads(json.dumps(only, default=float))
         else:
             rep = diagnose_to_folder(run, robot, config, tmp, name=name, source=source, overwrite=True,
-                                     cli_dir=folder)  # fmt: skip
+                                     cli_dir=folder if cli_dir is None else cli_dir)  # fmt: skip
             found = ", ".join(f.label for f in rep.diagnosis.diagnosis.found) or "no significant effect"
             summary = {
                 # through JSON once, so that a fresh summary and one read back from RECORD_FILE are equal
@@ -178,12 +188,11 @@ def _replace_folder(new: Path, folder: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def read_summary(folder: Path) -> dict[str, Any]:
-    """Return the summary a finished ``diagnose_into_folder`` kept in ``folder``."""
-    path = folder / RECORD_FILE
+def read_summary(folder: Location) -> dict[str, Any]:
+    """Return the summary a finished ``diagnose_into_folder`` kept in ``folder`` (a path or a URL)."""
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
+        doc = json.loads(read_bytes(join(folder, RECORD_FILE)).decode("utf-8"))
+    except (OSError, ValueError, RinaLogsError) as err:
         raise OutputExists(f"not a finished diagnosis folder: {err}", path=folder) from None
     if not isinstance(doc, dict) or not {"record", "section", "line"} <= doc.keys():
         raise OutputExists(f"{RECORD_FILE} lacks 'record', 'section' or 'line'", path=folder)
@@ -205,7 +214,7 @@ def run_names(sources: Sequence[str]) -> list[str]:
     """Return one distinct, filesystem-safe folder name per input."""
     names: list[str] = []
     for s in sources:
-        stem = run_filename(Path(s).stem).removesuffix(".parquet")
+        stem = run_filename(file_stem(s if is_url(s) else Path(s))).removesuffix(".parquet")  # a URL chain too
         candidate, k = stem, 2
         while candidate in names:
             candidate, k = f"{stem}_{k}", k + 1
@@ -214,7 +223,7 @@ def run_names(sources: Sequence[str]) -> list[str]:
 
 
 def write_summary(
-    out: Path,
+    out: Location,
     summaries: Sequence[dict[str, Any]],
     failures: list[str],
     config: DiagnoseConfig,
@@ -222,17 +231,24 @@ def write_summary(
     *,
     overwrite: bool,
 ) -> None:
-    """Write report.md and results.json at the top of ``out`` from the Runs' summaries (``diagnose_into_folder``)."""
+    """Write report.md and results.json at the top of ``out`` from the Runs' summaries (``diagnose_into_folder``).
+
+    At a URL each file is put whole (``rina_logs.storage.write_bytes``), after ``check_output_folder``.
+    """
     runs = [s["record"] for s in summaries]
     doc = {"command": command, "config": config.to_json(), "runs": runs, "failures": failures}
-    atomic_write_bytes(out / "results.json", json.dumps(doc, indent=2, default=float).encode(), overwrite=overwrite)
     text = report_markdown([str(s["section"]) for s in summaries], command, failures)
-    atomic_write_bytes(out / "report.md", text.encode(), overwrite=overwrite)
+    files = {"results.json": json.dumps(doc, indent=2, default=float).encode(), "report.md": text.encode()}
+    for name, body in files.items():
+        if isinstance(out, Path):
+            atomic_write_bytes(out / name, body, overwrite=overwrite)
+        else:
+            write_bytes(join(out, name), body)
 
 
-def check_output_folder(out: Path, overwrite: bool) -> None:
-    """Raise OutputExists if ``out`` already holds a report and ``overwrite`` is off."""
-    if not overwrite and ((out / "report.md").exists() or (out / "results.json").exists()):
+def check_output_folder(out: Location, overwrite: bool) -> None:
+    """Raise OutputExists if ``out`` (a path or a URL) already holds a report and ``overwrite`` is off."""
+    if not overwrite and (exists(join(out, "report.md")) or exists(join(out, "results.json"))):
         raise OutputExists("the output folder already holds a diagnosis", path=out)
 
 

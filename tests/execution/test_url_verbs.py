@@ -197,3 +197,108 @@ def test_url_pipeline_on_a_cluster_equals_serial(cluster, tmp_path: Path, capsys
     assert _dataset_files(tmp_path / "ds1")["train"] != _dataset_files(tmp_path / "ds3")["train"]  # 4 Runs, not 3
     for folder in ("runs2", "est2", "ds2"):
         assert not [p for p in (tmp_path / folder).iterdir() if p.name.startswith(".") and p.name != SIDECAR_DIR]
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Return every file under ``folder`` by its relative name (the resume records left out: they name inputs)."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and SIDECAR_DIR not in p.parts}  # fmt: skip
+
+
+def test_diagnose_into_a_url_equals_local_resumes_and_leaves_nothing_partial(tmp_path: Path, capsys) -> None:
+    from test_diagnose_batch import _weak_motor_runs
+
+    _weak_motor_runs(tmp_path / "runs", 2)
+    (tmp_path / "runs" / "broken.parquet").write_bytes(b"PAR1 this is not a Parquet file")
+    names = ["s0.parquet", "broken.parquet", "s1.parquet"]
+    common = ["--bootstrap", "10", "--effects", "motor_scale", "--jobs", "1"]
+    local = tmp_path / "local"
+    assert main(["diagnose", *(str(tmp_path / "runs" / n) for n in names), "--out", str(local), *common]) == 1
+    out = url(tmp_path, "diag")
+    argv = ["diagnose", *(url(tmp_path, f"runs/{n}") for n in names), "--out", out, *common]
+    capsys.readouterr()
+    assert main(argv) == 1
+    cap = capsys.readouterr()
+    assert f"report: {url(tmp_path, 'diag/report.md')}" in cap.out
+    assert f"error: {url(tmp_path, 'runs/broken.parquet')}: " in cap.err
+    at = tmp_path / "diag"
+    got, want = _tree(at), _tree(local)
+    assert sorted(got) == sorted(want) and "s0/augmented.xml" in got and "s1/residual_heldout.png" in got
+    assert sorted(p.name for p in at.iterdir()) == [SIDECAR_DIR, "report.md", "results.json", "s0", "s1"]
+
+    def seen(text: str, folder: str, inputs: str) -> str:  # the paths each run names, one placeholder each
+        return text.replace(f"::{tmp_path.as_uri()}", "").replace(folder, "OUT").replace(inputs, "RUNS")
+
+    for name in want:
+        if name.endswith((".md", ".json", ".xml")):
+            assert seen(got[name].decode(), "dir://diag", "dir://runs") == seen(
+                want[name].decode(), str(local), str(tmp_path / "runs")
+            ), name
+        else:
+            assert got[name] == want[name], name
+    report = (at / "report.md").read_text()
+    assert f"--robot {url(tmp_path, 'diag/s0/augmented.xml')} --out DIR" in report  # the URL, not a temporary copy
+    assert f"--out {out} " in report
+    assert "rina-logs-" not in report and "rina-logs-" not in (at / "results.json").read_text()
+    # resume at the URL: the records read back there, nothing diagnosed again, the same report
+    before = (at / "results.json").read_bytes()
+    assert main(argv) == 1
+    cap = capsys.readouterr()
+    assert "motor_scale[RL_thigh]" not in cap.out and "diagnose: skipped 2 of 3" in cap.err
+    assert (at / "results.json").read_bytes() == before
+    assert not [p for p in at.rglob("*") if p.name.startswith(".") and p.name != SIDECAR_DIR]  # no temporary names
+    assert main([*argv[:4], "--out", out, "--bootstrap", "11", "--jobs", "1"]) == 2  # other options
+    assert capsys.readouterr().err == f"error: {out}: the output folder already holds a diagnosis; pass --force " \
+                                      "to replace it\n"  # fmt: skip
+    # every Run failing: nothing at a fresh URL, not even its folder
+    assert main(["diagnose", url(tmp_path, "runs/broken.parquet"), "--out", url(tmp_path, "none"), *common]) == 2
+    assert not (tmp_path / "none").exists()
+
+
+@pytest.mark.parametrize("verb", [["estimate"], ["diagnose"], ["dataset", "build"], ["compare", "--open-loop"]])
+def test_a_url_folder_without_runs_is_the_local_error(tmp_path: Path, capsys, verb: list[str]) -> None:
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "notes.txt").write_text("no Runs here")
+    make_logs(tmp_path / "logs", 1)
+    extra = ["--methods", "physics:p.json"] if verb[0] == "compare" else []  # checked after the Runs
+    for folder in ("empty", "logs"):
+        errs = []
+        for given in (str(tmp_path / folder), url(tmp_path, folder)):
+            assert main([*verb, given, "--out", str(tmp_path / "o"), *extra, "--jobs", "1"]) == 2
+            errs.append(capsys.readouterr().err.replace(given, "FOLDER"))
+        what = "no Runs (.parquet files)" if folder == "empty" else "raw logs, not Runs; import them first"
+        assert errs[0] == errs[1] and errs[0].startswith(f"error: FOLDER: folder holds {what}"), errs
+        assert len(errs[0].splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_compare_into_a_url_equals_local_resumes_and_leaves_nothing_partial(tmp_path: Path, capsys) -> None:
+    from test_cluster import comparable
+
+    argv = ["compare", "--conditions", "5lb-F", "--seeds", "0", "--duration", "1.2", "--oracle", "--jobs", "1"]
+    local, out = tmp_path / "local", url(tmp_path, "cmp")
+    assert main([*argv, "--out", str(local)]) == 0
+    capsys.readouterr()
+    assert main([*argv, "--out", out]) == 0
+    assert f"wrote {url(tmp_path, 'cmp/report.md')}" in capsys.readouterr().out
+    at = tmp_path / "cmp"
+    got, want = _tree(at), _tree(local)
+    assert sorted(got) == sorted(want) == ["radar.png", "report.md", "results.json",
+                                           "trials/concrete_5lb-F_none_seed0_indoor_ideal_1.2s.json",
+                                           "trials/concrete_5lb-F_oracle_seed0_indoor_ideal_1.2s.json"]  # fmt: skip
+    assert got["radar.png"] == want["radar.png"]
+    assert got["report.md"].decode().replace(out, "OUT") == want["report.md"].decode().replace(str(local), "OUT")
+    assert comparable(at / "results.json") == comparable(local / "results.json")
+    # interrupted after one of two trials, the report not written: the rerun at the URL runs only the other
+    (at / "trials" / "concrete_5lb-F_oracle_seed0_indoor_ideal_1.2s.json").unlink()
+    (at / "report.md").unlink()
+    assert main([*argv, "--out", out]) == 0
+    cap = capsys.readouterr()
+    assert "compare: skipped 1 of 2" in cap.err and f"wrote {url(tmp_path, 'cmp/report.md')}" in cap.out
+    assert _tree(at).keys() == want.keys() and comparable(at / "results.json") == comparable(local / "results.json")
+    assert not [p for p in at.rglob("*") if p.name.startswith(".") and p.name != SIDECAR_DIR]  # no temporary names
+    assert main([*argv, "--out", out]) == 2  # a finished report is not replaced without --force
+    assert capsys.readouterr().err == f"error: {url(tmp_path, 'cmp/report.md')}: output exists; pass --force to " \
+                                      "replace it\n"  # fmt: skip
+    (tmp_path / "file").write_text("not a folder")
+    assert main([*argv, "--out", url(tmp_path, "file")]) == 2
+    assert "--out names an existing file, but it must be a folder" in capsys.readouterr().err
