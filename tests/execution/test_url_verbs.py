@@ -225,6 +225,7 @@ def test_diagnose_into_a_url_equals_local_resumes_and_leaves_nothing_partial(tmp
     got, want = _tree(at), _tree(local)
     assert sorted(got) == sorted(want) and "s0/augmented.xml" in got and "s1/residual_heldout.png" in got
     assert sorted(p.name for p in at.iterdir()) == [SIDECAR_DIR, "report.md", "results.json", "s0", "s1"]
+    assert sorted(p.name for p in (at / SIDECAR_DIR).iterdir()) == ["s0.json", "s1.json"]  # the failed one's: gone
 
     def seen(text: str, folder: str, inputs: str) -> str:  # the paths each run names, one placeholder each
         return text.replace(f"::{tmp_path.as_uri()}", "").replace(folder, "OUT").replace(inputs, "RUNS")

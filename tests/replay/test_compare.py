@@ -92,6 +92,25 @@ def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) ->
     assert only["rina:rina_tiny"]["rmse"] < only["zero"]["rmse"]
 
 
+def test_compare_open_loop_between_urls_equals_local(replay_files: dict[str, Path], tmp_path: Path, capsys) -> None:
+    import shutil
+
+    shutil.copy(replay_files["run"], tmp_path / "run.parquet")
+    opts = ["--model", str(replay_files["rina"]), "--law", "ls", "--jobs", "1"]
+    local, out = tmp_path / "local", f"dir://cmp::{tmp_path.as_uri()}"
+    assert main(["compare", "--open-loop", str(tmp_path / "run.parquet"), *opts, "--out", str(local)]) == 0
+    given = f"dir://run.parquet::{tmp_path.as_uri()}"
+    assert main(["compare", "--open-loop", given, *opts, "--out", out]) == 0
+    assert f"wrote dir://cmp/report.md::{tmp_path.as_uri()}" in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "cmp").iterdir()) == ["report.md", "results.json"]
+    at, want = (
+        json.loads((tmp_path / "cmp" / "results.json").read_text()),
+        json.loads((local / "results.json").read_text()),
+    )
+    assert at["runs"] == want["runs"] and at["average_rmse"] == want["average_rmse"]
+    assert at["command"] == want["command"].replace(str(tmp_path / "run.parquet"), given).replace(str(local), out)
+
+
 def test_compare_closed_loop_cli_tiny(replay_files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "cl"
     argv = ["compare", "--conditions", "5lb-F", "--seeds", "0", "--duration", "1.3", "--model",
