@@ -48,7 +48,8 @@ TABLE: tuple[EffectName, ...] = (  # name, summary, twin, diagnose, old names
     EffectName("calf_scale", "calf length scale", True, ""),
     EffectName("joint_armature", "reflected rotor inertia of the geared joint motors", False, ""),
     EffectName("leg_odometry_scale", "leg odometry reads long or short", False, "kinematic"),
-    EffectName("accelerometer_bias", "constant accelerometer offset", False, "kinematic"),
+    EffectName("accelerometer_bias", "constant accelerometer offset", True, "kinematic"),
+    EffectName("accelerometer_scale", "accelerometer gain per axis (z: from gravity)", True, "kinematic"),
     EffectName("imu_mount_tilt", "IMU frame tilted against the trunk (roll, pitch)", True, "kinematic"),
 )  # fmt: skip
 EFFECT_NAMES: dict[str, EffectName] = {e.name: e for e in TABLE}

@@ -134,6 +134,14 @@ EFFECT_KINDS: dict[str, tuple[str, dict[str, ParamSpec]]] = {
             "pitch": ParamSpec(0.0, "tilt about the trunk's y axis (after roll), degrees", -15.0, 15.0),
         },
     ),
+    "accelerometer_scale": (
+        "accelerometer gain per IMU axis: the recorded specific force is `x`, `y`, `z` times the true one",
+        {axis: ParamSpec(1.0, f"scale of the IMU's {axis} axis", 0.8, 1.2) for axis in "xyz"},
+    ),
+    "accelerometer_bias": (
+        "constant accelerometer offset per IMU axis, m/s², added to the recorded specific force (after any scale)",
+        {axis: ParamSpec(0.0, f"offset of the IMU's {axis} axis, m/s²", -2.0, 2.0) for axis in "xyz"},
+    ),
 }
 MODEL_KINDS = (
     "joint_friction",
@@ -146,7 +154,7 @@ MODEL_KINDS = (
     "foot_contact",
 )
 MOTOR_KINDS = ("motor_scale", "torque_bias", "command_delay")
-SENSOR_KINDS = ("imu_mount_tilt",)
+SENSOR_KINDS = ("imu_mount_tilt", "accelerometer_scale", "accelerometer_bias")
 check_registry(EFFECT_KINDS, "rina_logs.replay.twin.effects", "twin")
 
 
@@ -463,3 +471,21 @@ def imu_mount_rotation(effects: Sequence[EffectSpec]) -> np.ndarray | None:
         tilt = mount_rotation(math.radians(e.number("roll")), math.radians(e.number("pitch")))
         out = tilt if out is None else out @ tilt
     return out
+
+
+def accelerometer_gain(effects: Sequence[EffectSpec]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return the per-axis scale (3,) and offset (3,) of the ``accelerometer_scale`` / ``_bias`` effects, or None.
+
+    The recorded reading is ``scale * f + offset`` in the IMU's frame (after any mounting tilt); several effects of
+    one kind compose (scales multiply, offsets add).
+    """
+    scale, offset, any_effect = np.ones(3), np.zeros(3), False
+    for e in effects:
+        if e.kind == "accelerometer_scale":
+            scale *= [e.number(a) for a in "xyz"]
+        elif e.kind == "accelerometer_bias":
+            offset += [e.number(a) for a in "xyz"]
+        else:
+            continue
+        any_effect = True
+    return (scale, offset) if any_effect else None

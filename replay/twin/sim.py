@@ -23,7 +23,7 @@ from rina_logs.errors import ConfigError
 from rina_logs.orientation import reframe_quaternions
 from rina_logs.replay.twin.compensator import Compensator
 from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
-from rina_logs.replay.twin.effects import MotorModel, imu_mount_rotation
+from rina_logs.replay.twin.effects import MotorModel, accelerometer_gain, imu_mount_rotation
 from rina_logs.replay.twin.plant import Plant, build_plant
 from rina_logs.replay.twin.preset_models import EstimatedState, JointDrive, apply_plant_preset
 from rina_logs.replay.twin.presets import controller_config, get_preset
@@ -362,6 +362,9 @@ def simulate(
         # real robot's own estimator would read the tilted IMU too, which only makes its gait lean slightly)
         log.imu_gyro, log.imu_acc = log.imu_gyro @ mount, log.imu_acc @ mount  # rows: (mountᵀ v)ᵀ = vᵀ mount
         log.imu_quat = reframe_quaternions(log.imu_quat, mount)
+    gain = accelerometer_gain(scenario.all_effects())
+    if gain is not None:  # the accelerometer's own gain and offset, in its frame (the controller read the true one)
+        log.imu_acc = log.imu_acc * gain[0] + gain[1]
     log.fell, log.fell_at, log.fall_reason = fell_at is not None, fell_at, fall_reason
     log.timing = timing
     warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}

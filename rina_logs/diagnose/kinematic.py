@@ -32,6 +32,13 @@ note that the log cannot tell them apart (on a steady trot the shank's pitch rat
   IMU's own attitude again, so it reports the whole tilt, not what the estimator left. A horizontal accelerometer
   bias misaligns an attitude held to gravity in the same way (``b / g``), so the report says the two are not
   separable from roll and pitch.
+- ``accelerometer_scale`` (the gravity-axis gain, :mod:`rina_logs.estimation.accscale`): fitted on the training
+  blocks from each block's mean vertical specific force, judged on the held-out blocks by the RMS of
+  ``mean((R f)_z) − s g − Δv_z / T`` per block with ``s`` = 1 (before) and the fit (after), ``Δv_z`` the vertical
+  velocity change over the block from the reference (``gt_linvel``) when the Run has one, else from gait-averaged
+  leg odometry (the IMU–leg consistency). A z offset reads the same (``1 + b / g``), the note says so; x / y scales
+  are not fitted (not observable without large roll / pitch). When found, the bias candidate is fitted on the
+  scale-corrected readings, so one gravity-axis error is not named twice.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ import numpy.typing as npt
 
 from rina_logs.effect_names import check_registry
 from rina_logs.errors import MissingField
+from rina_logs.estimation.accscale import fit_acc_scale
 from rina_logs.estimation.calibration import design_rows, fit_leg_imu, leg_velocity
 from rina_logs.estimation.kalman import KalmanConfig, contact_trust
 from rina_logs.estimation.mount import MIN_TILT_RAD, fit_mount_tilt, mount_rotation, plane_rows
@@ -61,11 +69,12 @@ MIN_RADIUS_EFFECT = 0.003  # m: at a shank pitch rate of 3 rad/s, 3 mm rolls 9 m
 MIN_GAIN = 0.10  # share of the held-out error an effect must remove
 BLOCK_S = 2.0  # time blocks: every third one held out
 LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS = "leg_odometry_scale", "accelerometer_bias", "foot_radius"
-IMU_MOUNT_TILT = "imu_mount_tilt"
+IMU_MOUNT_TILT, ACCELEROMETER_SCALE = "imu_mount_tilt", "accelerometer_scale"
+MIN_ACC_SCALE_EFFECT = 0.005  # below 0.5 % the gravity-axis gain moves gravity by < 0.05 m/s² (MIN_BIAS_EFFECT)
 TILT_NOTE = ("roll, pitch in degrees (trunk from IMU); a horizontal accelerometer bias b misaligns a gravity-held "
              "attitude the same way (by b / g), so the two are not separable from roll and pitch")  # fmt: skip
-check_registry((LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS, IMU_MOUNT_TILT), "rina_logs.diagnose.kinematic",
-               "diagnose", "kinematic")  # fmt: skip
+check_registry((LEG_ODOMETRY_SCALE, ACCELEROMETER_BIAS, FOOT_RADIUS, IMU_MOUNT_TILT, ACCELEROMETER_SCALE),
+               "rina_logs.diagnose.kinematic", "diagnose", "kinematic")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -155,11 +164,15 @@ def diagnose_kinematics(run: Run, robot: RobotModel, foot_radius: float = 0.02) 
     rot, v_leg, okf, acc, d_radius, dt_arr = _inputs(run, robot, foot_radius)
     dt = float(dt_arr[0])
     ok = okf > 0.5
+    block = (np.arange(len(run)) * dt // BLOCK_S).astype(np.int64)
+    test = block % 3 == 2
+    acc_scale = _acc_scale_candidate(run, rot, v_leg, okf, block, test)
+    if acc_scale.found:  # the other candidates see the readings with the gravity-axis gain taken out
+        f_imu = run.array("imu_acc") / np.array([1.0, 1.0, acc_scale.value[0]])
+        acc = rotate(imu_attitude(run, rot), f_imu) - np.array([0.0, 0.0, GRAVITY])
     finite = np.isfinite(v_leg).all(axis=1) & np.isfinite(acc).all(axis=1) & np.isfinite(d_radius).all(axis=1)
     ok &= finite
     v_leg, acc, d_radius = np.nan_to_num(v_leg), np.nan_to_num(acc), np.nan_to_num(d_radius)
-    block = (np.arange(len(run)) * dt // BLOCK_S).astype(np.int64)
-    test = block % 3 == 2
     fit = fit_leg_imu(acc, rot, v_leg, ok & ~test, dt, BLOCK_S)
     cons, (d_r, d_r_std) = _consistency(acc, rot, v_leg, d_radius, ok, test, dt)
     width = max(1, round(0.5 / dt))
@@ -193,7 +206,43 @@ def diagnose_kinematics(run: Run, robot: RobotModel, foot_radius: float = 0.02) 
                            "IMU-leg consistency residual (held-out), m/s", b_before, b_after,
                            bool(big_b and b_after <= (1 - MIN_GAIN) * b_before))  # fmt: skip
     tilt = _tilt_candidate(run, robot, foot_radius, rot, okf, test)
-    return [scale, bias, radius, *([tilt] if tilt is not None else [])]
+    return [scale, bias, radius, *([tilt] if tilt is not None else []), acc_scale]
+
+
+def _acc_scale_candidate(run: Run, rot: FloatArray, v_leg: FloatArray, okf: FloatArray,
+                         block: npt.NDArray[np.int64], test: npt.NDArray[np.bool_]) -> KinematicEffect:  # fmt: skip
+    """Return the ``accelerometer_scale`` (z) candidate fitted on the training blocks, judged on the held-out ones."""
+    rot_imu = imu_attitude(run, rot)
+    f_imu = run.array("imu_acc")
+    dt = float(np.median(np.diff(run.t)))
+    finite = np.isfinite(f_imu).all(axis=1) & np.isfinite(rot_imu).all(axis=(1, 2))
+    fit = fit_acc_scale(np.nan_to_num(rot_imu), np.nan_to_num(f_imu), dt, BLOCK_S, finite & ~test)
+    fz = np.einsum("nj,nj->n", np.nan_to_num(rot_imu)[:, 2, :], np.nan_to_num(f_imu))
+    if run.has("gt_linvel"):
+        vz, metric = run.array("gt_linvel")[:, 2], "vertical specific force vs g + reference Δv_z/T (gt_linvel)"
+    else:
+        vz = _gait_mean(np.nan_to_num(v_leg), okf, max(1, round(0.5 / dt)))[:, 2]
+        metric = "vertical specific force vs g + leg-odometry Δv_z/T (IMU-leg consistency)"
+    residual: list[tuple[float, float]] = []  # per held-out block: (mean f_z − Δv_z/T, samples)
+    for b in np.unique(block[test]):
+        rows = np.flatnonzero((block == b) & finite)
+        ends = rows[np.isfinite(vz[rows])]
+        if rows.size < 16 or ends.size < 2:
+            continue
+        span = float(run.t[ends[-1]] - run.t[ends[0]])
+        residual.append((float(np.mean(fz[rows])) - float(vz[ends[-1]] - vz[ends[0]]) / max(span, dt), rows.size))
+    if not residual:
+        return KinematicEffect(ACCELEROMETER_SCALE, [fit.scale_z], [fit.scale_z_std], metric, float("nan"),
+                               float("nan"), False, fit.note())  # fmt: skip
+    m, w = (np.array(c) for c in zip(*residual, strict=True))
+
+    def rms(s: float) -> float:
+        return float(np.sqrt(np.sum(w * (m - s * GRAVITY) ** 2) / np.sum(w)))
+
+    before, after = rms(1.0), rms(fit.scale_z)
+    big = abs(fit.scale_z - 1.0) >= max(MIN_ACC_SCALE_EFFECT, 3 * fit.scale_z_std)
+    return KinematicEffect(ACCELEROMETER_SCALE, [fit.scale_z], [fit.scale_z_std], f"{metric}, held-out RMS, m/s²",
+                           before, after, bool(big and after <= (1 - MIN_GAIN) * before), fit.note())  # fmt: skip
 
 
 def _tilt_candidate(run: Run, robot: RobotModel, foot_radius: float, rot: FloatArray, okf: FloatArray,
@@ -322,7 +371,7 @@ def kinematic_section(effects: list[KinematicEffect]) -> str:
         "",
         "foot_radius is the change Δr (m) from the estimator's foot radius." if effects else "",
         f"Held-out metric: {effects[0].metric}; accelerometer bias: {effects[1].metric}." if effects else "",
-        f"IMU mounting tilt (roll, pitch, deg): {effects[3].metric}." if len(effects) > 3 else "",
+        *(f"{e.effect}: {e.metric}." for e in effects if e.effect in (IMU_MOUNT_TILT, ACCELEROMETER_SCALE)),
         "",
     ]
     return "\n".join(lines)

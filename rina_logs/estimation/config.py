@@ -39,6 +39,8 @@ class EstimateConfig:
     imu_tilt: with ``calibrate``, fit the IMU's mounting tilt (roll, pitch against the trunk) from the stance
         feet's plane and rotate the IMU readings and attitude into the trunk frame when it is significant
         (:mod:`.mount`; assumes level ground on average, so switch it off for a log on a constant slope).
+    acc_scale: with ``calibrate``, fit the accelerometer's gravity-axis (z) scale from the mean vertical specific
+        force and divide it out when it passes the held-out test (:mod:`.accscale`; x / y are not observable).
     calib_window_s: window of that fit (each window has its own unknown start velocity).
     attitude_time_constant_s: gravity correction of the gyro + accelerometer attitude filter used when
         the log has no IMU orientation.
@@ -60,6 +62,7 @@ class EstimateConfig:
     calibrate: bool = True
     slip_gate: bool = True
     imu_tilt: bool = True
+    acc_scale: bool = True
     calib_window_s: float = 2.0
     attitude_time_constant_s: float = 2.0
     count_on: float = 0.3

@@ -25,6 +25,7 @@ import numpy.typing as npt
 from rina_logs.dynamics_batch import BatchDynamics
 from rina_logs.errors import ConfigError, MissingField, SchemaError
 from rina_logs.estimation import contacts as ct
+from rina_logs.estimation.accscale import fit_acc_scale
 from rina_logs.estimation.calibration import LegImuFit, fit_leg_imu, gyro_bias, leg_velocity, standing
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
@@ -261,6 +262,11 @@ class Estimator:
                     quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
                 rot = rotation_matrices(quat)
                 kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
+        if cfg.calibrate and cfg.acc_scale:
+            # the accelerometer's gravity-axis gain: each window's mean vertical specific force must be g
+            acc_scale = fit_acc_scale(rot, f_imu, dt)
+            info.update(acc_scale.to_json())
+            f_imu = f_imu / np.array([1.0, 1.0, acc_scale.applied])
         info["gyro_bias"] = [round(float(v), 6) for v in bias_g]
         info["gyro_bias_std"] = [round(float(v), 6) if np.isfinite(v) else None for v in bias_g_std]
         info["gyro_bias_source"] = bias_src
@@ -384,6 +390,11 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
                 f"rows {i['rows']}: IMU frame tilted against the legs' by roll, pitch {i['imu_tilt_deg']} ± "
                 f"{i['imu_tilt_std_deg']} deg (stance feet's plane; a horizontal accelerometer bias looks the same): "
                 "IMU readings and attitude rotated into the trunk frame"
+            )
+        if i.get("acc_scale_z_applied", 1.0) != 1.0:
+            out.append(
+                f"rows {i['rows']}: accelerometer z scale {i['acc_scale_z']:.4f} ± {i['acc_scale_z_std']:.4f} "
+                f"from gravity, divided out ({i['acc_scale_note']})"
             )
         if "leg_scale" in i:
             out.append(
