@@ -6,16 +6,18 @@ robot's sensor set (joint positions only, biased IMU at 250 Hz sample-and-held, 
 2° roll, −3° pitch off the trunk (``tilt``; there also the states without the tilt, ``imu_tilt=False``, and the
 ``imu_mount_tilt`` diagnosis, given on ``clean`` too); the real sensor set with irregular stamps (``irregular``:
 σ 0.3 ms jitter, 10 % of the rows lost; against the regular real set of the same log, estimated in the same
-process); feet of 35 mm against the model's 20 mm (``radius``). For each, the base-velocity RMSE against ground
-truth (smoothed and causal) with the learned calibration states and without (``calibrate=False,
-slip_gate=False``, the baseline in the same process), the path-length ratio, the attitude error and the fitted
-leg-odometry scale.
+process); feet of 35 mm against the model's 20 mm (``radius``); the accelerometer's z axis reading 4 % high / 3 % low
+(``accz104``, ``accz097``; there also the states without the accelerometer scale, ``acc_scale=False``, and the
+``accelerometer_scale`` diagnosis with and without the reference, given on ``clean`` too). For each, the
+base-velocity RMSE against ground truth (smoothed and causal) with the learned calibration states and without
+(``calibrate=False, slip_gate=False``, the baseline in the same process), the path-length ratio, the attitude
+error and the fitted leg-odometry scale.
 Every case also gives the feet's stance slip from the ground truth (``stance_slip``: the forward world velocity of
 each stance foot's contact point, with the plant's true foot radius; zero for a foot that rolls without sliding).
 The "true" scale of a plant is the least-squares ratio of leg odometry computed with the plant's own kinematics
 (an MJCF with the calves stretched the same way) to leg odometry with the nominal model, on the same log.
 
-    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real,tilt,irregular,radius]
+    python benchmarks/estimator_realism.py [--duration 63] [--cases clean,calf,slip,real,tilt,irregular,radius,...]
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ from rina_logs.run import Run
 
 SKIP_S = 0.5
 CASES = {"clean": "", "calf": "calf_scale:scale=1.06", "slip": "foot_friction:mu=0.35", "real": "",
-         "tilt": "imu_mount_tilt:roll=2,pitch=-3", "irregular": "", "radius": "foot_radius:radius=0.035"}  # fmt: skip
+         "tilt": "imu_mount_tilt:roll=2,pitch=-3", "irregular": "", "radius": "foot_radius:radius=0.035",
+         "accz104": "accelerometer_scale:z=1.04", "accz097": "accelerometer_scale:z=0.97"}  # fmt: skip
 #: the irregular case: the real sensor set with stamps jittered by σ 0.3 ms (15 % of the 2 ms period), 10 % rows lost
 IRREGULAR = RealSensors(stamp_jitter_s=0.0003, drop_fraction=0.1)
 PLANT_RADIUS = {"radius": 0.035}
@@ -102,23 +105,25 @@ def stance_slip(robot: RobotModel, log: TwinLog, radius: float) -> dict[str, flo
             "share_over_5cm_s": round(float(np.mean(np.abs(s) > 0.05)), 4)}  # fmt: skip
 
 
-def tilt_diagnosis(run: Run, robot: RobotModel) -> dict[str, object]:
-    """Return the ``imu_mount_tilt`` candidate of the kinematic diagnosis, against the reference and without it."""
+def tilt_diagnosis(run: Run, robot: RobotModel, effect: str = "imu_mount_tilt") -> dict[str, object]:
+    """Return the ``effect`` candidate of the kinematic diagnosis, against the reference and without it."""
     from rina_logs.diagnose.kinematic import diagnose_kinematics
 
     bare = Run(table=run.table.drop(columns=[c for c in run.table.columns if c.startswith("gt_")]), meta=run.meta)
     out: dict[str, object] = {}
     for key, source in (("reference", run), ("no_reference", bare)):
-        tilt = next(e for e in diagnose_kinematics(source, robot) if e.effect == "imu_mount_tilt")
+        tilt = next(e for e in diagnose_kinematics(source, robot) if e.effect == effect)
         out[key] = {k: v for k, v in tilt.to_json().items() if k != "note"}
     return out
 
 
-def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True) -> dict[str, object]:
+def figures(run: Run, robot: RobotModel, calibrate: bool, imu_tilt: bool = True,
+            acc_scale: bool = True) -> dict[str, object]:  # fmt: skip
     """Return RMSE (smoothed, causal), path-length ratio, attitude error and the calibration record of one estimate."""
     start = time.perf_counter()
     # without the states: neither the calibration nor the slip gate (the estimator as it was before issue 15)
-    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate, slip_gate=calibrate, imu_tilt=imu_tilt))
+    out = estimate_run(run, robot, EstimateConfig(calibrate=calibrate, slip_gate=calibrate, imu_tilt=imu_tilt,
+                                                        acc_scale=acc_scale))  # fmt: skip
     wall = time.perf_counter() - start
     keep = out.t >= SKIP_S
     keep[-2:] = False
@@ -178,6 +183,10 @@ def main(argv: list[str] | None = None) -> int:
                 extra["states_without_tilt"] = figures(run, robot, True, imu_tilt=False)
             if case in ("tilt", "clean"):
                 extra["tilt_diagnosis"] = tilt_diagnosis(estimate_run(run, robot), robot)
+            if case.startswith("accz"):
+                extra["states_without_acc_scale"] = figures(run, robot, True, acc_scale=False)
+            if case.startswith("accz") or case == "clean":
+                extra["acc_scale_diagnosis"] = tilt_diagnosis(estimate_run(run, robot), robot, "accelerometer_scale")
             if case == "irregular":  # the same log's regular real sensor set, estimated here as the baseline
                 regular = figures(import_log(write_real_sensors(log, folder / "regular.csv"), preset), robot, True)
                 extra["regular_stamps"] = regular

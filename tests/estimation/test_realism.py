@@ -573,3 +573,45 @@ def test_state_only_recording_is_diagnosed_for_the_estimation_effects(tmp_path: 
     # a second run over the same folder (resumed from its summary) gives the same record
     assert main(["diagnose", str(raw), "--out", str(tmp_path / "diag")]) == 0
     assert json.loads((tmp_path / "diag" / "results.json").read_text())["runs"][0] == record
+
+
+# --- accelerometer scale ------------------------------------------------------------------------------------------
+
+
+def test_accelerometer_z_scale_is_fitted_taken_out_and_diagnosed(robot: RobotModel, tmp_path: Path) -> None:
+    """The IMU's z axis reads 4 % high: fitted from gravity within 0.5 %, divided out, named by the diagnosis."""
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+
+    run = imported(twin_log("accelerometer_scale:z=1.04"), tmp_path, real=False)
+    with_scale = estimate_run(run, robot)
+    without = estimate_run(run, robot, EstimateConfig(acc_scale=False))
+    calib = calibration(with_scale)
+    assert abs(calib["acc_scale_z"] / 1.04 - 1.0) < 0.005 and calib["acc_scale_z_std"] < 0.002
+    assert calib["acc_scale_z_applied"] == calib["acc_scale_z"] and calib["acc_scale_cv_gain"] > 0.5
+    assert "x not observable" in calib["acc_scale_note"] and "1 + b/g" in calib["acc_scale_note"]
+    assert any("accelerometer z scale" in note for note in with_scale.meta.notes)
+    assert "acc_scale_z" not in calibration(without)
+    assert _rmse(with_scale, "est_linvel") <= 1.05 * _rmse(without, "est_linvel")
+    bare = Run(table=with_scale.table.drop(columns=[c for c in with_scale.table.columns if c.startswith("gt_")]),
+               meta=with_scale.meta, path=with_scale.path)  # fmt: skip
+    for source in (with_scale, bare):
+        effects = {e.effect: e for e in diagnose_kinematics(source, robot)}
+        acc = effects["accelerometer_scale"]
+        assert acc.found and abs(acc.value[0] / 1.04 - 1.0) < 0.005, acc
+        assert acc.after < 0.1 * acc.before and ("gt_linvel" in acc.metric) == (source is not bare)
+        # one gravity-axis error is not named twice: the bias is fitted on the corrected readings
+        assert not effects["accelerometer_bias"].found
+
+
+def test_no_accelerometer_scale_where_there_is_none(robot: RobotModel, tmp_path: Path) -> None:
+    from rina_logs.diagnose.kinematic import diagnose_kinematics
+    from rina_logs.estimation.accscale import fit_acc_scale
+
+    run = estimate_run(imported(twin_log("calf_scale:scale=1.06"), tmp_path, real=False), robot)
+    calib = calibration(run)
+    assert calib["acc_scale_z_applied"] == 1.0 and abs(calib["acc_scale_z"] - 1.0) < 0.002
+    acc = {e.effect: e for e in diagnose_kinematics(run, robot)}["accelerometer_scale"]
+    assert not acc.found and abs(acc.value[0] - 1.0) < 0.002
+    # too few windows: no value is claimed
+    few = fit_acc_scale(np.broadcast_to(np.eye(3), (100, 3, 3)).copy(), np.tile([0.0, 0.0, 10.3], (100, 1)), 0.002)
+    assert few.applied == 1.0 and not np.isfinite(few.scale_z_std)
