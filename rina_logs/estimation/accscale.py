@@ -69,14 +69,16 @@ class AccScaleFit:
 
     def note(self) -> str:
         """Return what the fit can and cannot tell (the z offset ambiguity, the x / y observability)."""
-        xy = [f"{a} {'observable' if s >= MIN_XY_SPREAD else 'not observable'} (gravity share std {s:.3f})"
+        xy = [f"{a} {'observable, not implemented' if s >= MIN_XY_SPREAD else 'not observable'} "
+              f"(gravity share std {s:.3f})"
               for a, s in zip("xy", self.xy_spread, strict=True)]  # fmt: skip
         return ("z: gravity-axis gain from the mean vertical specific force (a z offset b reads as 1 + b/g); "
                 f"x/y scales not fitted: {', '.join(xy)}")  # fmt: skip
 
     def to_json(self) -> dict[str, JSONValue]:
         """Return the fit for the Run's metadata."""
-        return {"acc_scale_z": round(self.scale_z, 6), "acc_scale_z_std": round(self.scale_z_std, 6),
+        return {"acc_scale_z": round(self.scale_z, 6), "acc_scale_z_std":
+                    round(self.scale_z_std, 6) if np.isfinite(self.scale_z_std) else None,
                 "acc_scale_z_applied": round(self.applied, 6), "acc_scale_windows": self.windows,
                 "acc_scale_cv_gain": round(1.0 - self.cv_rss / self.cv_rss_nominal, 4)
                     if np.isfinite(self.cv_rss) and self.cv_rss_nominal > 0 else None,

@@ -27,8 +27,10 @@ residual at least MIN_CV_GAIN below the fit with the scale held at 1), so a scal
 average does not pass. The causal track chooses among nominal, bias-only and scale + bias by the same kind of
 evidence, causally (each window predicted by the fit of the windows before it).
 
-Accelerometer scale is not fitted: at the accelerations of walking (< 2 m/s²) it is indistinguishable from the bias
-on the gravity axis and below the noise on the others. Gyro bias: the mean rate over standing still (all feet down,
+Accelerometer scale is not fitted here: at the accelerations of walking (< 2 m/s²) it is indistinguishable from the
+bias on the gravity axis and below the noise on the others. The gravity-axis gain (scale and z offset together) is
+fitted before this fit from the mean vertical specific force (:mod:`.accscale`) and divided out when it passes its
+held-out test, so the bias fitted here is what remains. Gyro bias: the mean rate over standing still (all feet down,
 joints still), else the difference between the gyro and the IMU's own orientation over short windows.
 """
 

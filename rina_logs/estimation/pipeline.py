@@ -234,6 +234,7 @@ class Estimator:
         motion = {"dq": dq, "ddq": ddq, "gyro": gyro, "f_imu": f_imu}
         contact = self._contacts(run, sl, source, rot, q, kin, motion, dt, info)
         bias_g, bias_g_std, bias_src = np.zeros(3), np.zeros(3), "off"
+        f_causal: FloatArray | None = None  # the causal filter's accelerometer readings where they differ
         trust = contact_trust(contact, dt, cfg.kalman.trust_ramp_s)
         dq_leg = dq[:, self._leg_joint_columns(kin)]
         if cfg.calibrate:
@@ -266,7 +267,11 @@ class Estimator:
             # the accelerometer's gravity-axis gain: each window's mean vertical specific force must be g
             acc_scale = fit_acc_scale(rot, f_imu, dt)
             info.update(acc_scale.to_json())
-            f_imu = f_imu / np.array([1.0, 1.0, acc_scale.applied])
+            if acc_scale.applied != 1.0:
+                # the causal filter keeps the readings as recorded: its own bias track learns the gravity-axis
+                # offset online (the same correction to within (s − 1) a_z), so it stays causal in the scale
+                f_causal = f_imu
+                f_imu = f_imu / np.array([1.0, 1.0, acc_scale.applied])
         info["gyro_bias"] = [round(float(v), 6) for v in bias_g]
         info["gyro_bias_std"] = [round(float(v), 6) if np.isfinite(v) else None for v in bias_g_std]
         info["gyro_bias_source"] = bias_src
@@ -281,7 +286,7 @@ class Estimator:
             info["slip_gate_mps"] = [round(float(v), 4) for v in gate]
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         if cfg.calibrate:
-            fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True)
+            fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True, f_causal=f_causal)
             filtered = result.filtered
             info.update(fit.to_json())
         else:
@@ -304,9 +309,11 @@ class Estimator:
         return info
 
     def _calibrated(self, rot: FloatArray, f_imu: FloatArray, foot_rel: FloatArray, foot_vel: FloatArray,
-                    trust: FloatArray, dt: float, *, causal: bool) -> tuple[LegImuFit, FilterResult]:  # fmt: skip
+                    trust: FloatArray, dt: float, *, causal: bool,
+                    f_causal: FloatArray | None = None) -> tuple[LegImuFit, FilterResult]:  # fmt: skip
         """Return the leg/IMU calibration fit and the filter + smoother run on calibrated inputs (whole-log values
-        for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample)."""
+        for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample,
+        from ``f_causal`` readings, with their own fit's causal track, when given)."""
         gravity = np.array([0.0, 0.0, GRAVITY])
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         # the fit weighs each foot as the filter does (a touching-down foot counts for almost nothing)
@@ -317,9 +324,12 @@ class Estimator:
                                      foot_rel=scale * foot_rel, foot_vel=scale * foot_vel, trust=trust),
                         self.config.kalman)  # fmt: skip
         if causal:
-            causal_scale, causal_bias = fit.applied_causal()
+            f_c = f_imu if f_causal is None else f_causal
+            track = fit if f_causal is None else fit_leg_imu(rotate(rot, f_c) - gravity, rot, v_leg, ok, dt,
+                                                              self.config.calib_window_s)  # fmt: skip
+            causal_scale, causal_bias = track.applied_causal()
             s_c = causal_scale[:, None, None]
-            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - causal_bias) - gravity,
+            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_c - causal_bias) - gravity,
                                            foot_rel=s_c * foot_rel, foot_vel=s_c * foot_vel, trust=trust),
                               self.config.kalman).filtered  # fmt: skip
             result = FilterResult(filtered=filtered, smoothed=result.smoothed)
