@@ -18,7 +18,9 @@ What it cannot tell apart, and what it does not fit:
 
 Applied (the estimator divides the z reading by it) only when it is large enough to matter (MIN_SCALE_EFFECT),
 three standard deviations from 1, and predicts held-out windows: each window's mean predicted by the fit of the
-other windows lowers the leave-one-window-out residual sum of squares by MIN_CV_GAIN against ``s_z = 1``.
+other windows lowers the leave-one-window-out residual sum of squares by MIN_CV_GAIN against ``s_z = 1``. The
+smoother gets the corrected readings; the causal filter keeps the recorded ones and its own causal bias track
+learns the gravity-axis offset online (a whole-log scale would be knowledge from the future).
 """
 
 from __future__ import annotations

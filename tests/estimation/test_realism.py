@@ -553,6 +553,10 @@ def test_twin_feet_roll_without_sliding_but_larger_feet_slide(robot: RobotModel)
     assert larger["mean_mps"] < -0.01 and larger["rms_mps"] > 3 * nominal["rms_mps"]
 
 
+def report_text(folder: Path) -> str:
+    return (folder / "report.md").read_text()
+
+
 def test_state_only_recording_is_diagnosed_for_the_estimation_effects(tmp_path: Path) -> None:
     """No commanded torques: diagnose judges the kinematic and sensor candidates and says the rest was not fitted."""
     import json
@@ -566,9 +570,10 @@ def test_state_only_recording_is_diagnosed_for_the_estimation_effects(tmp_path: 
     assert record["effects"] == [] and record["dynamic_effects"] == "not fitted (no tau_cmd)"
     assert record["confidence"] == "low" and "no commanded torques" in record["warnings"][0]
     names = [e["effect"] for e in record["estimation_effects"]]
-    assert names == ["leg_odometry_scale", "accelerometer_bias", "foot_radius", "imu_mount_tilt"]
+    assert names == ["leg_odometry_scale", "accelerometer_bias", "foot_radius", "imu_mount_tilt", "accelerometer_scale"]
+    assert "accelerometer_scale" in report_text(tmp_path / "diag")
     assert all("heldout_before" in e and "heldout_after" in e for e in record["estimation_effects"])
-    report = (tmp_path / "diag" / "report.md").read_text()
+    report = report_text(tmp_path / "diag")
     assert "no commanded torques" in report and "Estimation effects" in report
     # a second run over the same folder (resumed from its summary) gives the same record
     assert main(["diagnose", str(raw), "--out", str(tmp_path / "diag")]) == 0
