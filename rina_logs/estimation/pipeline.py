@@ -25,6 +25,7 @@ import numpy.typing as npt
 from rina_logs.dynamics_batch import BatchDynamics
 from rina_logs.errors import ConfigError, MissingField, SchemaError
 from rina_logs.estimation import contacts as ct
+from rina_logs.estimation.accscale import fit_acc_scale
 from rina_logs.estimation.calibration import LegImuFit, fit_leg_imu, gyro_bias, leg_velocity, standing
 from rina_logs.estimation.config import EstimateConfig
 from rina_logs.estimation.derivatives import differentiate
@@ -233,6 +234,7 @@ class Estimator:
         motion = {"dq": dq, "ddq": ddq, "gyro": gyro, "f_imu": f_imu}
         contact = self._contacts(run, sl, source, rot, q, kin, motion, dt, info)
         bias_g, bias_g_std, bias_src = np.zeros(3), np.zeros(3), "off"
+        f_causal: FloatArray | None = None  # the causal filter's accelerometer readings where they differ
         trust = contact_trust(contact, dt, cfg.kalman.trust_ramp_s)
         dq_leg = dq[:, self._leg_joint_columns(kin)]
         if cfg.calibrate:
@@ -261,6 +263,15 @@ class Estimator:
                     quat = mahony(gyro, f_imu, dt, start, cfg.attitude_time_constant_s)
                 rot = rotation_matrices(quat)
                 kin = leg_kinematics(self.robot, q, contact_point_offset(rot, cfg.foot_radius_m))
+        if cfg.calibrate and cfg.acc_scale:
+            # the accelerometer's gravity-axis gain: each window's mean vertical specific force must be g
+            acc_scale = fit_acc_scale(rot, f_imu, dt)
+            info.update(acc_scale.to_json())
+            if acc_scale.applied != 1.0:
+                # the causal filter keeps the readings as recorded: its own bias track learns the gravity-axis
+                # offset online (the same correction to within (s − 1) a_z), so it stays causal in the scale
+                f_causal = f_imu
+                f_imu = f_imu / np.array([1.0, 1.0, acc_scale.applied])
         info["gyro_bias"] = [round(float(v), 6) for v in bias_g]
         info["gyro_bias_std"] = [round(float(v), 6) if np.isfinite(v) else None for v in bias_g_std]
         info["gyro_bias_source"] = bias_src
@@ -275,7 +286,7 @@ class Estimator:
             info["slip_gate_mps"] = [round(float(v), 4) for v in gate]
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         if cfg.calibrate:
-            fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True)
+            fit, result = self._calibrated(rot, f_imu, foot_rel, foot_vel, trust, dt, causal=True, f_causal=f_causal)
             filtered = result.filtered
             info.update(fit.to_json())
         else:
@@ -298,9 +309,11 @@ class Estimator:
         return info
 
     def _calibrated(self, rot: FloatArray, f_imu: FloatArray, foot_rel: FloatArray, foot_vel: FloatArray,
-                    trust: FloatArray, dt: float, *, causal: bool) -> tuple[LegImuFit, FilterResult]:  # fmt: skip
+                    trust: FloatArray, dt: float, *, causal: bool,
+                    f_causal: FloatArray | None = None) -> tuple[LegImuFit, FilterResult]:  # fmt: skip
         """Return the leg/IMU calibration fit and the filter + smoother run on calibrated inputs (whole-log values
-        for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample)."""
+        for the smoother; with ``causal``, ``filtered`` is the causal filter fed what was known at each sample,
+        from ``f_causal`` readings, with their own fit's causal track, when given)."""
         gravity = np.array([0.0, 0.0, GRAVITY])
         run_kf = KALMAN_IMPLEMENTATIONS[self.kalman]
         # the fit weighs each foot as the filter does (a touching-down foot counts for almost nothing)
@@ -311,9 +324,12 @@ class Estimator:
                                      foot_rel=scale * foot_rel, foot_vel=scale * foot_vel, trust=trust),
                         self.config.kalman)  # fmt: skip
         if causal:
-            causal_scale, causal_bias = fit.applied_causal()
+            f_c = f_imu if f_causal is None else f_causal
+            track = fit if f_causal is None else fit_leg_imu(rotate(rot, f_c) - gravity, rot, v_leg, ok, dt,
+                                                              self.config.calib_window_s)  # fmt: skip
+            causal_scale, causal_bias = track.applied_causal()
             s_c = causal_scale[:, None, None]
-            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_imu - causal_bias) - gravity,
+            filtered = run_kf(FilterInputs(dt=dt, acc=rotate(rot, f_c - causal_bias) - gravity,
                                            foot_rel=s_c * foot_rel, foot_vel=s_c * foot_vel, trust=trust),
                               self.config.kalman).filtered  # fmt: skip
             result = FilterResult(filtered=filtered, smoothed=result.smoothed)
@@ -384,6 +400,11 @@ def _sensor_notes(infos: list[dict[str, JSONValue]]) -> list[str]:
                 f"rows {i['rows']}: IMU frame tilted against the legs' by roll, pitch {i['imu_tilt_deg']} ± "
                 f"{i['imu_tilt_std_deg']} deg (stance feet's plane; a horizontal accelerometer bias looks the same): "
                 "IMU readings and attitude rotated into the trunk frame"
+            )
+        if i.get("acc_scale_z_applied", 1.0) != 1.0:
+            out.append(
+                f"rows {i['rows']}: accelerometer z scale {i['acc_scale_z']:.4f} ± {i['acc_scale_z_std']:.4f} "
+                f"from gravity, divided out ({i['acc_scale_note']})"
             )
         if "leg_scale" in i:
             out.append(
