@@ -1,7 +1,7 @@
 """Print JSON: real-time factor of a whole ``rina-logs twin run`` command (start-up included) on one core, per preset.
 
     .venv/bin/python benchmarks/twin_command_speed.py [--duration 60] [--presets legacy go1] [--repeat 1]
-        [--against GIT_REV]
+        [--against GIT_REV] [--bytecode warm|cold|both]
 
 Runs ``rina-logs twin run --scenario mount --twin PRESET --duration D --out RUN.mcap`` as a child process pinned to
 one CPU with one BLAS thread, for each preset, and reports its wall time and its CPU time (user + system of the
@@ -13,6 +13,12 @@ process. ``--against REV`` also runs each preset's command with the code of git 
 with the current code's runs so that both see the same load, and reports ``ratio_cpu_vs_against`` (current CPU
 time / REV's). ``--cprofile N`` adds, per preset, the N functions with the most own time of an in-process run of
 ``--cprofile-s`` simulated seconds (Pinocchio's Boost.Python calls are counted in their callers' own time).
+
+Start-up depends on Python's bytecode cache, so the child's is set explicitly (``PYTHONPYCACHEPREFIX``, a folder per
+condition and code): ``warm``, the headline, is a user's condition (pip compiles site-packages at install and Python
+writes the project's ``__pycache__`` on first use; one short run fills the cache, numba's kernel cache included,
+before timing); ``cold`` compiles every module from source at every start (a venv installed without bytecode, run
+with ``PYTHONDONTWRITEBYTECODE=1``), reported as ``cold_bytecode`` beside it.
 """
 
 from __future__ import annotations
@@ -51,8 +57,27 @@ def export_revision(rev: str, folder: Path) -> Path:
     return pkg
 
 
+def bytecode_env(condition: str, folder: Path) -> dict[str, str | None]:
+    """Return the child's environment changes for a bytecode ``condition``: ``warm`` or ``cold`` (None = unset).
+
+    Both keep Python's bytecode in a folder of their own (``PYTHONPYCACHEPREFIX``), so that the result does not
+    depend on what the install or earlier runs left in ``__pycache__``: ``cold`` reads from an empty folder and
+    writes nothing (every start compiles every module from source, as in a venv installed without bytecode and run
+    with ``PYTHONDONTWRITEBYTECODE=1``); ``warm`` may write, and :func:`main` fills it with one short run first
+    (as a user has it: pip compiles site-packages at install, Python writes the project's bytecode on first use).
+    """
+    prefix = folder / f"pycache-{condition}"
+    prefix.mkdir(parents=True, exist_ok=True)
+    return {"PYTHONPYCACHEPREFIX": str(prefix), "PYTHONDONTWRITEBYTECODE": "1" if condition == "cold" else None}
+
+
 def run_command(
-    preset: str, duration: float, out_dir: Path, cpu: int, pythonpath: Path | None = None
+    preset: str,
+    duration: float,
+    out_dir: Path,
+    cpu: int,
+    pythonpath: Path | None = None,
+    env_changes: dict[str, str | None] | None = None,
 ) -> dict[str, float]:
     """Return wall and CPU seconds of one ``twin run`` child process pinned to ``cpu`` (code from ``pythonpath``)."""
     out = out_dir / f"{preset}.mcap"
@@ -61,6 +86,11 @@ def run_command(
     env = dict(os.environ)
     if pythonpath is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), *filter(None, [env.get("PYTHONPATH")])])
+    for key, value in (env_changes or {}).items():
+        if value is None:
+            env.pop(key, None)
+        else:
+            env[key] = value
     start = time.perf_counter()
     proc = subprocess.Popen(
         cmd,
@@ -114,33 +144,54 @@ def main() -> None:
     parser.add_argument("--against", metavar="GIT_REV", help="also time the code of this git revision")
     parser.add_argument("--cprofile", type=int, default=0, metavar="N", help="also list N hot spots per preset")
     parser.add_argument("--cprofile-s", type=float, default=5.0, help="simulated seconds of the profiled run")
+    parser.add_argument(
+        "--bytecode",
+        choices=["warm", "cold", "both"],
+        default="both",
+        help="Python bytecode cache of the child: warm (the headline: a user's install), cold, or both (default)",
+    )
     args = parser.parse_args()
     cpu = sorted(os.sched_getaffinity(0))[-1]
+    conditions = ["warm", "cold"] if args.bytecode == "both" else [args.bytecode]
     results: dict[str, dict[str, object]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         old_code = export_revision(args.against, Path(tmp) / "against") if args.against else None
+        codes = {"current": None} | ({"against": old_code} if old_code is not None else {})
+        for condition in conditions:
+            for name, code in codes.items():  # the caches of each code apart: both see the same condition
+                env = bytecode_env(f"{condition}-{name}", Path(tmp))
+                if condition == "warm":  # fill Python's bytecode and numba's kernel caches once
+                    for preset in args.presets:
+                        run_command(preset, 0.2, Path(tmp), cpu, code, env)
         for preset in args.presets:
-            runs, old_runs = [], []
-            for _ in range(args.repeat):  # alternate: both codes see the same load
-                runs.append(run_command(preset, args.duration, Path(tmp), cpu))
-                if old_code is not None:
-                    old_runs.append(run_command(preset, args.duration, Path(tmp), cpu, old_code))
-            best = min(runs, key=lambda r: r["cpu_s"])
-            results[preset] = {
-                "wall_s": round(best["wall_s"], 2),
-                "cpu_s": round(best["cpu_s"], 2),
-                "real_time_factor": round(args.duration / best["wall_s"], 2),
-                "real_time_factor_cpu": round(args.duration / best["cpu_s"], 2),
-            }
-            if old_runs:
-                old = min(old_runs, key=lambda r: r["cpu_s"])
-                results[preset]["against"] = {
-                    "revision": args.against,
-                    "wall_s": round(old["wall_s"], 2),
-                    "cpu_s": round(old["cpu_s"], 2),
-                    "real_time_factor_cpu": round(args.duration / old["cpu_s"], 2),
+            entry: dict[str, object] = {}
+            for condition in conditions:
+                runs: dict[str, list[dict[str, float]]] = {name: [] for name in codes}
+                for _ in range(args.repeat):  # alternate: both codes see the same load
+                    for name, code in codes.items():
+                        env = bytecode_env(f"{condition}-{name}", Path(tmp))
+                        runs[name].append(run_command(preset, args.duration, Path(tmp), cpu, code, env))
+                best = min(runs["current"], key=lambda r: r["cpu_s"])
+                figures: dict[str, object] = {
+                    "wall_s": round(best["wall_s"], 2),
+                    "cpu_s": round(best["cpu_s"], 2),
+                    "real_time_factor": round(args.duration / best["wall_s"], 2),
+                    "real_time_factor_cpu": round(args.duration / best["cpu_s"], 2),
                 }
-                results[preset]["ratio_cpu_vs_against"] = round(best["cpu_s"] / old["cpu_s"], 3)
+                if "against" in runs:
+                    old = min(runs["against"], key=lambda r: r["cpu_s"])
+                    figures["against"] = {
+                        "revision": args.against,
+                        "wall_s": round(old["wall_s"], 2),
+                        "cpu_s": round(old["cpu_s"], 2),
+                        "real_time_factor_cpu": round(args.duration / old["cpu_s"], 2),
+                    }
+                    figures["ratio_cpu_vs_against"] = round(best["cpu_s"] / old["cpu_s"], 3)
+                if condition == conditions[0]:
+                    entry.update(figures, bytecode=condition)  # the headline: warm whenever it was run
+                else:
+                    entry[f"{condition}_bytecode"] = figures
+            results[preset] = entry
     if "legacy" in results:
         base = float(results["legacy"]["cpu_s"])  # type: ignore[arg-type]
         for r in results.values():
