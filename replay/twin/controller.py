@@ -136,6 +136,8 @@ class WBICController:
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
         self._kp_pos, self._kd_pos = vec(cfg.kp_pos), vec(cfg.kd_pos)
         self._kp_ori, self._kd_ori = vec(cfg.kp_ori), vec(cfg.kd_ori)
+        self._kp_pos_f, self._kd_pos_f = tuple(self._kp_pos.tolist()), tuple(self._kd_pos.tolist())
+        self._kp_ori_f, self._kd_ori_f = tuple(self._kp_ori.tolist()), tuple(self._kd_ori.tolist())
         self._srb_w = vec(cfg.srb_weights)
         self._w_base = vec(cfg.wbic_w_base)
         self._hips = np.array([[x, s * cfg.hip_offset_y] for x, s in cfg.hip_xy])
@@ -308,19 +310,23 @@ class WBICController:
         them by more than ``max_yaw_error`` / ``max_pos_error``; the height target ramps from the start height to
         ``body_height`` above the ground during the settle.
         """
+        # scalar float arithmetic (the same IEEE operations, in the same order, as the elementwise numpy form kept
+        # for reference=True: bit-identical), because a dozen 2- and 3-vector ufunc calls cost more than the sums
         cfg, dt = self.config, self.dt
         vx, vy, wz_cmd = cmd
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         c, s = math.cos(yaw), math.sin(yaw)
-        v_cmd_world = np.array([c * vx - s * vy, s * vx + c * vy])
+        vwx, vwy = c * vx - s * vy, s * vx + c * vy
+        v_cmd_world = np.array([vwx, vwy])
         px, py, pz = (float(x) for x in obs.base_pos)
         self.yaw_des += wz_cmd * dt
         yaw_err = math.remainder(self.yaw_des - yaw, math.tau)
         if abs(yaw_err) > cfg.max_yaw_error:
             self.yaw_des = yaw + math.copysign(cfg.max_yaw_error, yaw_err)
         if cfg.hold_xy_position:
-            lag_x = self.p_des[0] + v_cmd_world[0] * dt - px
-            lag_y = self.p_des[1] + v_cmd_world[1] * dt - py
+            pdx, pdy = self.p_des.tolist()
+            lag_x = pdx + vwx * dt - px
+            lag_y = pdy + vwy * dt - py
             lag = math.hypot(lag_x, lag_y)
             if lag > cfg.max_pos_error:
                 lag_x, lag_y = lag_x * cfg.max_pos_error / lag, lag_y * cfg.max_pos_error / lag
@@ -332,16 +338,31 @@ class WBICController:
             blend = min(1.0, (float(obs.t) - self.t0) / cfg.settle_time)
             z_target = self.z_start + (z_target - self.z_start) * blend
         self._z_target = z_target
-        v_world = np.asarray(obs.base_linvel_world, dtype=float)
-        acc_lin = self._kp_pos * np.array([lag_x, lag_y, z_target - pz]) + self._kd_pos * (
-            np.array([v_cmd_world[0], v_cmd_world[1], 0.0]) - v_world
-        )
         c, s = math.cos(self.yaw_des), math.sin(self.yaw_des)
         rot_des = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        w_des_body = rot[2] * wz_cmd  # R^T (0, 0, wz): the third row of R
-        acc_ang_body = self._kp_ori * pin.log3(rot.T @ rot_des) + self._kd_ori * (
-            w_des_body - np.asarray(obs.base_angvel_body, dtype=float)
-        )
+        if self.reference:  # the elementwise numpy form: the specification of the scalar form below
+            v_world = np.asarray(obs.base_linvel_world, dtype=float)
+            acc_lin = self._kp_pos * np.array([lag_x, lag_y, z_target - pz]) + self._kd_pos * (
+                np.array([v_cmd_world[0], v_cmd_world[1], 0.0]) - v_world
+            )
+            acc_ang_body = self._kp_ori * pin.log3(rot.T @ rot_des) + self._kd_ori * (
+                rot[2] * wz_cmd - np.asarray(obs.base_angvel_body, dtype=float)
+            )
+            return acc_lin, acc_ang_body, v_cmd_world
+        ux, uy, uz = np.asarray(obs.base_linvel_world, dtype=float).tolist()
+        (kpx, kpy, kpz), (kdx, kdy, kdz) = self._kp_pos_f, self._kd_pos_f
+        acc_lin = np.array([
+            kpx * lag_x + kdx * (vwx - ux), kpy * lag_y + kdy * (vwy - uy), kpz * (z_target - pz) + kdz * (0.0 - uz),
+        ])  # fmt: skip
+        lx, ly, lz = pin.log3(rot.T @ rot_des).tolist()
+        r20, r21, r22 = rot[2].tolist()  # R^T (0, 0, wz) = wz times the third row of R
+        gx, gy, gz = np.asarray(obs.base_angvel_body, dtype=float).tolist()
+        (kox, koy, koz), (kwx, kwy, kwz) = self._kp_ori_f, self._kd_ori_f
+        acc_ang_body = np.array([
+            kox * lx + kwx * (r20 * wz_cmd - gx),
+            koy * ly + kwy * (r21 * wz_cmd - gy),
+            koz * lz + kwz * (r22 * wz_cmd - gz),
+        ])  # fmt: skip
         return acc_lin, acc_ang_body, v_cmd_world
 
     def _tasks(

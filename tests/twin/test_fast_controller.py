@@ -74,6 +74,31 @@ def test_every_step_matches_the_reference_on_the_same_observations(preset: str) 
     assert max(both.worst.values()) < TOL, both.worst
 
 
+@pytest.mark.parametrize("preset", ["go1", "legacy"])  # legacy holds an integrated xy position target, go1 does not
+def test_base_accelerations_are_the_numpy_form_bit_for_bit(preset: str) -> None:
+    # the scalar base PD law must be the elementwise numpy form exactly (same operations, same order), not to rounding
+    both = _Both(preset)
+    seen: dict[str, list[tuple[np.ndarray, ...]]] = {"fast": [], "ref": []}
+    for name, ctl in (("fast", both.fast), ("ref", both.ref)):
+        inner = ctl._base_accelerations
+
+        def recorded(*args: object, _inner: object = inner, _name: str = name) -> tuple[np.ndarray, ...]:
+            out = _inner(*args)  # type: ignore[operator]
+            seen[_name].append((*out, np.asarray(both.fast.p_des if _name == "fast" else both.ref.p_des)))
+            return out  # type: ignore[no-any-return]
+
+        ctl._base_accelerations = recorded  # type: ignore[method-assign]
+    scenario = get_scenario("mount").with_overrides(twin=preset, payload="7.5lb-FL")
+    log = simulate(scenario, duration=1.0, controller=both)
+    assert not log.fell and len(seen["fast"]) == len(seen["ref"]) == 500
+    moved = 0
+    for fast, ref in zip(seen["fast"], seen["ref"], strict=True):
+        for a, b in zip(fast, ref, strict=True):
+            np.testing.assert_array_equal(a, b)
+        moved += int(np.abs(fast[0][:2]).max() > 1e-3)
+    assert moved > 100  # the base was driven (horizontal accelerations), not only held
+
+
 def test_closed_loop_log_matches_the_reference_controller() -> None:
     scenario = get_scenario("mount").with_overrides(twin="go1", payload="7.5lb-FL")
     fast = simulate(scenario, duration=1.2)
