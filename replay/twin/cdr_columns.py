@@ -50,9 +50,11 @@ class CdrColumns:
 
     def column(self, values: npt.ArrayLike, dtype: str) -> None:
         """Append a per-message column (n, k) of ``dtype`` ('<f8', '<i4', '<u4'), aligned to its item size."""
-        arr = np.ascontiguousarray(np.asarray(values).reshape(self.n, -1), dtype=dtype)
+        raw = np.asarray(values)
+        width = 1 if raw.ndim <= 1 else int(np.prod(raw.shape[1:]))  # from the shape: a stream may have 0 messages
+        arr = np.ascontiguousarray(raw.reshape(self.n, width), dtype=dtype)
         self._align(arr.itemsize)
-        self._cols.append((self.pos, arr.view(np.uint8).reshape(self.n, -1)))
+        self._cols.append((self.pos, arr.view(np.uint8).reshape(self.n, width * arr.itemsize)))
         self.pos += arr.shape[1] * arr.itemsize
 
     def zeros_f64(self, count: int) -> None:

@@ -47,3 +47,12 @@ def test_odd_values_keep_their_bits_and_strings_pad_to_four() -> None:
         header=header, name=["x", "long_name"], position=values[0, :4], velocity=np.zeros(0), effort=values[0, 4:]
     )
     assert b.rows() == [bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))]
+
+
+def test_a_stream_with_no_messages_gives_no_rows() -> None:
+    """A log may lack every message of one stream (a silent IMU): the builder returns no rows, not an error."""
+    b = CdrColumns(0)
+    b.header(np.zeros(0, dtype=np.int64), "imu")
+    b.column(np.zeros((0, 4)), "<f8")
+    b.zeros_f64(9)
+    assert b.rows() == []
