@@ -17,6 +17,9 @@ def test_a_sigint_during_the_deferred_call_arrives_after_it_returns() -> None:
         import os, signal, threading, time
         from rina_logs.jit import sigint_deferred
 
+        # as the CLI does: a process started in the background (CI under nohup) inherits an ignored SIGINT
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
         def compile_like():
             # from another thread, as a process-directed Ctrl-C may reach any thread
             threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT)).start()
