@@ -7,7 +7,9 @@
 Each variant is ``NAME=SPEC[|OPTION=VALUE,...]``: SPEC is a compare method (``none``, ``rina:MODEL``,
 ``rina-kalman:MODEL``, ``rina-eq5:MODEL``, ``mlp:MODEL``; ``M/`` stands for ``--models``), the options change the
 closed loop's adaptation law (``CLOSED_LOOP_ADAPTATION``: ridge, beta, gamma, window, kalman_r, kalman_q,
-kalman_forget, …) and ``probe=imu|diff`` how the go1 twin's residual probe gets the base's linear acceleration.
+kalman_forget, …), ``probe=imu|diff`` how the go1 twin's residual probe gets the base's linear acceleration and
+``feed=torque|mpc[:S[:AXES]]`` how ŷ reaches the robot (compare --feed; mpc: the stance legs' share as a trunk
+wrench for the MPC and the whole-body step, here low-passed over S s and kept on AXES, e.g. 001110 = fz, mx, my).
 Figures per trial: the paper's three-axis linear / angular RMSE against the truth (``lin3``, ``ang3``) and against
 the robot's estimate (``lin3_est``), the commanded-axes linear RMSE (``lin_xy``), the per-axis body-frame errors,
 the residual left in the loop (N·m rms) and when the robot fell. Issue 16's evidence for the loop's defaults.
@@ -28,13 +30,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 INT_OPTIONS = ("K", "window")
 
 
-def parse_variant(text: str, models: str) -> tuple[str, str, str, dict[str, float | int]]:
-    """Return (name, compare spec, probe source, adaptation overrides) of ``NAME=SPEC[|KEY=VALUE,...]``."""
+def parse_variant(text: str, models: str) -> tuple[str, str, str, str | None, dict[str, float | int]]:
+    """Return (name, compare spec, probe source, feed, adaptation overrides) of ``NAME=SPEC[|KEY=VALUE,...]``."""
     name, sep, rest = text.partition("=")
     if not sep or not name:
         raise SystemExit(f"error: variant {text!r}: expected NAME=SPEC[|KEY=VALUE,...]")
     spec, _, opts = rest.partition("|")
-    probe = "imu"
+    probe, feed = "imu", None
     overrides: dict[str, float | int] = {}
     for item in filter(None, opts.split(",")):
         key, eq, value = item.partition("=")
@@ -42,9 +44,11 @@ def parse_variant(text: str, models: str) -> tuple[str, str, str, dict[str, floa
             raise SystemExit(f"error: variant {name!r}: option {item!r} is not KEY=VALUE")
         if key == "probe":
             probe = value
+        elif key == "feed":  # feed=mpc:0.1 -> the wrench low-passed over 0.1 s
+            feed = value
         else:
             overrides[key] = int(value) if key in INT_OPTIONS else float(value)
-    return name, spec.replace("M/", models.rstrip("/") + "/"), probe, overrides
+    return name, spec.replace("M/", models.rstrip("/") + "/"), probe, feed, overrides
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,23 +62,42 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
+    from rina_logs.plugins import compensator_factories
+    from rina_logs.replay import compensators
     from rina_logs.replay.compare import MethodSpec, Trial, run_trial
     from rina_logs.replay.twin import presets
 
     go1 = presets.TWIN_PRESETS["go1"]
+    factories = compensator_factories()
     for text in args.variants:
-        name, spec, probe, overrides = parse_variant(text, args.models)
+        name, spec, probe, feed, overrides = parse_variant(text, args.models)
+        build = compensators.build_compensator
+        feed_kind, _, feed_rest = (feed or "").partition(":")
+        if feed_rest:  # the wrench's smoothing and axes: replay's learned compensators only
+
+            def with_feed(*a: object, _build: object = build, _feed: str = feed_rest, **kw: object) -> object:
+                comp = _build(*a, **kw)  # type: ignore[operator]
+                smooth, _, axes = _feed.partition(":")  # mpc:0.3:001110 -> 0.3 s, fz, mx, my only
+                comp.feed_smoothing_s = float(smooth or 0.0)
+                comp.feed_wrench_axes = tuple(float(c) for c in axes) if axes else None
+                return comp
+
+            compensators.build_compensator = with_feed  # type: ignore[assignment]
         config = AdaptationConfig(**{**CLOSED_LOOP_ADAPTATION.__dict__, **overrides})
         presets.TWIN_PRESETS["go1"] = dataclasses.replace(go1, residual_base_acc=probe)
         try:
             start = time.perf_counter()
             r = run_trial(
-                Trial(args.condition, "concrete", MethodSpec(spec), args.seed, duration=args.duration), config
+                Trial(args.condition, "concrete", MethodSpec(spec, factories), args.seed, duration=args.duration,
+                      feed=feed_kind or None),
+                config,
             )
         finally:
             presets.TWIN_PRESETS["go1"] = go1
+            compensators.build_compensator = build
         row = {
-            "variant": name, "spec": spec, "probe": probe, "adaptation": overrides, "condition": args.condition,
+            "variant": name, "spec": spec, "probe": probe, "feed": feed, "adaptation": overrides,
+            "condition": args.condition,
             "lin3": r.extra.get("paper_linear"), "ang3": r.extra.get("paper_angular"),
             "lin3_est": r.extra.get("paper_linear_est"), "lin_xy": r.linear, "lin_axes": r.linear_axes,
             "ang_axes": r.angular_axes, "residual_rms": r.residual_rmse, "fell_at": r.fell_at, "error": r.error,

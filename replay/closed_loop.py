@@ -30,6 +30,7 @@ import numpy as np
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
 from rina_logs.replay.open_loop import ResidualModel
+from rina_logs.replay.twin.compensator import SUPPORT_AXES, WRENCH_SMOOTHING_S
 from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
 from rina_logs.spatial import quat_to_matrix
@@ -67,6 +68,10 @@ class _ModelCompensator:
                               f"{', '.join(CLOSED_LOOP_FEATURES)}")  # fmt: skip
         self.model = model
         self.name = name
+        # how ŷ reaches the robot (replay.twin.compensator): the stance legs' share as a trunk wrench by default
+        self.feed = "mpc"
+        self.feed_smoothing_s = WRENCH_SMOOTHING_S
+        self.feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
         self._a_ex_prev: FloatArray | None = None
         self._yhat_prev = np.zeros(12)
 
@@ -98,7 +103,6 @@ class RinaCompensator(_ModelCompensator):
         if residual not in RESIDUAL_REFERENCES:
             raise ConfigError(f"residual reference {residual!r} unknown; known: {', '.join(RESIDUAL_REFERENCES)}")
         self.residual = residual
-        self.feed = "torque"  # "mpc": the loop hands the stance legs' ŷ to the controller's MPC as a wrench
         self.config = config or AdaptationConfig()
         m0 = model.mixing.get("M_all") if init_from_training else None
         n_basis = len(model.basis_one(np.zeros(len(model.feature_names))))
@@ -118,6 +122,14 @@ class RinaCompensator(_ModelCompensator):
         yhat = self.adapter.step(z, y_left)
         self._yhat_prev = yhat
         return yhat
+
+    def applied(self, yhat: FloatArray) -> None:
+        """Note the ŷ the loop sent as torque (feed "mpc": the swing legs' share), which the next residual is left by.
+
+        The stance legs' share went into the controller's force plan, so the command a_ex it returned holds it
+        already: y = a_act − a_ex is then the residual left after it, with nothing to add back.
+        """
+        self._yhat_prev = np.asarray(yhat, dtype=np.float64)
 
 
 @dataclass
@@ -146,8 +158,24 @@ class RecordingCompensator:
 
     @property
     def feed(self) -> str:
-        """Return how the wrapped compensator's ŷ reaches the robot ("torque", or "mpc": as a wrench)."""
+        """Return how the wrapped compensator's ŷ reaches the robot ("torque", "contact", or "mpc": as a wrench)."""
         return str(getattr(self.inner, "feed", "torque"))
+
+    @property
+    def feed_smoothing_s(self) -> float:
+        """Return the wrapped compensator's low-pass time constant of its wrench (feed "mpc"), 0 for none."""
+        return float(getattr(self.inner, "feed_smoothing_s", 0.0) or 0.0)
+
+    @property
+    def feed_wrench_axes(self) -> tuple[float, ...] | None:
+        """Return the wrapped compensator's wrench axes (feed "mpc"), None for all six."""
+        return getattr(self.inner, "feed_wrench_axes", None)
+
+    def applied(self, yhat: FloatArray) -> None:
+        """Pass on the ŷ the loop actually sent as torque to the wrapped compensator."""
+        hook = getattr(self.inner, "applied", None)
+        if hook is not None:
+            hook(yhat)
 
     def to_run(self, meta: RunMeta | None = None) -> Run:
         """Return the record as a residual Run: res_t = y(t) (the row the loop reported at t+1), last row dropped."""

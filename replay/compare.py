@@ -59,7 +59,6 @@ LABELS = {
     "rina": "RINA",
     "rina-kalman": "RINA-Kalman",
     "rina-eq5": "RINA-Eq5",
-    "rina-mpc": "RINA-MPC",
     "oracle": "Oracle",
     "physics": "Physics",
 }
@@ -124,6 +123,19 @@ class Trial:
     profile: str = "indoor"
     realism: str = "ideal"
     duration: float | None = None
+    feed: str | None = None  # how every compensator's ŷ reaches the robot (twin.compensator.FEEDS); None: its own
+
+
+def with_feed(compensator: Compensator | None, feed: str | None) -> Compensator | None:
+    """Return ``compensator`` set to reach the robot by ``feed`` ("torque", "mpc"; None: leave it as built)."""
+    from rina_logs.replay.twin.compensator import FEEDS
+
+    if feed is None or compensator is None:
+        return compensator
+    if feed not in FEEDS:
+        raise ConfigError(f"feed {feed!r} is unknown; known: {', '.join(FEEDS)}", parameter="feed")
+    setattr(compensator, "feed", feed)  # noqa: B010 - an attribute the Compensator protocol leaves optional
+    return compensator
 
 
 @dataclass
@@ -176,7 +188,9 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         seed=trial.seed,
     )
     rec = RecordingCompensator(
-        inner=trial.method.build(config, trial.condition), name=trial.method.spec, twin=scenario.twin
+        inner=with_feed(trial.method.build(config, trial.condition), trial.feed),
+        name=trial.method.spec,
+        twin=scenario.twin,
     )
     controller = None
     if trial.method.kind == "oracle":
@@ -308,6 +322,7 @@ def plan_trials(
     profile: str,
     realism: str = "ideal",
     duration: float | None = None,
+    feed: str | None = None,
 ) -> list[Trial]:
     """Return every (condition, terrain, method, seed) trial, validating names before any simulation."""
     from rina_logs.replay.twin.scenarios import Scenario
@@ -318,7 +333,7 @@ def plan_trials(
     if not methods or not seeds:
         raise ConfigError("compare needs at least one method and one seed")
     return [
-        Trial(c, terr, m, s, profile, realism, duration)
+        Trial(c, terr, m, s, profile, realism, duration, feed)
         for terr in terrains
         for c in conditions
         for m in methods
@@ -340,6 +355,7 @@ def run_drop_trial(
     seed: int = 0,
     payload: str = "10lb",
     profile: str = "indoor",
+    feed: str | None = None,
 ) -> dict[str, JSONValue]:
     """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
 
@@ -363,7 +379,8 @@ def run_drop_trial(
         seed=seed,
         payload_events=(PayloadEvent(t_drop, "drop"),),
     )
-    rec = RecordingCompensator(inner=method.build(config, payload), name=method.spec, twin=scenario.twin)
+    inner = with_feed(method.build(config, payload), feed)
+    rec = RecordingCompensator(inner=inner, name=method.spec, twin=scenario.twin)
     log = simulate(scenario, duration=duration, compensator=rec, seed=seed)
     if log.fell:
         return {"method": method.spec, "label": method.label, "fell_at": log.fell_at, "recovery_s": None}

@@ -69,6 +69,7 @@ class ClosedLoopOptions:
     drop_at: float | None = None
     drop_duration: float = 16.0
     drop_profile: str = "outdoor"
+    feed: str | None = None  # "torque" / "mpc" for every compensator (replay.twin.compensator); None: each one's own
     jobs: int | None = None
     scheduler: str | None = None
 
@@ -125,7 +126,14 @@ def closed_loop_compare(
     for warning in stale:
         print(f"warning: {warning}", file=sys.stderr)
     trials = plan_trials(
-        conditions, terrains, methods, list(opts.seeds), profile=profile, realism=opts.realism, duration=opts.duration
+        conditions,
+        terrains,
+        methods,
+        list(opts.seeds),
+        profile=profile,
+        realism=opts.realism,
+        duration=opts.duration,
+        feed=opts.feed,
     )
     # each finished trial is kept under trials/: an interrupted compare resumes where it stopped
     results = run_trials(trials, config, jobs=opts.jobs, scheduler=opts.scheduler, store=join(out, "trials"),
@@ -147,7 +155,12 @@ def closed_loop_compare(
             if m.kind in ("rina", "rina-kalman"):
                 drops.append(
                     run_drop_trial(
-                        m, config, t_drop=opts.drop_at, duration=opts.drop_duration, profile=opts.drop_profile
+                        m,
+                        config,
+                        t_drop=opts.drop_at,
+                        duration=opts.drop_duration,
+                        profile=opts.drop_profile,
+                        feed=opts.feed,
                     )
                 )
     cmd = opts.command
@@ -160,6 +173,7 @@ def closed_loop_compare(
         "seeds": list(opts.seeds),
         "duration_s": opts.duration,
         "realism": opts.realism,
+        "feed": opts.feed or "each method's own (torque for rina-eq5, mpc for the others)",
         "methods": specs,
         "stale_models": stale,
     }

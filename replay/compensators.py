@@ -2,9 +2,10 @@
 
 ``rina`` and ``rina-kalman`` learn the residual left after the command actually sent (``residual="command"``);
 ``rina-eq5`` is Algorithm 2 with the paper's literal residual y = a_act − a_ex (Eq. 5, ``residual="nominal"``),
-which in the loop settles near half the payload torque; it is kept for comparison. ``rina-mpc`` is ``rina`` whose
-stance-leg prediction reaches the go1 twin's MPC as a known base wrench (respecting what the stance feet and the
-gait schedule can hold) instead of a torque added after the controller; swing legs still get the torque.
+which in the loop settles near half the payload torque, with ŷ subtracted from the motors' command; it is kept for
+comparison. The others hand the stance legs' share of ŷ to the go1 twin's controller as a known trunk wrench (the MPC
+and the whole-body step hold it, on whichever feet are in stance) instead of a torque added after the controller;
+swing legs still get the torque (``feed``, replay.twin.compensator; ``compare --feed torque`` sends it all as torque).
 
 ``FACTORIES`` maps each kind to ``factory(MODEL_FOLDER)``: the caller passes them to the twin
 (``make_compensator(spec, FACTORIES)``; ``rina_logs.plugins`` gathers every part's). The adaptation uses
@@ -22,7 +23,7 @@ from rina_logs.replay.closed_loop import MlpCompensator, RinaCompensator
 from rina_logs.replay.open_loop import ResidualModel
 from rina_logs.replay.twin.compensator import Compensator, CompensatorFactory
 
-KINDS: tuple[str, ...] = ("rina", "rina-kalman", "rina-eq5", "rina-mpc", "mlp")
+KINDS: tuple[str, ...] = ("rina", "rina-kalman", "rina-eq5", "mlp")
 
 
 @lru_cache(maxsize=16)
@@ -55,8 +56,8 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     comp = RinaCompensator(
         model, name, cfg, init_from_training=init_from_training, residual="nominal" if kind == "rina-eq5" else "command"
     )
-    if kind == "rina-mpc":
-        comp.feed = "mpc"
+    if kind == "rina-eq5":  # the paper as written: Eq. 5's residual and ŷ subtracted from the command (Eq. 1)
+        comp.feed = "torque"
     return comp
 
 

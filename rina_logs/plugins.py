@@ -2,7 +2,7 @@
 
 The twin (``replay.twin``) sits below the models and the diagnosis, so it names no compensator module; the
 CLI and the Python API build this registry and pass it in. Besides rina-logs' own (``rina``, ``rina-kalman``,
-``rina-eq5``, ``rina-mpc``, ``mlp`` from ``replay.compensators``; ``physics`` from ``diagnose.compensator``),
+``rina-eq5``, ``mlp`` from ``replay.compensators``; ``physics`` from ``diagnose.compensator``),
 an installed distribution may add compensators under the entry-point group ``rina_logs.compensators``: each
 entry names a callable ``factory(arg: str | None) -> Compensator``, loaded when a spec first names it.
 """

@@ -34,6 +34,23 @@ class Compensator(Protocol):
         ...
 
 
+# How a compensator's ŷ reaches the robot (its ``feed`` attribute; none means "torque"):
+# - "torque": the motors get a_ex − ŷ, a torque added after the controller;
+# - "mpc": the stance legs' share of ŷ becomes a known wrench on the trunk that the controller's MPC and whole-body
+#   step hold (``WBICController.stance_wrench``), so the force plan puts it on whichever feet are in stance; the
+#   swing legs still get the torque. The wrench is low-passed over ``feed_smoothing_s`` and keeps the axes
+#   ``feed_wrench_axes`` (world force x, y, z, moment x, y, z; None: all six).
+FEEDS: tuple[str, ...] = ("torque", "mpc")
+# 0.3 s (about half a trot cycle of two stance phases): a payload's wrench is the same whichever diagonal carries it,
+# while the stance legs' ŷ jumps at each switch; 0.1 s let those jumps through (7.5 lb FL, 20 s: angular −1 %
+# against WBIC), 0.3 s +6.5 %, 1 s about the same (README, issue 16)
+WRENCH_SMOOTHING_S = 0.3
+# The support wrench: vertical force, roll and pitch moments. A load on the trunk acts in these; the stance feet's
+# normal-force sensors measure them, while the horizontal force and yaw moment mapped from the legs' residual torque
+# carry the unsensed tangential foot forces (all six axes: 7.5 lb FL linear +14 %, these three +21 %).
+SUPPORT_AXES: tuple[float, ...] = (0.0, 0.0, 1.0, 1.0, 1.0, 0.0)
+
+
 class NoCompensation:
     """The uncompensated controller: ŷ = 0."""
 

@@ -162,7 +162,9 @@ class WBICController:
         self._mpc_block: int | None = None
         self._mpc_forces = np.zeros((4, 3))
         self._z_target = cfg.body_height
-        self.disturbance: Vec | None = None  # (6,) known external wrench on the base for the MPC (world, at CoM)
+        # (6,) known external wrench on the trunk (world force, moment about the CoM): the MPC's single-body dynamics
+        # and the whole-body step's unactuated rows both hold it
+        self.disturbance: Vec | None = None
         self._started = False
         self.t0 = 0.0
         self.yaw_des = 0.0
@@ -270,7 +272,7 @@ class WBICController:
         cfg = self.config
         res = (relax_and_solve if self.reference else fast_relax_and_solve)(
             self.data.M,
-            self.data.nle,
+            self.data.nle if self.disturbance is None else self._disturbed_nle(rot, self.disturbance),
             jc,
             vdot_cmd,
             f_plan.reshape(-1),
@@ -545,6 +547,19 @@ class WBICController:
         if missing.any():  # a leg in stance that the plan had in swing (schedule edge): share the weight
             out = out.copy()
             out[missing[gait.stance], 2] = self._mass * GRAVITY / int(gait.stance.sum())
+        return out
+
+    def _disturbed_nle(self, rot: Vec, wrench: Vec) -> Vec:
+        """Return h with the trunk wrench ``wrench`` (world force, moment about the CoM) moved into its base rows.
+
+        M v̇ + h = Sᵀτ + J_cᵀ f + J_bᵀ w: the free-flyer rows of J_bᵀ w are the body-frame force and the body-frame
+        moment about the base origin, so the whole-body step plans forces that hold the disturbance.
+        """
+        out = np.array(self.data.nle, dtype=float)
+        force = np.asarray(wrench[:3], dtype=float)
+        lever = np.asarray(self.data.com[0], dtype=float) - self._q[:3]
+        out[:3] -= rot.T @ force
+        out[3:6] -= rot.T @ (np.asarray(wrench[3:], dtype=float) + np.cross(lever, force))
         return out
 
     def stance_wrench(self, yhat: Vec, stance: npt.NDArray[np.bool_]) -> Vec:

@@ -242,13 +242,18 @@ def simulate(
         compensator.reset()
         probe = _ResidualProbe(getattr(controller, "robot", None) or load_robot(), dt, preset.residual_base_acc)
 
-    # a compensator with feed "mpc" hands its stance-leg prediction to the MPC as a disturbance instead of torque
+    # A compensator with feed "mpc" hands its stance-leg prediction to the controller as a known trunk wrench (the
+    # MPC's and the whole-body step's dynamics hold it) instead of a torque added after the controller; a controller
+    # without an MPC gets the torque. The wrench keeps the axes feed_wrench_axes (None: all six) and is low-passed
+    # over feed_smoothing_s.
     feed_mpc = (
         compensator is not None
         and getattr(compensator, "feed", "torque") == "mpc"
         and getattr(controller, "mpc", None) is not None
         and hasattr(controller, "stance_wrench")
     )
+    smooth = float(getattr(compensator, "feed_smoothing_s", 0.0) or 0.0)
+    wrench_axes = np.asarray(getattr(compensator, "feed_wrench_axes", None) or (1.0,) * 6, dtype=float)
     log = TwinLog.allocate(scenario, n)
     timing = {"physics": 0.0, "controller": 0.0, "compensator": 0.0, "logging": 0.0}
     bar = None
@@ -315,10 +320,21 @@ def simulate(
             y_prev = probe.update(obs, a_ex, np.asarray(out.contact_plan, dtype=bool), foot_force, imu)
             yhat = np.asarray(compensator.update(obs, a_ex, y_prev), dtype=float)
         command = a_ex - yhat
-        if feed_mpc:  # stance legs' share goes to the MPC as a known wrench (next tick); swing legs get torque
+        if feed_mpc:  # stance legs' share goes to the controller as a known trunk wrench (next tick); swing: torque
+            # A payload is one wrench on the trunk whichever feet carry it, while its joint-torque footprint
+            # jumps from one diagonal to the other: the wrench is low-passed over feed_smoothing_s, so it holds
+            # across a stance switch and the new stance legs take it up at once.
             planner: Any = controller
-            planner.disturbance = planner.stance_wrench(yhat, out.contact_plan)
-            command = a_ex - np.where(np.repeat(out.contact_plan, 3), 0.0, yhat)
+            wrench = planner.stance_wrench(yhat, out.contact_plan) * wrench_axes
+            if planner.disturbance is None or smooth <= 0.0:
+                planner.disturbance = wrench
+            else:
+                planner.disturbance = planner.disturbance + min(dt / smooth, 1.0) * (wrench - planner.disturbance)
+            torque_part = np.where(np.repeat(out.contact_plan, 3), 0.0, yhat)
+            command = a_ex - torque_part
+            applied_mpc = getattr(compensator, "applied", None)
+            if applied_mpc is not None:  # the next residual is left by the swing legs' torque only
+                applied_mpc(torque_part)
         if k == 0:
             motor.reset(command)
         tau_ff = motor.apply(command)

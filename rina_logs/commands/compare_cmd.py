@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 # compare options that only the twin's closed loop reads: an open-loop "Regenerate" line leaves them out
 CLOSED_LOOP_ONLY = ("table", "oracle", "methods", "conditions", "terrains", "seeds", "duration", "realism", "jobs",
-                    "drop_at", "drop_duration", "drop_profile")  # fmt: skip
+                    "drop_at", "drop_duration", "drop_profile", "feed")  # fmt: skip
 
 
 def register(sub: Any) -> None:
@@ -63,6 +63,10 @@ def register(sub: Any) -> None:
         metavar="S",
         help="also drop a 10 lb payload at S seconds and time the recovery of each RINA method",
     )
+    p.add_argument("--feed", choices=("torque", "mpc"), default=None,
+                   help="how every compensator's prediction reaches the robot: mpc = the stance legs' share as a known "
+                   "trunk wrench for the MPC and the whole-body step, torque = subtracted from the motors' command "
+                   "(default: each method's own: torque for rina-eq5, mpc for the others)")  # fmt: skip
     p.add_argument("--drop-duration", type=float, default=16.0, help="length of the payload-drop run (default 16 s)")
     p.add_argument("--drop-profile", default="outdoor",
                    help="command profile of the payload-drop run (default outdoor: a steady straight line, so the "
@@ -152,5 +156,6 @@ def closed_loop_options(args: argparse.Namespace) -> ClosedLoopOptions:
         conditions=None if args.conditions is None else tuple(args.conditions),
         terrains=None if args.terrains is None else tuple(args.terrains), seeds=tuple(args.seeds),
         duration=args.duration, realism=args.realism, laws=tuple(args.law), drop_at=args.drop_at,
-        drop_duration=args.drop_duration, drop_profile=args.drop_profile, jobs=args.jobs, scheduler=args.scheduler,
+        drop_duration=args.drop_duration, drop_profile=args.drop_profile, feed=args.feed, jobs=args.jobs,
+        scheduler=args.scheduler,
     )  # fmt: skip

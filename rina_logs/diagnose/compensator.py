@@ -23,6 +23,7 @@ from rina_logs.diagnose.augment import ModelEffect, load_params
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.errors import ConfigError
 from rina_logs.estimation.config import EstimateConfig
+from rina_logs.replay.twin.compensator import SUPPORT_AXES, WRENCH_SMOOTHING_S
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS
 
@@ -40,6 +41,10 @@ class PhysicsCompensator:
     name = "physics"
 
     def __init__(self, params_path: str | Path) -> None:
+        # in the twin's loop the stance legs' share reaches the controller as a trunk wrench, as the learned ones'
+        self.feed = "mpc"
+        self.feed_smoothing_s = WRENCH_SMOOTHING_S
+        self.feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
         p = Path(params_path)
         doc, self.effects = load_params(p)
         self.scale = np.ones(12)

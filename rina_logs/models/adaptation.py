@@ -125,14 +125,14 @@ class AdaptationConfig:
 
 # Defaults of the adaptation law in the twin's closed loop (``compare``, the twin's rina compensators), where ŷ acts
 # back on what is measured; open-loop replay and evaluate keep AdaptationConfig()'s. Chosen on 7.5 lb FL, 20 s, seed 0,
-# go1 twin, models trained on 30 s per centred condition (README, issue 16):
+# go1 twin, models trained on 30 s per centred condition, the stance legs' ŷ fed to the controller as a trunk wrench
+# (replay.twin.compensator; README, issue 16):
 # - kalman_forget 0.002 (M decays to 0 over ~1 s): with 0 M winds up along basis directions the gait rarely excites
-#   (the ŷ the feet cannot turn into motion is measured again as residual) and the robot fell at 1.7 s (r = 1e4:
-#   3.2 s); 0.002 stays up (linear +11 %, angular −21 % against WBIC), 0.01 adapts too little (+0 %).
-# - ridge 1e4: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 30; 1e3 compensates harder (residual left
-#   1.43 against 2.00 N·m) but rocks the trunk (three-axis angular −63 %; 3e3: −32 %); 1e4 keeps the angular error
-#   within 3 % of WBIC's at +10 % linear (benchmarks/compensation_variants.py).
-CLOSED_LOOP_ADAPTATION = AdaptationConfig(ridge=1e4, kalman_forget=0.002)
+#   (the ŷ the feet cannot turn into motion is measured again as residual) and the robot fell at 1.7 s.
+# - ridge 1e3: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 30. With ŷ added as torque after the
+#   controller 1e3 rocked the trunk (three-axis angular +70 % against WBIC) and 1e4 was kept; fed as a wrench the
+#   force plan puts it on the stance feet, and 1e3 gains linear 33 % at angular 7 % better (1e4: 21 % / 6 %).
+CLOSED_LOOP_ADAPTATION = AdaptationConfig(ridge=1e3, kalman_forget=0.002)
 
 
 def _json_float(x: float) -> JSONValue:

@@ -43,6 +43,9 @@ def test_online_features_equal_build_features_of_the_logged_run(replay_files: di
              else RinaCompensator(tap, "rina:tiny", AdaptationConfig(gamma=1.0)))  # type: ignore[arg-type]  # fmt: skip
     if kind == "rina":
         tap.xs.clear()  # the constructor probes Ψ once with zeros
+    # ŷ as torque after the controller, so that a_ex is the uncompensated controller's output (fed as a wrench, the
+    # stance legs' share is inside a_ex)
+    inner.feed = "torque"
     rec = RecordingCompensator(inner=inner)
     log = simulate(Scenario("t", payload="5lb"), duration=0.4, compensator=rec, seed=0)
     assert not log.fell

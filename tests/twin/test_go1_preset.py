@@ -277,7 +277,7 @@ def test_compare_tables_average_the_paper_metric_against_truth_and_estimate() ->
 
 
 def test_mpc_fed_compensation_stays_with_what_the_stance_feet_can_do() -> None:
-    """rina-mpc's path: ŷ on stance legs becomes a base wrench for the MPC, whose forces respect the contacts."""
+    """The wrench feed: ŷ on stance legs becomes a trunk wrench for the MPC and the WBIC, within the contacts."""
     import pinocchio as pin
 
     from rina_logs.replay.twin.controller import LWA, ControllerObs
@@ -311,3 +311,27 @@ def test_mpc_fed_compensation_stays_with_what_the_stance_feet_can_do() -> None:
     mu = controller_config("go1").mu
     assert np.all(np.abs(f_fed[:, :2]) <= mu * f_fed[:, 2:3] + 1e-6)  # inside the friction pyramid
     assert np.all(f_fed[:, 2] >= 0.0)  # feet only push
+
+
+def test_the_whole_body_step_holds_the_trunk_wrench_as_pinocchio_applies_it() -> None:
+    """h of the WBIC's unactuated rows with a known trunk wrench = rnea with that wrench as an external force."""
+    import pinocchio as pin
+
+    from rina_logs.replay.twin.controller import ControllerObs
+    from rina_logs.spatial import quat_to_matrix
+
+    ctl = WBICController(config=controller_config("go1"))
+    quat = np.array([0.98, 0.05, -0.1, 0.15]) / np.linalg.norm([0.98, 0.05, -0.1, 0.15])
+    obs = ControllerObs(0.0, np.array([0.3, -0.2, 0.31]), quat, np.array([0.2, 0.1, 0.0]), np.array([0.1, -0.2, 0.3]),
+                        np.tile([0.1, 0.8, -1.6], 4), np.linspace(-1, 1, 12))  # fmt: skip
+    ctl.reset(obs)
+    rot = quat_to_matrix(quat)
+    wrench = np.array([3.0, -2.0, -33.0, 1.5, -4.0, 0.7])  # world force, moment about the CoM
+    got = ctl._disturbed_nle(rot, wrench)
+    com = np.asarray(ctl.data.com[0])
+    at_origin = pin.Force(wrench[:3], wrench[3:] + np.cross(com, wrench[:3]))  # the same wrench about the world origin
+    fext = [pin.Force.Zero() for _ in range(ctl.model.njoints)]
+    fext[1] = ctl.data.oMi[1].actInv(at_origin)  # in the trunk joint's frame
+    want = pin.rnea(ctl.model, ctl.model.createData(), ctl._q, ctl._v, np.zeros(ctl.model.nv), fext)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert not np.allclose(got, ctl.data.nle)
