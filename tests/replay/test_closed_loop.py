@@ -76,6 +76,33 @@ def test_rina_adapts_to_the_residual_left_after_its_own_compensation(replay_file
         RinaCompensator(model, "rina:tiny", residual="x")
 
 
+@pytest.mark.parametrize("told", [True, False])
+def test_wrench_feed_learns_from_the_torque_it_sent_only(replay_files: dict[str, Path], told: bool) -> None:
+    """Fed as a wrench, the stance legs' ŷ is inside the controller's a_ex: only the swing legs' ŷ is added back.
+
+    The loop then reports y = a_act − a_ex = c − ŷ_swing (a_act = the command sent + c, the command = a_ex − ŷ_swing)
+    and calls ``applied(ŷ_swing)``; RINA learns y + ŷ_swing = c. Adding back all of ŷ, as a torque feed would,
+    learns c + ŷ_stance on the stance legs, a target that runs away from its own output (the earlier rina-mpc, which
+    fell within 2.3 s).
+    """
+    model = load_model(replay_files["rina"])
+    comp = RinaCompensator(model, "rina:tiny", AdaptationConfig(beta=0.5, ridge=0.01, gamma=1e6), residual="command")
+    assert comp.feed == "mpc" and RecordingCompensator(comp).feed == "mpc"
+    comp.reset()
+    c = np.linspace(-3, 3, 12)
+    swing = np.repeat([False, True, True, False], 3)  # FL and RR swing: one diagonal of the trot
+    yhat, a_ex = np.zeros(12), np.zeros(12)
+    for k, o in enumerate(_obs_stream(400)):
+        y_prev = None if k == 0 else c - np.where(swing, yhat, 0.0)
+        yhat = comp.update(o, a_ex, y_prev)
+        if told:
+            comp.applied(np.where(swing, yhat, 0.0))
+    if told:
+        assert np.abs(yhat - c).max() < 0.1 * np.abs(c).max()
+    else:
+        assert np.abs(yhat[~swing]).max() > 3 * np.abs(c).max()  # the stance legs' estimate ran away
+
+
 def test_registry_builds_replay_compensators(replay_files: dict[str, Path]) -> None:
     comp = make_compensator(f"rina:{replay_files['rina']}", compensator_factories())
     assert isinstance(comp, RinaCompensator) and comp.name == "rina:rina_tiny" and comp.config.law == "ls"

@@ -71,6 +71,18 @@ def test_plan_rejects_unknown_conditions() -> None:
         plan_trials(["3lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor")
 
 
+def test_feed_reaches_every_trial_and_an_unknown_one_is_refused() -> None:
+    from rina_logs.replay.compare import with_feed
+    from rina_logs.replay.twin.compensator import NoCompensation
+
+    trials = plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0, 1], profile="indoor", feed="torque")
+    assert [t.feed for t in trials] == ["torque", "torque"]
+    comp = with_feed(NoCompensation(), "mpc")
+    assert getattr(comp, "feed") == "mpc" and with_feed(None, "mpc") is None  # noqa: B009
+    with pytest.raises(ConfigError, match="feed 'wrench' is unknown; known: torque, mpc"):
+        with_feed(NoCompensation(), "wrench")
+
+
 def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     argv = ["compare", "--open-loop", str(replay_files["run"]), "--model", str(replay_files["rina"]),
