@@ -130,10 +130,10 @@ def with_feed(compensator: Compensator | None, feed: str | None) -> Compensator 
     """Return ``compensator`` set to reach the robot by ``feed`` ("torque", "mpc"; None: leave it as built)."""
     from rina_logs.replay.twin.compensator import FEEDS
 
+    if feed is not None and feed not in FEEDS:
+        raise ConfigError(f"feed {feed!r} is unknown; known: {', '.join(FEEDS)}", parameter="feed")
     if feed is None or compensator is None:
         return compensator
-    if feed not in FEEDS:
-        raise ConfigError(f"feed {feed!r} is unknown; known: {', '.join(FEEDS)}", parameter="feed")
     setattr(compensator, "feed", feed)  # noqa: B010 - an attribute the Compensator protocol leaves optional
     return compensator
 
@@ -332,6 +332,8 @@ def plan_trials(
             Scenario("check", payload=c, terrain=terr, profile=profile, realism=realism)
     if not methods or not seeds:
         raise ConfigError("compare needs at least one method and one seed")
+    with_feed(None, feed)  # an unknown feed fails here, before any simulation
+
     return [
         Trial(c, terr, m, s, profile, realism, duration, feed)
         for terr in terrains

@@ -315,6 +315,7 @@ def compare(
     realism: str = "ideal",
     duration: float | None = None,
     adaptation: AdaptationConfig | None = None,
+    feed: str | None = None,
     jobs: int = 1,
 ) -> list[TrialResult]:
     """Return one closed-loop twin trial per payload condition × method × terrain × seed (Tables I/II).
@@ -322,14 +323,16 @@ def compare(
     The methods are the uncompensated controller, the oracle (``oracle=True``), each model (RINA under each
     law, or MLP) and any further compensator specs in ``methods`` (e.g. ``physics:params.json``).
     ``table`` picks the paper's conditions, terrains and command profile (``indoor`` or ``outdoor``).
+    ``adaptation`` defaults to the closed loop's (``CLOSED_LOOP_ADAPTATION``, as ``rina-logs compare``);
+    ``feed`` ("torque", "mpc") sets how every compensator's prediction reaches the robot (None: each one's own).
     """
-    from rina_logs.models.adaptation import AdaptationConfig
+    from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION
     from rina_logs.plugins import compensator_factories
     from rina_logs.replay.compare import CONDITION_FIELD, TABLES, MethodSpec, plan_trials, run_trials
 
     if table not in TABLES:
         raise ConfigError(f"unknown table {table!r}; known: {', '.join(TABLES)}")
-    config = adaptation or AdaptationConfig()
+    config = adaptation or CLOSED_LOOP_ADAPTATION
     specs = ["none", *(["oracle"] if oracle else [])]
     for model in _models(models):
         if model.path is None:
@@ -346,7 +349,7 @@ def compare(
         for cond in conds if CONDITION_FIELD in m.spec else conds[:1]:
             m.build(config, cond)
     trials = plan_trials(conds, tuple(terrains or default_terrains), specs_, list(seeds), profile=profile,
-                         realism=realism, duration=duration)  # fmt: skip
+                         realism=realism, duration=duration, feed=feed)  # fmt: skip
     results: list[TrialResult] = run_trials(trials, config, jobs=jobs)
     return results
 

@@ -81,6 +81,8 @@ def test_feed_reaches_every_trial_and_an_unknown_one_is_refused() -> None:
     assert getattr(comp, "feed") == "mpc" and with_feed(None, "mpc") is None  # noqa: B009
     with pytest.raises(ConfigError, match="feed 'wrench' is unknown; known: torque, mpc"):
         with_feed(NoCompensation(), "wrench")
+    with pytest.raises(ConfigError, match="feed 'wrench' is unknown"):  # before any simulation
+        plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor", feed="wrench")
 
 
 def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) -> None:
