@@ -4,7 +4,8 @@ The MuJoCo twin and the tests use this so that their logs go through exactly the
 importers as a robot's. Formats, chosen by ``fmt`` or by the path's extension:
 
 - ``mcap`` (``.mcap``): a bare MCAP file, ROS 2 profile (CDR messages, ``ros2msg`` schemas, zstd
-  chunks with CRCs), written with the mcap library; both rosbags and the mcap library read it.
+  chunks with CRCs), the bytes the mcap library's writer writes (mcap_file.py); both rosbags and the mcap
+  library read it.
 - ``ros2-mcap`` (a path without extension): a ROS 2 bag folder with MCAP storage.
 - ``db3`` (``.db3``): a bare ROS 2 sqlite3 storage file; ``ros2-sqlite3``: a bag folder with it.
 - ``bag`` (``.bag``): a ROS 1 bag (``bag-bz2`` / ``bag-lz4`` for compressed chunks).
@@ -24,23 +25,20 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
-from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import StoragePlugin
-from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
 
 from rina_logs.errors import ConfigError, OutputExists
 from rina_logs.replay.twin.cdr_columns import stream_rows
-from rina_logs.replay.twin.csv_writer import write_csv
-from rina_logs.replay.twin.lcm_writer import write_lcm
+from rina_logs.replay.twin.mcap_file import Stream, write_mcap
 from rina_logs.run import JSONValue
+
+if TYPE_CHECKING:
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.typesys.store import Typestore
 
 FORMATS: dict[str, str] = {
     "mcap": "bare MCAP file (ROS 2 CDR)",
@@ -141,7 +139,11 @@ def write_log(path: Path, streams: LogStreams, *, fmt: str | None = None, overwr
     target.parent.mkdir(parents=True, exist_ok=True)
     tmpdir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
+        # each format's writer is imported when it is used: the rosbag and LCM writers are ≈ 0.1 s of
+        # start-up (≈ 0.25 s without bytecode) that a twin run writing MCAP does not need
         if kind == "csv":
+            from rina_logs.replay.twin.csv_writer import write_csv
+
             produced = tmpdir / "log.csv"
             write_csv(produced, streams)
         elif kind.startswith("bag"):
@@ -151,9 +153,13 @@ def write_log(path: Path, streams: LogStreams, *, fmt: str | None = None, overwr
             produced = tmpdir / "log.mcap"
             _write_mcap(produced, streams)
         elif kind == "lcm":
+            from rina_logs.replay.twin.lcm_writer import write_lcm
+
             produced = tmpdir / "log.lcm"
             write_lcm(produced, streams)
         else:
+            from rosbags.rosbag2 import StoragePlugin
+
             bagdir = tmpdir / target.stem
             _write_ros2(bagdir, streams, StoragePlugin.MCAP if "mcap" in kind else StoragePlugin.SQLITE3)
             produced = next(p for p in bagdir.iterdir() if p.suffix == ".db3") if kind == "db3" else bagdir
@@ -312,6 +318,14 @@ def _merged(topics: dict[str, tuple[str, Iterator[Message]]]) -> Iterator[tuple[
         yield topic, tn, msg
 
 
+def _stamps(s: LogStreams) -> dict[str, IntArray | None]:
+    """Return topic -> stamps of the streams that ``cdr_columns.stream_rows`` serialises."""
+    return {
+        "/joint_states": s.joint_t_ns, "/joint_commands": s.cmd_t_ns, "/imu": s.imu_t_ns,
+        "/foot_contacts": s.contacts_t_ns, "/ground_truth/odom": s.odom_t_ns,
+    }  # fmt: skip
+
+
 def _cdr_messages(ts: Typestore, s: LogStreams) -> dict[str, tuple[str, Iterator[Message]]]:
     """Return :func:`_messages` (ROS 2) with the high-rate streams already serialised: (t_ns, CDR bytes) items.
 
@@ -320,10 +334,7 @@ def _cdr_messages(ts: Typestore, s: LogStreams) -> dict[str, tuple[str, Iterator
     serialisation per sample; the topics keep their order, so the merged order of the bag is unchanged.
     """
     topics = _messages(ts, s, ros1=False)
-    stamps = {
-        "/joint_states": s.joint_t_ns, "/joint_commands": s.cmd_t_ns, "/imu": s.imu_t_ns,
-        "/foot_contacts": s.contacts_t_ns, "/ground_truth/odom": s.odom_t_ns,
-    }  # fmt: skip
+    stamps = _stamps(s)
     for topic, rows in stream_rows(s).items():
         t_ns = stamps[topic]
         assert t_ns is not None
@@ -337,6 +348,8 @@ def _cdr(ts: Typestore, msg: Any, msgtype: str) -> bytes:
 
 
 def _write_ros2(bagdir: Path, s: LogStreams, storage: StoragePlugin) -> None:
+    from rosbags.rosbag2 import Writer as Writer2
+
     ts = get_typestore(Stores.ROS2_HUMBLE)
     topics = _cdr_messages(ts, s)
     with Writer2(bagdir, version=9, storage_plugin=storage) as writer:
@@ -347,32 +360,34 @@ def _write_ros2(bagdir: Path, s: LogStreams, storage: StoragePlugin) -> None:
 
 
 def _write_mcap(path: Path, s: LogStreams) -> None:
-    """Write a bare MCAP (ROS 2 profile) with the mcap library, so that chunks carry CRCs rosbags' writer omits."""
+    """Write a bare MCAP (ROS 2 profile, zstd chunks with CRCs, which rosbags' writer omits) with :mod:`mcap_file`.
+
+    The same bytes as the mcap library's writer fed message by message (tests/twin/test_mcap_file.py), without
+    its ≈ 10 µs of Python per message.
+    """
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    topics = _cdr_messages(ts, s)
+    rows = stream_rows(s)
+    stamps = _stamps(s)
+    msgdefs: dict[str, bytes] = {}
+    streams: list[Stream] = []
+    for topic, (mt, messages) in _messages(ts, s, ros1=False).items():
+        if topic in rows:
+            t_ns, data = stamps[topic], rows[topic]
+        else:  # the low-rate streams (metadata, cmd_vel): a message object each
+            pairs = list(messages)
+            t_ns = np.array([tn for tn, _ in pairs], dtype=np.int64)
+            data = [bytes(ts.serialize_cdr(msg, mt)) for _, msg in pairs]
+        if mt not in msgdefs:
+            msgdefs[mt] = ts.generate_msgdef(mt, ros_version=2)[0].encode()
+        assert t_ns is not None
+        streams.append(Stream(topic=topic, schema_name=mt, schema_data=msgdefs[mt], log_ns=t_ns, data=data))
     with open(path, "wb") as fh:
-        writer = McapWriter(fh, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2", library="rina-logs")
-        schemas: dict[str, int] = {}
-        channels: dict[str, int] = {}
-        for topic, (mt, _) in topics.items():
-            if mt not in schemas:
-                msgdef, _ = ts.generate_msgdef(mt, ros_version=2)
-                schemas[mt] = writer.register_schema(name=mt, encoding="ros2msg", data=msgdef.encode())
-            channels[topic] = writer.register_channel(topic=topic, message_encoding="cdr", schema_id=schemas[mt])
-        types = {topic: mt for topic, (mt, _) in topics.items()}
-        for seq, (topic, tn, msg) in enumerate(_merged(topics)):
-            writer.add_message(
-                channels[topic],
-                log_time=tn,
-                data=_cdr(ts, msg, types[topic]),
-                publish_time=tn,
-                sequence=seq & 0xFFFFFFFF,
-            )
-        writer.finish()  # type: ignore[no-untyped-call]
+        write_mcap(fh, streams, profile="ros2", library="rina-logs")
 
 
 def _write_ros1(path: Path, s: LogStreams, kind: str) -> None:
+    from rosbags.rosbag1 import Writer as Writer1
+
     ts = get_typestore(Stores.ROS1_NOETIC)
     topics = _messages(ts, s, ros1=True)
     writer = Writer1(path)
