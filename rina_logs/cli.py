@@ -92,6 +92,10 @@ def _fail(line: str, debug: bool) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI and return its exit code; every error ends as one line on stderr (``--debug``: a traceback)."""
     os.environ.setdefault("RERUN_ANALYTICS", "0")  # never let the rerun SDK phone home
+    # No command renders with MuJoCo, and `import mujoco` otherwise loads an OpenGL backend: GLFW by default,
+    # whose loader starts a Python subprocess to read its library's version (≈ 0.08 s of CPU at every start
+    # of twin/replay, 0.2 s without bytecode). A MUJOCO_GL the user set is kept.
+    os.environ.setdefault("MUJOCO_GL", "disable")
     words = list(sys.argv[1:] if argv is None else argv)
     cmd = command_in(words)
     debug = "--debug" in (words[: words.index(cmd)] if cmd is not None else words)
