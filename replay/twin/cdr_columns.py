@@ -100,13 +100,24 @@ def _joint_states(
     return b.rows()
 
 
+def string_row(text: str) -> bytes:
+    """Return the CDR bytes of one std_msgs/String."""
+    b = CdrColumns(1)
+    b.string(text)
+    return b.rows()[0]
+
+
 def stream_rows(s: LogStreams) -> dict[str, list[bytes]]:
-    """Return topic -> its messages' CDR bytes for the high-rate streams of ``s`` (the writers' ``_messages``)."""
+    """Return topic -> its messages' CDR bytes for every stream of ``s`` but the metadata (as ``_messages``)."""
     wxyz_to_xyzw = [1, 2, 3, 0]
     out = {
         "/joint_states": _joint_states(s.joint_t_ns, list(s.joint_names), [s.q, s.dq, s.tau_meas]),
         "/joint_commands": _joint_states(s.cmd_t_ns, list(s.joint_names), [None, None, s.tau_cmd]),
     }
+    b = CdrColumns(len(s.cmd_vel_t_ns))  # geometry_msgs/Twist: linear, angular
+    b.column(s.cmd_lin, "<f8")
+    b.column(s.cmd_ang, "<f8")
+    out["/cmd_vel"] = b.rows()
     b = CdrColumns(len(s.imu_t_ns))
     b.header(s.imu_t_ns, "imu")
     b.column(np.asarray(s.imu_quat_wxyz)[:, wxyz_to_xyzw], "<f8")

@@ -29,16 +29,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from rosbags.typesys import Stores, get_typestore
 
 from rina_logs.errors import ConfigError, OutputExists
-from rina_logs.replay.twin.cdr_columns import stream_rows
+from rina_logs.replay.twin.cdr_columns import stream_rows, string_row
 from rina_logs.replay.twin.mcap_file import Stream, write_mcap
+from rina_logs.replay.twin.ros2_schemas import ros2_msgdef
 from rina_logs.run import JSONValue
 
 if TYPE_CHECKING:
     from rosbags.rosbag2 import StoragePlugin
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys.store import Typestore  # only the bag writers build message objects
 
 FORMATS: dict[str, str] = {
     "mcap": "bare MCAP file (ROS 2 CDR)",
@@ -291,17 +291,26 @@ def _messages(ts: Typestore, s: LogStreams, ros1: bool) -> dict[str, tuple[str, 
             t["std_msgs/msg/String"](data=json.dumps(s.metadata, sort_keys=True)),
         )
 
-    topics: dict[str, tuple[str, Iterator[Message]]] = {
-        METADATA_TOPIC: ("std_msgs/msg/String", metadata()),
-        "/joint_states": ("sensor_msgs/msg/JointState", joint_states()),
-        "/joint_commands": ("sensor_msgs/msg/JointState", joint_commands()),
-        "/imu": ("sensor_msgs/msg/Imu", imu()),
-        "/cmd_vel": ("geometry_msgs/msg/Twist", cmd_vel()),
+    makers = {
+        METADATA_TOPIC: metadata, "/joint_states": joint_states, "/joint_commands": joint_commands, "/imu": imu,
+        "/cmd_vel": cmd_vel, "/foot_contacts": contacts, "/ground_truth/odom": odom,
+    }  # fmt: skip
+    return {topic: (mt, makers[topic]()) for topic, mt in _topic_types(s).items()}
+
+
+def _topic_types(s: LogStreams) -> dict[str, str]:
+    """Return topic -> ROS 2 message type of every stream ``s`` has, in the order the logs list them."""
+    topics = {
+        METADATA_TOPIC: "std_msgs/msg/String",
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/joint_commands": "sensor_msgs/msg/JointState",
+        "/imu": "sensor_msgs/msg/Imu",
+        "/cmd_vel": "geometry_msgs/msg/Twist",
     }
     if s.contacts_t_ns is not None:
-        topics["/foot_contacts"] = ("std_msgs/msg/Float64MultiArray", contacts())
+        topics["/foot_contacts"] = "std_msgs/msg/Float64MultiArray"
     if s.odom_t_ns is not None:
-        topics["/ground_truth/odom"] = ("nav_msgs/msg/Odometry", odom())
+        topics["/ground_truth/odom"] = "nav_msgs/msg/Odometry"
     return topics
 
 
@@ -322,12 +331,12 @@ def _stamps(s: LogStreams) -> dict[str, IntArray | None]:
     """Return topic -> stamps of the streams that ``cdr_columns.stream_rows`` serialises."""
     return {
         "/joint_states": s.joint_t_ns, "/joint_commands": s.cmd_t_ns, "/imu": s.imu_t_ns,
-        "/foot_contacts": s.contacts_t_ns, "/ground_truth/odom": s.odom_t_ns,
+        "/cmd_vel": s.cmd_vel_t_ns, "/foot_contacts": s.contacts_t_ns, "/ground_truth/odom": s.odom_t_ns,
     }  # fmt: skip
 
 
 def _cdr_messages(ts: Typestore, s: LogStreams) -> dict[str, tuple[str, Iterator[Message]]]:
-    """Return :func:`_messages` (ROS 2) with the high-rate streams already serialised: (t_ns, CDR bytes) items.
+    """Return :func:`_messages` (ROS 2) with all streams but the metadata serialised: (t_ns, CDR bytes) items.
 
     ``cdr_columns.stream_rows`` builds a stream's messages as rows of one byte matrix (the bytes
     ``serialize_cdr`` gives, tests/twin/test_cdr_columns.py), instead of one message object and one
@@ -349,6 +358,7 @@ def _cdr(ts: Typestore, msg: Any, msgtype: str) -> bytes:
 
 def _write_ros2(bagdir: Path, s: LogStreams, storage: StoragePlugin) -> None:
     from rosbags.rosbag2 import Writer as Writer2
+    from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     topics = _cdr_messages(ts, s)
@@ -362,31 +372,26 @@ def _write_ros2(bagdir: Path, s: LogStreams, storage: StoragePlugin) -> None:
 def _write_mcap(path: Path, s: LogStreams) -> None:
     """Write a bare MCAP (ROS 2 profile, zstd chunks with CRCs, which rosbags' writer omits) with :mod:`mcap_file`.
 
-    The same bytes as the mcap library's writer fed message by message (tests/twin/test_mcap_file.py), without
-    its ≈ 10 µs of Python per message.
+    The same bytes as the mcap library's writer fed rosbags' messages one at a time (tests/twin/test_mcap_file.py),
+    without its ≈ 10 µs of Python per message, and without a typestore: the CDR bytes come from
+    ``cdr_columns``, the schema texts from ``ros2_schemas``.
     """
-    ts = get_typestore(Stores.ROS2_HUMBLE)
     rows = stream_rows(s)
     stamps = _stamps(s)
-    msgdefs: dict[str, bytes] = {}
-    streams: list[Stream] = []
-    for topic, (mt, messages) in _messages(ts, s, ros1=False).items():
-        if topic in rows:
-            t_ns, data = stamps[topic], rows[topic]
-        else:  # the low-rate streams (metadata, cmd_vel): a message object each
-            pairs = list(messages)
-            t_ns = np.array([tn for tn, _ in pairs], dtype=np.int64)
-            data = [bytes(ts.serialize_cdr(msg, mt)) for _, msg in pairs]
-        if mt not in msgdefs:
-            msgdefs[mt] = ts.generate_msgdef(mt, ros_version=2)[0].encode()
+    rows[METADATA_TOPIC] = [string_row(json.dumps(s.metadata, sort_keys=True))]
+    stamps[METADATA_TOPIC] = np.array([s.joint_t_ns[0] if len(s.joint_t_ns) else 0], dtype=np.int64)
+    streams = []
+    for topic, mt in _topic_types(s).items():
+        t_ns = stamps[topic]
         assert t_ns is not None
-        streams.append(Stream(topic=topic, schema_name=mt, schema_data=msgdefs[mt], log_ns=t_ns, data=data))
+        streams.append(Stream(topic, mt, ros2_msgdef(mt).encode(), t_ns, rows[topic]))
     with open(path, "wb") as fh:
         write_mcap(fh, streams, profile="ros2", library="rina-logs")
 
 
 def _write_ros1(path: Path, s: LogStreams, kind: str) -> None:
     from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
     topics = _messages(ts, s, ros1=True)

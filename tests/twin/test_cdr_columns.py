@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from rina_logs.replay.twin.cdr_columns import CdrColumns, stream_rows
+from rina_logs.replay.twin.cdr_columns import CdrColumns, stream_rows, string_row
 from rina_logs.replay.twin.scenarios import get_scenario
 from rina_logs.replay.twin.sim import simulate
 from rina_logs.replay.twin.writers import _messages
@@ -22,12 +22,19 @@ def test_every_message_of_every_high_rate_stream_is_serialize_cdr(streams) -> No
     ts = get_typestore(Stores.ROS2_HUMBLE)
     topics = _messages(ts, streams, ros1=False)
     rows = stream_rows(streams)
-    assert set(rows) == {"/joint_states", "/joint_commands", "/imu", "/foot_contacts", "/ground_truth/odom"}
+    assert set(rows) == {"/joint_states", "/joint_commands", "/imu", "/cmd_vel", "/foot_contacts", "/ground_truth/odom"}
     for topic, fast in rows.items():
         msgtype, messages = topics[topic]
         ref = [bytes(ts.serialize_cdr(msg, msgtype)) for _, msg in messages]
-        assert len(fast) == len(ref) == 150, topic
+        assert len(fast) == len(ref) == (15 if topic == "/cmd_vel" else 150), topic  # cmd_vel at 50 Hz
         assert fast == ref, topic
+
+
+def test_a_string_message_is_serialize_cdr() -> None:
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    for text in ["", "a", "abcd", '{"k": [1, 2], "name": "7.5lb-FL"}', "\u00e9t\u00e9 \u2603"]:
+        msg = ts.types["std_msgs/msg/String"](data=text)
+        assert string_row(text) == bytes(ts.serialize_cdr(msg, "std_msgs/msg/String")), text
 
 
 def test_odd_values_keep_their_bits_and_strings_pad_to_four() -> None:

@@ -13,9 +13,16 @@ from rosbags.typesys import Stores, get_typestore
 
 from rina_logs.errors import ConfigError
 from rina_logs.replay.twin.mcap_file import Stream, write_mcap
+from rina_logs.replay.twin.ros2_schemas import FIELDS, ros2_msgdef
 from rina_logs.replay.twin.scenarios import get_scenario
 from rina_logs.replay.twin.sim import simulate
-from rina_logs.replay.twin.writers import LogStreams, _cdr, _cdr_messages, _merged, write_log
+from rina_logs.replay.twin.writers import LogStreams, _merged, _messages, write_log
+
+
+@pytest.mark.parametrize("msgtype", sorted(FIELDS))
+def test_schema_texts_are_rosbags_humble_msgdefs(msgtype: str) -> None:
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    assert ros2_msgdef(msgtype) == ts.generate_msgdef(msgtype, ros_version=2)[0]
 
 
 def library_bytes(streams: list[Stream], chunk_size: int = 1024 * 1024) -> bytes:
@@ -58,7 +65,7 @@ def twin_streams() -> LogStreams:
 def test_a_twin_log_is_the_library_writers_file(twin_streams: LogStreams, tmp_path: Path) -> None:
     out = write_log(tmp_path / "twin.mcap", twin_streams)
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    topics = _cdr_messages(ts, twin_streams)  # what the twin wrote message by message before mcap_file
+    topics = _messages(ts, twin_streams, ros1=False)  # rosbags' message objects, one at a time
     fh = io.BytesIO()
     writer = Writer(fh, compression=CompressionType.ZSTD)
     writer.start(profile="ros2", library="rina-logs")
@@ -70,7 +77,7 @@ def test_a_twin_log_is_the_library_writers_file(twin_streams: LogStreams, tmp_pa
         channels[topic] = writer.register_channel(topic, "cdr", schemas[mt])
     types = {topic: mt for topic, (mt, _) in topics.items()}
     for seq, (topic, tn, msg) in enumerate(_merged(topics)):
-        writer.add_message(channels[topic], tn, _cdr(ts, msg, types[topic]), tn, seq & 0xFFFFFFFF)
+        writer.add_message(channels[topic], tn, bytes(ts.serialize_cdr(msg, types[topic])), tn, seq & 0xFFFFFFFF)
     writer.finish()  # type: ignore[no-untyped-call]
     assert out.read_bytes() == fh.getvalue()
     with open(out, "rb") as f:
@@ -82,8 +89,8 @@ def test_a_twin_log_is_the_library_writers_file(twin_streams: LogStreams, tmp_pa
 def test_chunks_split_where_the_library_splits_them(twin_streams: LogStreams, chunk_size: int) -> None:
     ts = get_typestore(Stores.ROS2_HUMBLE)
     streams = []
-    for topic, (mt, messages) in _cdr_messages(ts, twin_streams).items():
-        pairs = [(tn, _cdr(ts, msg, mt)) for tn, msg in messages]
+    for topic, (mt, messages) in _messages(ts, twin_streams, ros1=False).items():
+        pairs = [(tn, bytes(ts.serialize_cdr(msg, mt))) for tn, msg in messages]
         data = [d for _, d in pairs]
         streams.append(Stream(topic, mt, ts.generate_msgdef(mt, ros_version=2)[0].encode(),
                               np.array([t for t, _ in pairs], dtype=np.int64), data))  # fmt: skip

@@ -103,8 +103,7 @@ _LOADED_PROBE = """
 import sys
 from rina_logs.cli import main
 code = main(sys.argv[1:])
-heavy = ("pandas", "pyarrow", "torch", "scipy.signal", "rosbags.rosbag1", "rosbags.rosbag2", "lcm", "mcap.writer",
-         "glfw", "OpenGL")
+heavy = ("pandas", "pyarrow", "torch", "scipy.signal", "rosbags", "lcm", "mcap", "glfw", "OpenGL")
 print("LOADED", " ".join(m for m in heavy if m in sys.modules))
 sys.exit(code)
 """
@@ -113,8 +112,8 @@ sys.exit(code)
 def test_run_without_a_compensator_starts_without_the_models_or_pandas(tmp_path: Path) -> None:
     # the whole command's speed (benchmarks/twin_command_speed.py) counts its start-up: a plain twin run imports
     # neither the compensators (models, diagnosis: torch, scipy.signal) nor the Run's pandas / pyarrow, nor the
-    # writers of other formats than its --out (rosbags' bag writers, LCM, the mcap library's writer), nor an
-    # OpenGL backend for MuJoCo (GLFW starts a Python subprocess at import)
+    # writers of the formats it does not write (rosbags, LCM), nor the mcap library or a typestore (mcap_file
+    # writes the MCAP), nor an OpenGL backend for MuJoCo (GLFW starts a Python subprocess at import)
     out = tmp_path / "x.mcap"
     args = ["twin", "run", "--scenario", "mount", "--duration", "0.02", "--no-progress", "--out", str(out)]
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # the CLI's own default, not the caller's
