@@ -57,7 +57,7 @@ def export_revision(rev: str, folder: Path) -> Path:
     return pkg
 
 
-def bytecode_env(condition: str, folder: Path) -> dict[str, str | None]:
+def bytecode_env(condition: str, folder: Path, code: str = "current") -> dict[str, str | None]:
     """Return the child's environment changes for a bytecode ``condition``: ``warm`` or ``cold`` (None = unset).
 
     Both keep Python's bytecode in a folder of their own (``PYTHONPYCACHEPREFIX``), so that the result does not
@@ -65,8 +65,13 @@ def bytecode_env(condition: str, folder: Path) -> dict[str, str | None]:
     writes nothing (every start compiles every module from source, as in a venv installed without bytecode and run
     with ``PYTHONDONTWRITEBYTECODE=1``); ``warm`` may write, and :func:`main` fills it with one short run first
     (as a user has it: pip compiles site-packages at install, Python writes the project's bytecode on first use).
+
+    The folder is one per condition and ``code`` (the current code or ``--against``'s), so that neither reads the
+    other's bytecode. (Until 2026-12-17 the condition check saw the folder's name, ``cold-current``, so a cold
+    child wrote its bytecode and only the first cold run of each code was cold: right with ``--repeat 1``,
+    warm for the later runs of a ``--repeat``.)
     """
-    prefix = folder / f"pycache-{condition}"
+    prefix = folder / f"pycache-{condition}-{code}"
     prefix.mkdir(parents=True, exist_ok=True)
     return {"PYTHONPYCACHEPREFIX": str(prefix), "PYTHONDONTWRITEBYTECODE": "1" if condition == "cold" else None}
 
@@ -159,7 +164,7 @@ def main() -> None:
         codes = {"current": None} | ({"against": old_code} if old_code is not None else {})
         for condition in conditions:
             for name, code in codes.items():  # the caches of each code apart: both see the same condition
-                env = bytecode_env(f"{condition}-{name}", Path(tmp))
+                env = bytecode_env(condition, Path(tmp), name)
                 if condition == "warm":  # fill Python's bytecode and numba's kernel caches once
                     for preset in args.presets:
                         run_command(preset, 0.2, Path(tmp), cpu, code, env)
@@ -169,7 +174,7 @@ def main() -> None:
                 runs: dict[str, list[dict[str, float]]] = {name: [] for name in codes}
                 for _ in range(args.repeat):  # alternate: both codes see the same load
                     for name, code in codes.items():
-                        env = bytecode_env(f"{condition}-{name}", Path(tmp))
+                        env = bytecode_env(condition, Path(tmp), name)
                         runs[name].append(run_command(preset, args.duration, Path(tmp), cpu, code, env))
                 best = min(runs["current"], key=lambda r: r["cpu_s"])
                 figures: dict[str, object] = {
