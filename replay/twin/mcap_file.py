@@ -53,11 +53,13 @@ class Stream:
 
 
 def _string(text: str) -> bytes:
+    """Return ``text`` as an MCAP string: uint32 byte length, then the UTF-8 bytes."""
     raw = text.encode()
     return struct.pack("<I", len(raw)) + raw
 
 
 def _record(op: int, body: bytes) -> bytes:
+    """Return one MCAP record: opcode, uint64 body length, body."""
     return struct.pack("<BQ", op, len(body)) + body
 
 
