@@ -128,14 +128,6 @@ def write_mcap(
     flat = [d for s in streams for d in s.data]
     data = [flat[j] for j in order.tolist()]
     sizes = np.fromiter(map(len, data), dtype=np.int64, count=n)
-    frames = np.zeros(n, dtype=_FRAME)
-    frames["op"] = MESSAGE
-    frames["len"] = sizes + (_FRAME_BYTES - 9)
-    frames["ch"] = which + 1
-    frames["seq"] = np.arange(n, dtype=np.int64) & 0xFFFFFFFF
-    frames["log"] = log
-    frames["pub"] = log
-    raw = frames.tobytes()
     ends = np.cumsum(sizes + _FRAME_BYTES)  # where each message record ends in the run of all of them
 
     chunk_indexes: list[bytes] = []
@@ -145,9 +137,16 @@ def write_mcap(
         # the library closes a chunk after the first message that takes it over chunk_size
         over = int(np.searchsorted(ends, chunk_size + base - len(prefix), side="right"))
         stop = min(max(over, start) + 1, n)
+        frames = np.zeros(stop - start, dtype=_FRAME)  # per chunk: a long run's framing is never all in memory
+        frames["op"] = MESSAGE
+        frames["len"] = sizes[start:stop] + (_FRAME_BYTES - 9)
+        frames["ch"] = which[start:stop] + 1
+        frames["seq"] = np.arange(start, stop, dtype=np.int64) & 0xFFFFFFFF
+        frames["log"] = frames["pub"] = log[start:stop]
+        raw = frames.tobytes()
         parts = [prefix]
-        for i in range(start, stop):
-            parts += (raw[i * _FRAME_BYTES : (i + 1) * _FRAME_BYTES], data[i])
+        for i in range(stop - start):
+            parts += (raw[i * _FRAME_BYTES : (i + 1) * _FRAME_BYTES], data[start + i])
         chunk = b"".join(parts)
         t0, t1 = int(log[start:stop].min()), int(log[start:stop].max())
         packed = zstandard.compress(chunk)
