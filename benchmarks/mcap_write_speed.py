@@ -1,12 +1,12 @@
 """Print JSON: CPU time to write a twin log as MCAP, bulk (``replay/twin/mcap_file.py``) against the mcap library.
 
-    .venv/bin/python benchmarks/mcap_write_speed.py [--duration 60] [--repeat 3]
+    .venv/bin/python benchmarks/mcap_write_speed.py [--duration 60] [--twin go1] [--repeat 3]
 
-Simulates one go1 ``mount`` log of ``--duration`` s, then, alternating in this process, writes its streams as a
-bare MCAP with the twin's writer (``writers._write_mcap``: CDR columns, schema texts, ``mcap_file.write_mcap``)
-and with the way it wrote them before (rosbags' typestore and ``serialize_cdr`` for the low-rate streams, the
-mcap library's ``Writer.add_message`` once per message), and reports the least CPU time of each, their ratio and
-whether the two files are byte for byte the same.
+Simulates one ``mount`` log of ``--duration`` s with twin preset ``--twin``, then, alternating in this process,
+writes its streams as a bare MCAP with the twin's writer (``writers._write_mcap``: CDR columns, schema texts,
+``mcap_file.write_mcap``) and with the way it wrote them before (rosbags' typestore and ``serialize_cdr`` for the
+low-rate streams, the mcap library's ``Writer.add_message`` once per message), and reports the least CPU time of
+each, their ratio and whether the two files are byte for byte the same.
 """
 
 from __future__ import annotations
@@ -61,9 +61,10 @@ def main() -> None:
     """Run the benchmark and print its JSON."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds of the log (default 60)")
+    parser.add_argument("--twin", default="go1", help="twin preset of the simulated log (default go1)")
     parser.add_argument("--repeat", type=int, default=3, help="writes of each kind; the least CPU time is kept")
     args = parser.parse_args()
-    streams = simulate(get_scenario("mount").with_overrides(twin="go1"), duration=args.duration).streams()
+    streams = simulate(get_scenario("mount").with_overrides(twin=args.twin), duration=args.duration).streams()
     get_typestore(Stores.ROS2_HUMBLE)  # the typestore's import and build out of the first timing
     times: dict[str, list[float]] = {"bulk": [], "library": []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -80,7 +81,8 @@ def main() -> None:
         messages = summary.statistics.message_count if summary and summary.statistics else None
     bulk, library = min(times["bulk"]), min(times["library"])
     print(json.dumps({
-        "benchmark": "mcap_write_speed", "simulated_s": args.duration, "messages": messages, "bytes": size,
+        "benchmark": "mcap_write_speed", "twin": args.twin, "simulated_s": args.duration, "messages": messages,
+        "bytes": size,
         "bulk_cpu_s": round(bulk, 3), "library_cpu_s": round(library, 3),
         "ratio_bulk_vs_library": round(bulk / library, 3), "identical_bytes": identical,
         "load_average_1min": round(os.getloadavg()[0], 2),
