@@ -93,6 +93,7 @@ PARAMETER_OPTIONS: dict[str, str] = {
     "where": "--where",
     "catalog": "RUN paths or --catalog FILE",
     "drop_at": "--drop-at",
+    "feed": "compare --feed",
     "lcm_types": "--lcm-types",
     "effect": "--effect",
     "payload": "rina-logs import --payload LABEL",
