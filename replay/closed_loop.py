@@ -30,7 +30,7 @@ import numpy as np
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import AdaptationConfig, FloatArray, OnlineAdapter
 from rina_logs.replay.open_loop import ResidualModel
-from rina_logs.replay.twin.compensator import SUPPORT_AXES, WRENCH_SMOOTHING_S
+from rina_logs.replay.twin.compensator import WrenchFeed
 from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.run import JSONValue, Run, RunMeta, StageInfo, columns, make_run
 from rina_logs.spatial import quat_to_matrix
@@ -57,8 +57,8 @@ def features_from_obs(spec: str, obs: ControllerObs, a_ex: FloatArray, a_ex_prev
     return np.concatenate([np.asarray(p, dtype=np.float64) for p in parts])
 
 
-class _ModelCompensator:
-    """Shared state of the learned compensators: previous a_ex and previous ŷ."""
+class _ModelCompensator(WrenchFeed):
+    """Shared state of the learned compensators: previous a_ex and previous ŷ; ŷ fed as a trunk wrench by default."""
 
     name: str
 
@@ -68,10 +68,6 @@ class _ModelCompensator:
                               f"{', '.join(CLOSED_LOOP_FEATURES)}")  # fmt: skip
         self.model = model
         self.name = name
-        # how ŷ reaches the robot (replay.twin.compensator): the stance legs' share as a trunk wrench by default
-        self.feed = "mpc"
-        self.feed_smoothing_s = WRENCH_SMOOTHING_S
-        self.feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
         self._a_ex_prev: FloatArray | None = None
         self._yhat_prev = np.zeros(12)
 
@@ -158,7 +154,7 @@ class RecordingCompensator:
 
     @property
     def feed(self) -> str:
-        """Return how the wrapped compensator's ŷ reaches the robot ("torque", "contact", or "mpc": as a wrench)."""
+        """Return how the wrapped compensator's ŷ reaches the robot ("torque", or "mpc": as a wrench)."""
         return str(getattr(self.inner, "feed", "torque"))
 
     @property

@@ -333,7 +333,6 @@ def plan_trials(
     if not methods or not seeds:
         raise ConfigError("compare needs at least one method and one seed")
     with_feed(None, feed)  # an unknown feed fails here, before any simulation
-
     return [
         Trial(c, terr, m, s, profile, realism, duration, feed)
         for terr in terrains

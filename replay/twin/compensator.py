@@ -51,6 +51,14 @@ WRENCH_SMOOTHING_S = 0.3
 SUPPORT_AXES: tuple[float, ...] = (0.0, 0.0, 1.0, 1.0, 1.0, 0.0)
 
 
+class WrenchFeed:
+    """Mixin of a compensator whose stance legs' ŷ reaches the controller as a trunk wrench (the "mpc" feed)."""
+
+    feed: str = "mpc"
+    feed_smoothing_s: float = WRENCH_SMOOTHING_S
+    feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
+
+
 class NoCompensation:
     """The uncompensated controller: ŷ = 0."""
 

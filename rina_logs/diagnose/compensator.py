@@ -23,7 +23,7 @@ from rina_logs.diagnose.augment import ModelEffect, load_params
 from rina_logs.diagnose.effects import EFFECTS
 from rina_logs.errors import ConfigError
 from rina_logs.estimation.config import EstimateConfig
-from rina_logs.replay.twin.compensator import SUPPORT_AXES, WRENCH_SMOOTHING_S
+from rina_logs.replay.twin.compensator import WrenchFeed
 from rina_logs.robots.model import RobotModel, load_robot
 from rina_logs.run import LEGS
 
@@ -35,16 +35,12 @@ INERTIAL = ("payload", "link_mass")
 STANCE_HEIGHT_M = 0.015  # without foot sensors: a foot within this height of the lowest foot is taken to be in stance
 
 
-class PhysicsCompensator:
-    """Feed-forward from a diagnosis' params JSON (see the module docstring)."""
+class PhysicsCompensator(WrenchFeed):
+    """Feed-forward from a diagnosis' params JSON (see the module docstring); in the twin's loop fed as a wrench."""
 
     name = "physics"
 
     def __init__(self, params_path: str | Path) -> None:
-        # in the twin's loop the stance legs' share reaches the controller as a trunk wrench, as the learned ones'
-        self.feed = "mpc"
-        self.feed_smoothing_s = WRENCH_SMOOTHING_S
-        self.feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
         p = Path(params_path)
         doc, self.effects = load_params(p)
         self.scale = np.ones(12)
