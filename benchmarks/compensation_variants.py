@@ -88,8 +88,14 @@ def main(argv: list[str] | None = None) -> int:
         try:
             start = time.perf_counter()
             r = run_trial(
-                Trial(args.condition, "concrete", MethodSpec(spec, factories), args.seed, duration=args.duration,
-                      feed=feed_kind or None),
+                Trial(
+                    args.condition,
+                    "concrete",
+                    MethodSpec(spec, factories),
+                    args.seed,
+                    duration=args.duration,
+                    feed=feed_kind or None,
+                ),
                 config,
             )
         finally:

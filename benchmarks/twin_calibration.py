@@ -59,6 +59,39 @@ def variant_preset(base: str, controller: dict[str, object], estimate: dict[str,
     return name
 
 
+def variant_terrain(solref: tuple[float, float] | None) -> str:
+    """Register (in this process) concrete with contact ``solref`` (time constant s, damping ratio); return its name."""
+    import dataclasses
+
+    from rina_logs.replay.twin.terrain import TERRAINS
+
+    if solref is None:
+        return "concrete"
+    name = f"concrete-{solref[0]:g}-{solref[1]:g}"
+    TERRAINS[name] = dataclasses.replace(TERRAINS["concrete"], name=name, solref=solref)
+    return name
+
+
+def margins(log: object) -> dict[str, float]:
+    """Return how near a run came to falling: largest |roll| / |pitch| (rad), lowest trunk height (m), and the 99th
+    percentile of the commanded joint torque over the joint's limit (largest over the 12 joints), after 1 s."""
+    from rina_logs.orientation import rotation_matrices
+    from rina_logs.replay.twin.controller_config import ControllerConfig
+
+    t, quat, pos, tau = log.t, log.gt_quat, log.gt_pos, log.tau_cmd  # type: ignore[attr-defined]
+    keep = t > 1.0
+    rot = rotation_matrices(quat[keep])
+    roll, pitch = np.arctan2(rot[:, 2, 1], rot[:, 2, 2]), np.arcsin(np.clip(-rot[:, 2, 0], -1.0, 1.0))
+    limit = np.tile(np.asarray(ControllerConfig().tau_max, dtype=float), 4)
+    return {
+        "max_tilt_rad": float(max(np.max(np.abs(roll)), np.max(np.abs(pitch)))) if keep.any() else float("nan"),
+        "min_height_m": float(np.min(pos[keep, 2])) if keep.any() else float("nan"),
+        "torque_p99_of_limit": float(np.max(np.percentile(np.abs(tau[keep]) / limit, 99, axis=0)))
+        if keep.any()
+        else float("nan"),
+    }
+
+
 def _value(text: str) -> object:
     """Return ``text`` as JSON if it parses (numbers, lists, booleans), else as the string."""
     try:
@@ -68,17 +101,20 @@ def _value(text: str) -> object:
     return tuple(value) if isinstance(value, list) else value
 
 
-def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float]]) -> dict[str, object]:
-    """Return the measured errors of one uncompensated run (condition, seed, duration, preset, overrides)."""
+RunArgs = tuple[str, int, float, str, dict[str, object], dict[str, float], tuple[float, float] | None]
+
+
+def run_one(args: RunArgs) -> dict[str, object]:
+    """Return the measured errors of one uncompensated run (condition, seed, duration, preset, overrides, contact)."""
     from rina_logs.replay.twin.scenarios import Scenario
     from rina_logs.replay.twin.sim import simulate
 
-    condition, seed, duration, base, ctrl, est_over = args
+    condition, seed, duration, base, ctrl, est_over, solref = args
     preset = variant_preset(base, ctrl, est_over)
+    terrain = variant_terrain(solref)
     start = time.perf_counter()
-    log = simulate(
-        Scenario(f"calib-{condition}", payload=condition, twin=preset, seed=seed), duration=duration, seed=seed
-    )
+    scenario = Scenario(f"calib-{condition}", payload=condition, terrain=terrain, twin=preset, seed=seed)
+    log = simulate(scenario, duration=duration, seed=seed)
     truth, est, cmd = log.paper_rmse(reference="truth"), log.paper_rmse(reference="estimate"), log.tracking_rmse()
     lin_axes, ang_axes = log.paper_axis_rmse(reference="truth")
     return {
@@ -96,6 +132,7 @@ def run_one(args: tuple[str, int, float, str, dict[str, object], dict[str, float
         "yaw_rate_cmd_axis": cmd.angular,
         "linear_xyz": [round(float(v), 5) for v in lin_axes],  # per axis, against the truth
         "angular_rpy": [round(float(v), 5) for v in ang_axes],
+        **margins(log),
         "wall_s": time.perf_counter() - start,
     }
 
@@ -104,6 +141,7 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
     """Return one row per condition: seed means of every figure, falls counted, cost over 0 lb, Table I."""
     out: list[dict[str, object]] = []
     keys = ("linear", "angular", "linear_est", "angular_est", "linear_cmd_axes", "yaw_rate_cmd_axis")
+    worst = {"max_tilt_rad": max, "min_height_m": min, "torque_p99_of_limit": max}
     for c in conditions:
         mine = [r for r in rows if r["condition"] == c]
         row: dict[str, object] = {
@@ -114,6 +152,8 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
         }
         for k in keys:
             row[k] = float(np.mean([float(r[k]) for r in mine]))  # type: ignore[arg-type]
+        for k, pick in worst.items():  # the worst seed: how near the condition came to a fall
+            row[k] = float(pick(float(r[k]) for r in mine))  # type: ignore[arg-type]
         paper = TABLE_I_WBIC.get(c)
         row["paper_linear"], row["paper_angular"] = paper if paper else (None, None)
         out.append(row)
@@ -146,9 +186,13 @@ def verdicts(table: list[dict[str, object]]) -> list[str]:
         est = float(by["7.5lb-FL"]["cost_linear_est"])  # type: ignore[arg-type]
         check("7.5 lb FL linear cost vs the robot's estimate", est, *TARGETS["cost_fl"], "")
     if "10lb-FL" in by:
+        from rina_logs.replay.twin.sim import FALL_TILT_SUSTAINED
+
         r = by["10lb-FL"]
         lines.append(
-            f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s "  # type: ignore[arg-type]
+            f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s, "  # type: ignore[arg-type]
+            f"tilt up to {float(r['max_tilt_rad']):.2f} rad (a fall: {FALL_TILT_SUSTAINED} rad held), "  # type: ignore[arg-type]
+            f"torque p99 {float(r['torque_p99_of_limit']) * 100:.0f} % of the limit "  # type: ignore[arg-type]
             f"(real robot: all methods failed)"
         )
     return lines
@@ -163,6 +207,8 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
         return f"{float(v) * 100:+.0f} %" if pct else f"{float(v):.3f}"  # type: ignore[arg-type]
 
     changed = {**meta.get("controller_overrides", {}), **meta.get("estimate_overrides", {})}  # type: ignore[dict-item]
+    if meta.get("contact_solref"):
+        changed["contact solref"] = meta["contact_solref"]
     with_changes = f" with {changed}" if changed else ""
     out = [
         f"Twin calibration (preset `{meta['preset']}`{with_changes}, indoor profile, first {meta['duration']} s, "
@@ -171,15 +217,16 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
         "Table I = real Go1 under WBIC.",
         "",
         "| payload | lin truth | lin est | ang truth | ang est | cmd-axes lin | falls | lin cost (truth) "
-        "| lin cost (est) | Table I lin | Table I ang | Table I cost |",
-        "|" + "---|" * 12,
+        "| lin cost (est) | Table I lin | Table I ang | Table I cost | max tilt | torque p99 / limit |",
+        "|" + "---|" * 14,
     ]
     for r in table:
         out.append(
             f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
             f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
             f"{f(r.get('cost_linear'), True)} | {f(r.get('cost_linear_est'), True)} | {f(r['paper_linear'])} | "
-            f"{f(r['paper_angular'])} | {f(r.get('paper_cost_linear'), True)} |"
+            f"{f(r['paper_angular'])} | {f(r.get('paper_cost_linear'), True)} | {f(r['max_tilt_rad'])} rad | "
+            f"{float(r['torque_p99_of_limit']) * 100:.0f} % |"  # type: ignore[arg-type]
         )
     return "\n".join([*out, "", *(f"- {line}" for line in lines), ""])
 
@@ -207,10 +254,24 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="change the estimate error model, e.g. sigma=0.03",
     )
+    ap.add_argument(
+        "--contact",
+        metavar="TIMECONST,DAMPRATIO",
+        help="run on concrete with this MuJoCo contact solref instead of (0.02, 1.0), e.g. 0.02,0.3 (a bouncier foot)",
+    )
     args = ap.parse_args(argv)
+    solref: tuple[float, float] | None = None
+    if args.contact:
+        try:
+            tc, zeta = (float(v) for v in args.contact.split(","))
+        except ValueError:
+            ap.error(f"--contact: expected TIMECONST,DAMPRATIO (two numbers), got {args.contact!r}")
+        if not (tc > 0 and zeta > 0):
+            ap.error(f"--contact: both numbers must be positive, got {args.contact!r}")
+        solref = (tc, zeta)
     ctrl = {k: _value(v) for k, _, v in (item.partition("=") for item in args.set)}
     est = {k: float(v) for k, _, v in (item.partition("=") for item in args.estimate)}
-    work = [(c, s, args.duration, args.preset, ctrl, est) for c in args.conditions for s in args.seeds]
+    work = [(c, s, args.duration, args.preset, ctrl, est, solref) for c in args.conditions for s in args.seeds]
     start = time.perf_counter()
     from rina_logs.execution import TasksFailed, map_values
 
@@ -224,6 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         "preset": args.preset,
         "controller_overrides": ctrl,
         "estimate_overrides": est,
+        "contact_solref": None if solref is None else list(solref),
         "duration": args.duration,
         "seeds": args.seeds,
         "wall_s": round(time.perf_counter() - start, 1),

@@ -22,7 +22,7 @@ def _calibration() -> ModuleType:
 @pytest.mark.slow
 def test_unloaded_go1_twin_errors_are_of_the_real_robots_size() -> None:
     cal = _calibration()
-    row = cal.run_one(("0lb", 0, 20.0, "go1", {}, {}))
+    row = cal.run_one(("0lb", 0, 20.0, "go1", {}, {}, None))
     assert not row["fell"]
     # measured 0.082 m/s / 0.200 rad/s (benchmarks/twin_calibration.py, seed 0); the real Go1: 0.091 / 0.398
     assert 0.07 <= row["linear"] <= 0.12
@@ -32,14 +32,48 @@ def test_unloaded_go1_twin_errors_are_of_the_real_robots_size() -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="go1 twin: three-axis angular 0.200 rad/s at 0 lb, target 0.3-0.5")
 def test_unloaded_go1_twin_angular_error_is_of_the_real_robots_size() -> None:
-    row = _calibration().run_one(("0lb", 0, 20.0, "go1", {}, {}))
+    row = _calibration().run_one(("0lb", 0, 20.0, "go1", {}, {}, None))
     assert 0.3 <= row["angular"] <= 0.5
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="go1 twin: 7.5 lb FL costs +63 % linear (three-axis), target +30-60 %")
+@pytest.mark.xfail(strict=True, reason="go1 twin, seed 0: 7.5 lb FL costs +63 % (seeds 0-2: +59.8 %), target +30-60 %")
 def test_off_centre_payload_costs_what_it_costs_the_real_robot() -> None:
     cal = _calibration()
-    rows = [cal.run_one((c, 0, 20.0, "go1", {}, {})) for c in ("0lb", "7.5lb-FL")]
+    rows = [cal.run_one((c, 0, 20.0, "go1", {}, {}, None)) for c in ("0lb", "7.5lb-FL")]
     table = cal.summarise(rows, ["0lb", "7.5lb-FL"])
     assert 0.30 <= table[1]["cost_linear"] <= 0.60
+
+
+def test_margins_report_the_largest_tilt_lowest_height_and_torque_share_after_the_first_second() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    cal = _calibration()
+    t = np.arange(0.0, 3.0, 0.002)
+    roll = np.where(t > 1.0, 0.3 * np.sin(2 * np.pi * t), 0.9)  # the 0.9 rad before 1 s is skipped
+    quat = np.stack([np.cos(roll / 2), np.sin(roll / 2), 0 * t, 0 * t], axis=1)
+    pos = np.stack([0 * t, 0 * t, np.where(t > 1.0, 0.27, 0.05)], axis=1)
+    tau = np.zeros((t.size, 12))
+    tau[:, 2] = np.where(t > 1.0, 0.5 * 35.55, 35.55)  # FR calf at half its limit after 1 s
+    m = cal.margins(SimpleNamespace(t=t, gt_quat=quat, gt_pos=pos, tau_cmd=tau))
+    assert abs(m["max_tilt_rad"] - 0.3) < 1e-3
+    assert m["min_height_m"] == 0.27
+    assert abs(m["torque_p99_of_limit"] - 0.5) < 1e-9
+
+
+def test_contact_option_registers_a_concrete_variant_and_refuses_bad_values(capsys: pytest.CaptureFixture[str]) -> None:
+    cal = _calibration()
+    from rina_logs.replay.twin.terrain import TERRAINS
+
+    name = cal.variant_terrain((0.02, 0.3))
+    try:
+        assert TERRAINS[name].solref == (0.02, 0.3) and TERRAINS[name].friction == TERRAINS["concrete"].friction
+    finally:
+        TERRAINS.pop(name)  # the registry is the process's: leave it as the other tests know it
+    assert cal.variant_terrain(None) == "concrete"
+    with pytest.raises(SystemExit) as err:
+        cal.main(["--contact", "0.02"])
+    assert err.value.code == 2
+    assert "--contact: expected TIMECONST,DAMPRATIO" in capsys.readouterr().err
