@@ -89,12 +89,41 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 
+class _ApiAndPackage:
+    """An API function that also answers for its same-named subpackage's attributes.
+
+    ``import rina_logs.replay.compare as c`` looks ``replay`` up on this package and ``compare`` on what it finds;
+    without this, the function had no ``compare`` and the import failed. Calling it calls the function; its
+    ``__doc__``, ``__wrapped__`` (so ``inspect.signature`` and ``help`` show the function's) and ``__module__`` are
+    the function's; any other attribute is the subpackage's, imported on first use.
+    """
+
+    def __init__(self, func: Any, package: str) -> None:
+        import functools
+
+        functools.update_wrapper(self, func)
+        self._package = package
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.__wrapped__(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(importlib.import_module(self._package), name)
+
+    def __repr__(self) -> str:
+        return repr(self.__wrapped__)
+
+
 def __getattr__(name: str) -> Any:
     """Return the public name ``name``, importing its module on first use."""
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'rina_logs' has no attribute {name!r}")
     value = getattr(importlib.import_module(module), name)
+    if name in _SHADOWED:
+        value = _ApiAndPackage(value, f"{__name__}.{name}")
     globals()[name] = value  # later look-ups skip __getattr__
     return value
 

@@ -167,3 +167,27 @@ def test_api_names_survive_same_named_subpackages() -> None:
     from rina_logs.replay.open_loop import replay_run  # the subpackages still import as before
 
     assert callable(replay_run)
+
+
+def test_subpackages_import_with_as_beside_their_api_functions() -> None:
+    # ``import a.b.c as x`` looks b up on a and c on b: b is the API function here, so it must answer for c too
+    code = (
+        "import inspect\n"
+        "import rina_logs.replay.twin.presets as p\n"
+        "import rina_logs.diagnose.pipeline as d\n"
+        "import rina_logs as rl\n"
+        "assert p.__name__ == 'rina_logs.replay.twin.presets' and d.__name__ == 'rina_logs.diagnose.pipeline'\n"
+        "assert rl.replay.__module__ == 'rina_logs._api' and 'models' in inspect.signature(rl.replay).parameters\n"
+        "assert rl.diagnose.__doc__ and callable(rl.diagnose)\n"
+        "try:\n"
+        "    rl.replay.no_such_name\n"
+        "except AttributeError as err:\n"
+        "    assert 'no_such_name' in str(err)\n"
+        "else:\n"
+        "    raise SystemExit('no AttributeError')\n"
+    )
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
