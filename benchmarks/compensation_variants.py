@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--condition", default="7.5lb-FL")
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--terrain", default="concrete", help="concrete, dirt, gravel, grass")
+    ap.add_argument("--profile", default="indoor", help="command profile: indoor (Table I), outdoor (Table II)")
     ap.add_argument("--models", default="outputs/ra_go1", help="folder that M/ in a spec stands for")
     ap.add_argument("variants", nargs="+")
     args = ap.parse_args(argv)
@@ -90,9 +92,10 @@ def main(argv: list[str] | None = None) -> int:
             r = run_trial(
                 Trial(
                     args.condition,
-                    "concrete",
+                    args.terrain,
                     MethodSpec(spec, factories),
                     args.seed,
+                    profile=args.profile,
                     duration=args.duration,
                     feed=feed_kind or None,
                 ),
@@ -103,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             compensators.build_compensator = build
         row = {
             "variant": name, "spec": spec, "probe": probe, "feed": feed, "adaptation": overrides,
-            "condition": args.condition,
+            "condition": args.condition, "terrain": args.terrain, "seed": args.seed,
             "lin3": r.extra.get("paper_linear"), "ang3": r.extra.get("paper_angular"),
             "lin3_est": r.extra.get("paper_linear_est"), "lin_xy": r.linear, "lin_axes": r.linear_axes,
             "ang_axes": r.angular_axes, "residual_rms": r.residual_rmse, "fell_at": r.fell_at, "error": r.error,

@@ -119,10 +119,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         _fail(f"error: {describe_os_error(err)}", debug)
         return EXIT_BAD_INPUT
     except Exception as err:
+        if _from_interrupt(err):  # Ctrl-C inside a compiled kernel's call: numba reports it as a SystemError
+            _fail("error: interrupted", debug)
+            return EXIT_INTERRUPTED
         first = str(err).splitlines()[0] if str(err) else ""
         what = f"{type(err).__name__}: {first}" if first else type(err).__name__
         _fail(f"internal error: {what} (rerun with --debug for the traceback)", debug)
         return EXIT_INTERNAL
+
+
+def _from_interrupt(err: BaseException) -> bool:
+    """Return whether ``err`` was raised because of a KeyboardInterrupt (its cause or context, a few links deep).
+
+    A SIGINT that lands while numba's dispatcher is between Python and machine code becomes "SystemError:
+    CPUDispatcher(...) returned a result with an exception set", with the KeyboardInterrupt behind it.
+    """
+    seen: BaseException | None = err
+    for _ in range(8):
+        seen = seen.__cause__ or seen.__context__ if seen is not None else None
+        if seen is None:
+            return False
+        if isinstance(seen, KeyboardInterrupt):
+            return True
+    return False
 
 
 def _quiet_broken_pipe() -> None:

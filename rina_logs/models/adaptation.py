@@ -129,10 +129,14 @@ class AdaptationConfig:
 # (replay.twin.compensator; README, issue 16):
 # - kalman_forget 0.002 (M decays to 0 over ~1 s): with 0 M winds up along basis directions the gait rarely excites
 #   (the ŷ the feet cannot turn into motion is measured again as residual) and the robot fell at 1.7 s.
-# - ridge 1e3: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 30. With ŷ added as torque after the
-#   controller 1e3 rocked the trunk (three-axis angular +70 % against WBIC) and 1e4 was kept; fed as a wrench the
-#   force plan puts it on the stance feet, and 1e3 gains linear 33 % at angular 7 % better (1e4: 21 % / 6 %).
-CLOSED_LOOP_ADAPTATION = AdaptationConfig(ridge=1e3, kalman_forget=0.002)
+# - ridge 3e3: ρ is in units of ‖z‖² and this twin's trained Ψ has ‖z‖ ≈ 30. With ŷ added as torque after the
+#   controller 1e3 rocked the trunk (three-axis angular +70 % against WBIC) and 1e4 was kept. Fed as a wrench, the
+#   force plan puts it on the stance feet, and 1e3 gained linear 33 % at angular 7 % better (1e4: 21 % / 6 %). But
+#   on grass (Table II analogue, seeds 0-2) RINA fell in 2 of 12 off-centre runs at 1e3; at 3e3 it fell in none of
+#   the 36 outdoor off-centre runs (linear +25.6 %, angular +4.4 %; 1e3: +20.8 % / -32.7 %), and on grass seeds in
+#   no table (3, 4) neither fell, 3e3 at the same linear error and 4 % less angular. Indoors 3e3 gives 2.5 points
+#   of the linear gain away (Table I analogue: +22.9 % against +25.4 %, angular +5.9 % both).
+CLOSED_LOOP_ADAPTATION = AdaptationConfig(ridge=3e3, kalman_forget=0.002)
 
 
 def _json_float(x: float) -> JSONValue:

@@ -73,6 +73,31 @@ def test_an_unexpected_exception_is_one_internal_error_line(
     assert err.splitlines()[-1].startswith("internal error: KeyError")
 
 
+def test_ctrl_c_inside_a_compiled_kernel_is_an_interrupt_not_an_internal_error(
+    monkeypatch: pytest.MonkeyPatch, raw_log: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # what numba's dispatcher raises when SIGINT lands during its call (seen in test_ctrl_c_while_a_command_runs):
+    # "SystemError: CPUDispatcher(<function leg_tasks_kernel ...>) returned a result with an exception set"
+    def interrupted_in_a_kernel(args: object) -> int:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as err:
+            raise SystemError("CPUDispatcher(<function k>) returned a result with an exception set") from err
+
+    monkeypatch.setattr(inspect_cmd, "run", interrupted_in_a_kernel)
+    assert main(["inspect", str(raw_log)]) == 130
+    assert capsys.readouterr().err == "error: interrupted\n"
+
+    def a_bug_while_handling_another(args: object) -> int:
+        try:
+            raise ValueError("first")
+        except ValueError:
+            return {}["missing"]  # type: ignore[no-any-return]
+
+    monkeypatch.setattr(inspect_cmd, "run", a_bug_while_handling_another)
+    assert main(["inspect", str(raw_log)]) == 3  # only an interrupt behind it makes an interrupt
+
+
 def test_an_os_error_names_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "not_a_run.parquet"
     folder.mkdir()

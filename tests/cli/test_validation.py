@@ -182,7 +182,7 @@ def test_compare_defaults_to_the_closed_loop_adaptation_and_replay_to_the_open_l
     compare = build_parser(["compare"]).parse_args(["compare", "--out", "o"])
     assert adaptation_from_args(replay) == AdaptationConfig()
     assert adaptation_from_args(compare, defaults=CLOSED_LOOP_ADAPTATION) == CLOSED_LOOP_ADAPTATION
-    assert (CLOSED_LOOP_ADAPTATION.ridge, CLOSED_LOOP_ADAPTATION.kalman_forget) == (1e3, 0.002)  # README issue 16
+    assert (CLOSED_LOOP_ADAPTATION.ridge, CLOSED_LOOP_ADAPTATION.kalman_forget) == (3e3, 0.002)  # README issue 16
     assert compare.ridge is None  # filled in by the mode that runs: compare --open-loop keeps the open loop's
     given = build_parser(["compare"]).parse_args(["compare", "--out", "o", "--ridge", "1e3", "--kalman-forget", "0"])
     cfg = adaptation_from_args(given, "kalman", CLOSED_LOOP_ADAPTATION)
