@@ -1,6 +1,6 @@
 """Calibration of the twin against the real Go1: uncompensated errors per payload next to the paper's Table I (WBIC).
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/twin_calibration.py --duration 63 --jobs 2 --seeds 0 1 2 \
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/twin_calibration.py --duration 63 --jobs 2 --seeds 0 1 2 \\
         --md outputs/calib.md
 
 Runs the uncompensated controller of a twin preset (default ``go1``) on the indoor operator profile (its first
