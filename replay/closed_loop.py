@@ -167,6 +167,11 @@ class RecordingCompensator:
         """Return the wrapped compensator's wrench axes (feed "mpc"), None for all six."""
         return getattr(self.inner, "feed_wrench_axes", None)
 
+    @property
+    def feed_swing_torque(self) -> bool:
+        """Return whether the wrapped compensator's swing legs get their ŷ as torque (feed "mpc")."""
+        return bool(getattr(self.inner, "feed_swing_torque", True))
+
     def applied(self, yhat: FloatArray) -> None:
         """Pass on the ŷ the loop actually sent as torque to the wrapped compensator."""
         hook = getattr(self.inner, "applied", None)

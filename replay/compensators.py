@@ -58,6 +58,11 @@ def build_compensator(kind: str, model_path: str | None, config: AdaptationConfi
     )
     if kind == "rina-eq5":  # the paper as written: Eq. 5's residual and ŷ subtracted from the command (Eq. 1)
         comp.feed = "torque"
+    if kind == "rina-kalman":
+        # The Kalman law's M carries seconds of history, a mix of both diagonals' stance loads; on the swing legs that
+        # ŷ rocked the trunk (7.5 lb FL, 20 s, seed 0: three-axis angular 0.359 rad/s with it, 0.268 without; WBIC
+        # 0.284; linear 0.112 / 0.106). The least-squares law re-fits every 10 ms and gains from it (0.096 / 0.108).
+        comp.feed_swing_torque = False
     return comp
 
 

@@ -57,6 +57,8 @@ class WrenchFeed:
     feed: str = "mpc"
     feed_smoothing_s: float = WRENCH_SMOOTHING_S
     feed_wrench_axes: tuple[float, ...] | None = SUPPORT_AXES
+    # whether the swing legs get their ŷ as torque (feed "mpc"); False: only the stance legs' wrench reaches the robot
+    feed_swing_torque: bool = True
 
 
 class NoCompensation:

@@ -254,6 +254,7 @@ def simulate(
     )
     smooth = float(getattr(compensator, "feed_smoothing_s", 0.0) or 0.0)
     wrench_axes = np.asarray(getattr(compensator, "feed_wrench_axes", None) or (1.0,) * 6, dtype=float)
+    swing_torque = bool(getattr(compensator, "feed_swing_torque", True))
     log = TwinLog.allocate(scenario, n)
     timing = {"physics": 0.0, "controller": 0.0, "compensator": 0.0, "logging": 0.0}
     bar = None
@@ -330,7 +331,7 @@ def simulate(
                 planner.disturbance = wrench
             else:
                 planner.disturbance = planner.disturbance + min(dt / smooth, 1.0) * (wrench - planner.disturbance)
-            torque_part = np.where(np.repeat(out.contact_plan, 3), 0.0, yhat)
+            torque_part = np.where(np.repeat(out.contact_plan, 3), 0.0, yhat) if swing_torque else no_yhat
             command = a_ex - torque_part
             applied_mpc = getattr(compensator, "applied", None)
             if applied_mpc is not None:  # the next residual is left by the swing legs' torque only

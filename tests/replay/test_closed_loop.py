@@ -108,6 +108,7 @@ def test_registry_builds_replay_compensators(replay_files: dict[str, Path]) -> N
     assert isinstance(comp, RinaCompensator) and comp.name == "rina:rina_tiny" and comp.config.law == "ls"
     kf = make_compensator(f"rina-kalman:{replay_files['rina']}", compensator_factories())
     assert isinstance(kf, RinaCompensator) and kf.config.law == "kalman"
+    assert comp.feed_swing_torque and not kf.feed_swing_torque  # the Kalman law's ŷ on swing legs rocked the trunk
     with pytest.raises(ConfigError, match="needs a rina model"):
         make_compensator(f"rina:{replay_files['mlp']}", compensator_factories())
     with pytest.raises(ConfigError, match="needs a model"):

@@ -210,6 +210,27 @@ def test_mpc_feed_sends_stance_legs_prediction_to_the_planner_not_the_motors() -
     assert (~stance).any()  # the trot started: swing legs still got the torque
 
 
+def test_a_feed_without_swing_torque_sends_the_motors_nothing() -> None:
+    yhat = np.tile([0.0, 0.5, 1.0], 4)
+    comp = _ConstantMpcFeed(yhat)
+    comp.feed_swing_torque = False  # type: ignore[attr-defined]
+    log = simulate(Scenario("feed", payload="mount", profile="forward"), duration=1.2, compensator=comp)
+    assert not log.fell
+    stance = np.repeat(log.contact_plan, 3, axis=1)
+    assert (~stance).any() and np.allclose(log.a_ex, log.tau_cmd)  # swing legs too: the wrench is all that is sent
+
+
+def test_rina_kalman_sends_no_swing_torque_and_the_recorder_says_so() -> None:
+    from rina_logs.replay.closed_loop import RecordingCompensator
+    from rina_logs.replay.twin.compensator import WrenchFeed
+
+    assert WrenchFeed.feed_swing_torque is True  # rina, mlp, physics: swing legs get their ŷ
+    assert RecordingCompensator(_ConstantMpcFeed(np.zeros(12))).feed_swing_torque is True
+    quiet = _ConstantMpcFeed(np.zeros(12))
+    quiet.feed_swing_torque = False  # type: ignore[attr-defined]
+    assert RecordingCompensator(quiet).feed_swing_torque is False
+
+
 def test_stance_wrench_inverts_the_leg_jacobians() -> None:
     import pinocchio as pin
 
