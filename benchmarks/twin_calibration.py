@@ -79,17 +79,16 @@ def margins(log: object) -> dict[str, float]:
     from rina_logs.orientation import rotation_matrices
     from rina_logs.replay.twin.controller_config import ControllerConfig
 
-    t, quat, pos, tau = log.t, log.gt_quat, log.gt_pos, log.tau_cmd  # type: ignore[attr-defined]
-    keep = t > 1.0
-    rot = rotation_matrices(quat[keep])
+    keep = log.t > 1.0  # type: ignore[attr-defined]
+    if not keep.any():
+        return dict.fromkeys(("max_tilt_rad", "min_height_m", "torque_p99_of_limit"), float("nan"))
+    rot = rotation_matrices(log.gt_quat[keep])  # type: ignore[attr-defined]
     roll, pitch = np.arctan2(rot[:, 2, 1], rot[:, 2, 2]), np.arcsin(np.clip(-rot[:, 2, 0], -1.0, 1.0))
     limit = np.tile(np.asarray(ControllerConfig().tau_max, dtype=float), 4)
     return {
-        "max_tilt_rad": float(max(np.max(np.abs(roll)), np.max(np.abs(pitch)))) if keep.any() else float("nan"),
-        "min_height_m": float(np.min(pos[keep, 2])) if keep.any() else float("nan"),
-        "torque_p99_of_limit": float(np.max(np.percentile(np.abs(tau[keep]) / limit, 99, axis=0)))
-        if keep.any()
-        else float("nan"),
+        "max_tilt_rad": float(max(np.max(np.abs(roll)), np.max(np.abs(pitch)))),
+        "min_height_m": float(np.min(log.gt_pos[keep, 2])),  # type: ignore[attr-defined]
+        "torque_p99_of_limit": float(np.max(np.percentile(np.abs(log.tau_cmd[keep]) / limit, 99, axis=0))),  # type: ignore[attr-defined]
     }
 
 

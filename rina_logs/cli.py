@@ -134,13 +134,11 @@ def _from_interrupt(err: BaseException) -> bool:
     A SIGINT that lands while numba's dispatcher is between Python and machine code becomes "SystemError:
     CPUDispatcher(...) returned a result with an exception set", with the KeyboardInterrupt behind it.
     """
-    seen: BaseException | None = err
+    seen = err.__cause__ or err.__context__
     for _ in range(8):
-        seen = seen.__cause__ or seen.__context__ if seen is not None else None
-        if seen is None:
-            return False
-        if isinstance(seen, KeyboardInterrupt):
-            return True
+        if seen is None or isinstance(seen, KeyboardInterrupt):
+            return seen is not None
+        seen = seen.__cause__ or seen.__context__
     return False
 
 
