@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 
 from rina_logs.replay.twin import controller as ctl  # noqa: E402
 from rina_logs.robots.model import default_model_path  # noqa: E402
+from rina_logs.spatial import quat_to_rpy  # noqa: E402
 
 CONTROL_DT = 0.002
 SETTLE = 0.5
@@ -173,9 +174,7 @@ def run_loop(
         mujoco.mj_step(m, d, n_sub)
         sim_s += clock() - t_b
         step_s[k] = t_b - t_a
-        w, x, y, z = d.qpos[3:7]
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        roll, pitch, _ = quat_to_rpy(d.qpos[3:7])
         if d.qpos[2] < 0.15 or abs(roll) > 0.8 or abs(pitch) > 0.8:
             fell = True
             break

@@ -42,6 +42,19 @@ def quat_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
     )
 
 
+def quat_to_rpy(quat_wxyz: npt.ArrayLike) -> tuple[float, float, float]:
+    """Return (roll, pitch, yaw) in rad, Z-Y-X Tait-Bryan angles, of one unit quaternion (w, x, y, z).
+
+    Plain floats: the twin's loop calls this once per control step. Pitch is clipped to ±π/2 (asin's domain), so a
+    quaternion a rounding error off unit length cannot give NaN.
+    """
+    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64).tolist()
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
 def quat_rotate(q_wxyz: npt.ArrayLike, v: npt.ArrayLike) -> FloatArray:
     """Return ``v`` rotated by the unit quaternions ``q`` (w, x, y, z), row by row (body -> world)."""
     q = np.asarray(q_wxyz, dtype=np.float64)

@@ -12,17 +12,16 @@ from __future__ import annotations
 
 import heapq
 import json
-import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import lcm
-import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.importers.lcm_schema import MessageCodec, type_registry
 from rina_logs.run import JOINT_NAMES
+from rina_logs.spatial import quat_to_rpy
 
 if TYPE_CHECKING:
     from rina_logs.replay.twin.writers import LogStreams
@@ -38,14 +37,6 @@ def _unitree_order(joint_names: list[str]) -> list[int]:
     if missing:
         raise ConfigError(f"LogStreams.joint_names {joint_names} lack joint(s) {missing}")
     return [short.index(j) for j in JOINT_NAMES]
-
-
-def _rpy(quat_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat_wxyz
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
 
 
 def _channels(s: LogStreams) -> list[Iterator[Event]]:
@@ -69,7 +60,7 @@ def _channels(s: LogStreams) -> list[Iterator[Event]]:
     def imu() -> Iterator[Event]:
         for i, t in enumerate(s.imu_t_ns):
             quat = s.imu_quat_wxyz[i]
-            yield int(t), "microstrain", {"quat": quat.tolist(), "rpy": _rpy(quat).tolist(),
+            yield int(t), "microstrain", {"quat": quat.tolist(), "rpy": list(quat_to_rpy(quat)),
                                           "omega": s.imu_gyro[i].tolist(), "acc": s.imu_acc[i].tolist(),
                                           "good_packets": i, "bad_packets": 0}  # fmt: skip
 

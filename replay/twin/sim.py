@@ -30,6 +30,7 @@ from rina_logs.replay.twin.presets import controller_config, get_preset
 from rina_logs.replay.twin.scenarios import Scenario
 from rina_logs.replay.twin.twinlog import TwinLog, twin_metadata
 from rina_logs.robots.model import RobotModel, load_robot
+from rina_logs.spatial import quat_to_rpy
 from rina_logs.threads import one_blas_thread
 
 with requires_extra("twin"):
@@ -55,13 +56,6 @@ class Controller(Protocol):
     def step(self, obs: ControllerObs, b_ex: np.ndarray) -> ControlOutput:
         """Return the torque command for this step."""
         ...
-
-
-def _roll_pitch(quat: np.ndarray) -> tuple[float, float]:
-    w, x, y, z = quat
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    return roll, pitch
 
 
 class FallDetector:
@@ -349,7 +343,7 @@ def simulate(
             mujoco.mj_step(m, d, n_sub)
         t4 = perf_counter()
         log.record_command(k, a_ex, yhat, command, qfrc_actuator[vsel] + nz_tau[k], out.contact_plan)
-        roll, pitch = _roll_pitch(quat)
+        roll, pitch, _ = quat_to_rpy(quat)
         fall_reason = falls.check(
             pos[2] - sim_plant.ground_height(pos[0], pos[1]),
             roll,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rina_logs.spatial import quat_to_matrix
+from rina_logs.spatial import quat_to_matrix, quat_to_rpy
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,6 +31,19 @@ def test_no_other_module_reimplements_it() -> None:
     for base in ("rina_logs", "importers", "replay"):
         for py in (ROOT / base).rglob("*.py"):
             # R[0, 1] of the matrix formula (a quaternion -> roll-pitch-yaw conversion does not contain it)
-            if py.name != "spatial.py" and "2 * (x * y - w * z)" in py.read_text():
+            text = py.read_text()
+            # ... nor its own quaternion -> roll-pitch-yaw (the roll formula's denominator)
+            if py.name != "spatial.py" and ("2 * (x * y - w * z)" in text or "1 - 2 * (x * x + y * y))" in text):
                 offenders.append(str(py.relative_to(ROOT)))
     assert offenders == []
+
+
+def test_roll_pitch_yaw_match_scipy_and_pitch_stays_finite_at_the_pole() -> None:
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    expected = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler("ZYX")[:, ::-1]  # yaw, pitch, roll -> roll, pitch, yaw
+    np.testing.assert_allclose([quat_to_rpy(row) for row in q], expected, atol=1e-9)
+    half = np.sqrt(0.5) * (1 + 1e-12)  # pitch +90 deg, a rounding error off unit length: asin would see > 1
+    roll, pitch, yaw = quat_to_rpy([half, 0.0, half, 0.0])
+    assert pitch == pytest.approx(np.pi / 2) and np.isfinite(roll) and np.isfinite(yaw)
