@@ -10,8 +10,9 @@ mean squared errors after the first second) against the truth and against the ro
 commanded-axes figures ((vx, vy) and yaw rate, base frame), per run the per-axis figures, whether and when it
 fell, the cost over 0 lb, and the Table I WBIC figures. The targets (issue 16): 0 lb linear 0.07-0.12 m/s,
 three-axis angular 0.3-0.5 rad/s, 7.5 lb FL linear cost +30-60 % (judged against the truth and, as the real robot
-could only measure itself, against its estimate), 10 lb off-centre failing or nearly so. ``--md`` also writes the
-Markdown table.
+could only measure itself, against its estimate), 10 lb off-centre (F, L, FL) failing or nearly so. Each run's
+angular error is also split by what the profile commands (standing, forward/back, lateral, rotation, blends),
+which shows where the trunk rocks. ``--md`` also writes the Markdown tables.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ TABLE_I_WBIC: dict[str, tuple[float, float]] = {
     "5lb-FL": (0.118, 0.477),
     "7.5lb-FL": (0.133, 0.480),
 }
-DEFAULT_CONDITIONS = ("0lb", "5lb", "10lb", "7.5lb-F", "7.5lb-L", "7.5lb-FL", "10lb-FL")
+# the paper left 10 lb off-centre out of Table I because every method failed there (Sec. IV-B): all three places
+OFF_CENTRE_10LB = ("10lb-F", "10lb-L", "10lb-FL")
+DEFAULT_CONDITIONS = ("0lb", "5lb", "10lb", "7.5lb-F", "7.5lb-L", "7.5lb-FL", *OFF_CENTRE_10LB)
 TARGETS = {"lin0": (0.07, 0.12), "ang0": (0.3, 0.5), "cost_fl": (0.30, 0.60)}
 
 
@@ -92,6 +95,42 @@ def margins(log: object) -> dict[str, float]:
     }
 
 
+COMMAND_KINDS = ("stand", "forward/back", "lateral", "rotation", "turning walk", "diagonal walk")
+
+
+def command_kinds(b_ex: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Return each step's command kind (one of COMMAND_KINDS) from b_ex (vx, vy, vz, wx, wy, wz); a ramp counts as
+    the kind it leads into or out of (any non-zero axis)."""
+    vx, vy, wz = (np.abs(b_ex[:, i]) > eps for i in (0, 1, 5))
+    kind = np.full(len(b_ex), "stand", dtype=object)
+    kind[vx & ~vy & ~wz] = "forward/back"
+    kind[vy & ~vx & ~wz] = "lateral"
+    kind[wz & ~vx & ~vy] = "rotation"
+    kind[vx & wz & ~vy] = "turning walk"
+    kind[vy & (vx | wz)] = "diagonal walk"
+    return kind
+
+
+def by_command(log: object, skip_s: float = 1.0) -> dict[str, dict[str, float]]:
+    """Return, per command kind of the profile, the seconds it lasts and its three-axis angular error with the
+    roll and pitch rates' shares (against the truth, after ``skip_s``): where in the profile the trunk rocks.
+
+    The paper found indoors that lateral moves and rotations caused large roll, pitch and lateral errors (Sec. IV-C).
+    """
+    b_ex, t = log.b_ex, log.t  # type: ignore[attr-defined]
+    err = log.gt_angvel - b_ex[:, 3:6]  # type: ignore[attr-defined]
+    kind = command_kinds(b_ex)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    out: dict[str, dict[str, float]] = {}
+    for k in COMMAND_KINDS:
+        sel = (t >= skip_s) & (kind == k)
+        if sel.any():
+            rpy = np.sqrt(np.mean(err[sel] ** 2, axis=0))
+            out[k] = {"s": round(float(sel.sum() * dt), 2), "angular": float(np.sqrt(np.sum(rpy**2))),
+                      "roll": float(rpy[0]), "pitch": float(rpy[1]), "yaw": float(rpy[2])}  # fmt: skip
+    return out
+
+
 def _value(text: str) -> object:
     """Return ``text`` as JSON if it parses (numbers, lists, booleans), else as the string."""
     try:
@@ -133,8 +172,19 @@ def run_one(args: RunArgs) -> dict[str, object]:
         "linear_xyz": [round(float(v), 5) for v in lin_axes],  # per axis, against the truth
         "angular_rpy": [round(float(v), 5) for v in ang_axes],
         **margins(log),
+        "angular_by_command": by_command(log),
         "wall_s": time.perf_counter() - start,
     }
+
+
+def _mean_by_command(runs: list[dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
+    """Return the seed means of :func:`by_command`'s figures, per kind over the runs that reached it."""
+    out: dict[str, dict[str, float]] = {}
+    for k in COMMAND_KINDS:
+        have = [r[k] for r in runs if k in r]
+        if have:
+            out[k] = {f: float(np.mean([h[f] for h in have])) for f in have[0]}
+    return out
 
 
 def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict[str, object]]:
@@ -154,6 +204,7 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
             row[k] = float(np.mean([float(r[k]) for r in mine]))  # type: ignore[arg-type]
         for k, pick in worst.items():  # the worst seed: how near the condition came to a fall
             row[k] = float(pick(float(r[k]) for r in mine))  # type: ignore[arg-type]
+        row["angular_by_command"] = _mean_by_command([r["angular_by_command"] for r in mine])  # type: ignore[misc]
         paper = TABLE_I_WBIC.get(c)
         row["paper_linear"], row["paper_angular"] = paper if paper else (None, None)
         out.append(row)
@@ -185,12 +236,14 @@ def verdicts(table: list[dict[str, object]]) -> list[str]:
         check("7.5 lb FL linear cost", float(by["7.5lb-FL"]["cost_linear"]), *TARGETS["cost_fl"], "")  # type: ignore[arg-type]
         est = float(by["7.5lb-FL"]["cost_linear_est"])  # type: ignore[arg-type]
         check("7.5 lb FL linear cost vs the robot's estimate", est, *TARGETS["cost_fl"], "")
-    if "10lb-FL" in by:
-        from rina_logs.replay.twin.sim import FALL_TILT_SUSTAINED
+    from rina_logs.replay.twin.sim import FALL_TILT_SUSTAINED
 
-        r = by["10lb-FL"]
+    for c in OFF_CENTRE_10LB:
+        if c not in by:
+            continue
+        r = by[c]
         lines.append(
-            f"10 lb FL: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s, "  # type: ignore[arg-type]
+            f"{c}: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s, "  # type: ignore[arg-type]
             f"tilt up to {float(r['max_tilt_rad']):.2f} rad (a fall: {FALL_TILT_SUSTAINED} rad held), "  # type: ignore[arg-type]
             f"torque p99 {float(r['torque_p99_of_limit']) * 100:.0f} % of the limit "  # type: ignore[arg-type]
             f"(real robot: all methods failed)"
@@ -228,7 +281,26 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
             f"{f(r['paper_angular'])} | {f(r.get('paper_cost_linear'), True)} | {f(r['max_tilt_rad'])} rad | "
             f"{float(r['torque_p99_of_limit']) * 100:.0f} % |"  # type: ignore[arg-type]
         )
+    kinds = [k for k in COMMAND_KINDS if any(k in r["angular_by_command"] for r in table)]  # type: ignore[operator]
+    out += [
+        "",
+        "Three-axis angular error (truth) by what the profile commands, rad/s (roll / pitch rate in brackets):",
+        "",
+        "| payload | " + " | ".join(f"{k} ({_seconds(table, k):.0f} s)" for k in kinds) + " |",
+        "|" + "---|" * (len(kinds) + 1),
+    ]
+    for r in table:
+        cells = []
+        for k in kinds:
+            v = r["angular_by_command"].get(k)  # type: ignore[attr-defined]
+            cells.append("–" if v is None else f"{v['angular']:.3f} ({v['roll']:.3f} / {v['pitch']:.3f})")
+        out.append(f"| {r['condition']} | " + " | ".join(cells) + " |")
     return "\n".join([*out, "", *(f"- {line}" for line in lines), ""])
+
+
+def _seconds(table: list[dict[str, object]], kind: str) -> float:
+    """Return how long the profile commands ``kind`` (the longest over the table's conditions)."""
+    return max(float(r["angular_by_command"].get(kind, {}).get("s", 0.0)) for r in table)  # type: ignore[attr-defined]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -88,10 +88,11 @@ def _payloads() -> dict[str, PayloadSpec]:
     out = {"mount": PayloadSpec("mount")}
     out.update({f"{lb}lb": PayloadSpec(f"{lb}lb", lb * LB) for lb in (0, 5, 10)})
     places = {"F": (3.0 * INCH, 0.0), "L": (0.0, 1.5 * INCH), "FL": (3.5 * INCH, 1.0 * INCH)}
-    for lb in (5, 7.5):
+    # 10 lb off-centre: the paper's tests excluded it, as every method failed there (Sec. IV-B); the twin keeps all
+    # three places so that its calibration can show how near it comes to that failure
+    for lb in (5, 7.5, 10):
         for tag, (x, y) in places.items():
             out[f"{lb}lb-{tag}"] = PayloadSpec(f"{lb}lb-{tag}", lb * LB, x, y)
-    out["10lb-FL"] = PayloadSpec("10lb-FL", 10 * LB, *places["FL"])
     return out
 
 

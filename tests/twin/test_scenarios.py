@@ -30,6 +30,10 @@ def test_paper_payload_conditions() -> None:
     assert (PAYLOADS["7.5lb-F"].x, PAYLOADS["7.5lb-F"].y) == pytest.approx((0.0762, 0.0))
     assert (PAYLOADS["5lb-L"].x, PAYLOADS["5lb-L"].y) == pytest.approx((0.0, 0.0381))
     assert (PAYLOADS["7.5lb-FL"].x, PAYLOADS["7.5lb-FL"].y) == pytest.approx((3.5 * INCH, 1.0 * INCH))
+    # 10 lb at each off-centre place (the paper's tests failed there): the same places as 5 and 7.5 lb
+    for tag in ("F", "L", "FL"):
+        ten, five = PAYLOADS[f"10lb-{tag}"], PAYLOADS[f"5lb-{tag}"]
+        assert (ten.mass_kg, ten.x, ten.y) == pytest.approx((10 * LB, five.x, five.y))
     mass, com, inertia = PAYLOADS["7.5lb-FL"].combined()
     assert mass == pytest.approx(1.5 + 7.5 * LB)
     assert com[0] == pytest.approx(7.5 * LB * 3.5 * INCH / mass)  # the mount is centred

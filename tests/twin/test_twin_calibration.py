@@ -77,3 +77,35 @@ def test_contact_option_registers_a_concrete_variant_and_refuses_bad_values(caps
         cal.main(["--contact", "0.02"])
     assert err.value.code == 2
     assert "--contact: expected TIMECONST,DAMPRATIO" in capsys.readouterr().err
+
+
+def test_verdicts_report_every_ten_pound_off_centre_condition_run() -> None:
+    cal = _calibration()
+    row = {"falls": 1, "runs": 3, "linear": 0.2, "max_tilt_rad": 0.6, "torque_p99_of_limit": 0.7}
+    lines = cal.verdicts([{"condition": "10lb-F", **row}, {"condition": "10lb-FL", **row, "falls": 0}])
+    assert [line.split(":")[0] for line in lines] == ["10lb-F", "10lb-FL"]
+    assert lines[0].startswith("10lb-F: 1/3 runs fell, linear 0.200 m/s, tilt up to 0.60 rad")
+    assert "torque p99 70 % of the limit" in lines[1]
+    assert "10lb-L" in cal.DEFAULT_CONDITIONS
+
+
+def test_angular_error_is_split_by_what_the_profile_commands() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    cal = _calibration()
+    t = np.arange(0.0, 4.0, 0.002)
+    b_ex = np.zeros((t.size, 6))
+    b_ex[t >= 2.0, 1] = 0.3  # lateral from 2 s on
+    b_ex[(t >= 3.0), 5] = 0.5  # then lateral with turning: a diagonal walk
+    w = np.zeros((t.size, 3))
+    w[:, 0] = np.where(t >= 2.0, 0.2, 0.1)  # roll rate error 0.1 standing, 0.2 moving
+    w[:, 2] = b_ex[:, 5]  # yaw follows its command exactly
+    got = cal.by_command(SimpleNamespace(t=t, b_ex=b_ex, gt_angvel=w))
+    assert set(got) == {"stand", "lateral", "diagonal walk"}
+    assert got["stand"]["s"] == 1.0  # the first second is skipped
+    assert got["stand"]["roll"] == pytest.approx(0.1) and got["lateral"]["angular"] == pytest.approx(0.2)
+    assert got["diagonal walk"]["yaw"] == 0.0
+    kinds = cal.command_kinds(np.array([[0.5, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0.4], [0, 0, 0, 0, 0, -0.6]]))
+    assert list(kinds) == ["forward/back", "turning walk", "rotation"]
