@@ -11,7 +11,8 @@ import pytest
 from rina_logs.replay.twin.controller import ControllerObs, ControlOutput
 from rina_logs.replay.twin.plant import STAND_HEIGHT, build_plant
 from rina_logs.replay.twin.scenarios import get_scenario
-from rina_logs.replay.twin.sim import FALL_HEIGHT, FALL_TILT, FallDetector, _roll_pitch, simulate
+from rina_logs.replay.twin.sim import FALL_HEIGHT, FALL_TILT, FallDetector, simulate
+from rina_logs.spatial import quat_to_rpy
 
 
 def _floor_contacts(m: mujoco.MjModel, d: mujoco.MjData, floor: int) -> list[float]:
@@ -74,7 +75,7 @@ def test_nose_down_fall_is_detected_by_the_trunk_on_the_ground() -> None:
     assert log.fall_reason == "trunk touches the ground"
     assert log.metadata["scenario"]["fall_reason"] == log.fall_reason  # type: ignore[index]
     assert "trunk touches the ground" in log.summary()
-    roll, pitch = _roll_pitch(log.gt_quat[-1])
+    roll, pitch, _ = quat_to_rpy(log.gt_quat[-1])
     # height and tilt alone would have missed it: the trunk centre stays above 0.15 m, pitch under 1 rad
     assert log.gt_pos[-1, 2] > FALL_HEIGHT and 0.4 < pitch < FALL_TILT and abs(roll) < 0.1
 
