@@ -274,11 +274,13 @@ def markdown(table: list[dict[str, object]], lines: list[str], meta: dict[str, o
         "|" + "---|" * 14,
     ]
     for r in table:
+        cost = {k: None if r["condition"] == "0lb" else r.get(k) for k in ("cost_linear", "cost_linear_est")}
+        paper_cost = None if r["condition"] == "0lb" else r.get("paper_cost_linear")  # the base: no cost to show
         out.append(
             f"| {r['condition']} | {f(r['linear'])} | {f(r['linear_est'])} | {f(r['angular'])} | "
             f"{f(r['angular_est'])} | {f(r['linear_cmd_axes'])} | {r['falls']}/{r['runs']} | "
-            f"{f(r.get('cost_linear'), True)} | {f(r.get('cost_linear_est'), True)} | {f(r['paper_linear'])} | "
-            f"{f(r['paper_angular'])} | {f(r.get('paper_cost_linear'), True)} | {f(r['max_tilt_rad'])} rad | "
+            f"{f(cost['cost_linear'], True)} | {f(cost['cost_linear_est'], True)} | {f(r['paper_linear'])} | "
+            f"{f(r['paper_angular'])} | {f(paper_cost, True)} | {f(r['max_tilt_rad'])} rad | "
             f"{float(r['torque_p99_of_limit']) * 100:.0f} % |"  # type: ignore[arg-type]
         )
     kinds = [k for k in COMMAND_KINDS if any(k in r["angular_by_command"] for r in table)]  # type: ignore[operator]
