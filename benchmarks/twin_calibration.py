@@ -131,7 +131,18 @@ def by_command(log: object, skip_s: float = 1.0) -> dict[str, dict[str, float]]:
     return out
 
 
-def _value(text: str) -> object:
+def parse_contact(text: str) -> tuple[float, float]:
+    """Return (time constant s, damping ratio) of ``--contact TIMECONST,DAMPRATIO``; ValueError says what is wrong."""
+    try:
+        tc, zeta = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--contact: expected TIMECONST,DAMPRATIO (two numbers), got {text!r}") from None
+    if not (tc > 0 and zeta > 0):
+        raise ValueError(f"--contact: both numbers must be positive, got {text!r}")
+    return tc, zeta
+
+
+def parse_value(text: str) -> object:
     """Return ``text`` as JSON if it parses (numbers, lists, booleans), else as the string."""
     try:
         value: object = json.loads(text)
@@ -337,13 +348,10 @@ def main(argv: list[str] | None = None) -> int:
     solref: tuple[float, float] | None = None
     if args.contact:
         try:
-            tc, zeta = (float(v) for v in args.contact.split(","))
-        except ValueError:
-            ap.error(f"--contact: expected TIMECONST,DAMPRATIO (two numbers), got {args.contact!r}")
-        if not (tc > 0 and zeta > 0):
-            ap.error(f"--contact: both numbers must be positive, got {args.contact!r}")
-        solref = (tc, zeta)
-    ctrl = {k: _value(v) for k, _, v in (item.partition("=") for item in args.set)}
+            solref = parse_contact(args.contact)
+        except ValueError as err:
+            ap.error(str(err))
+    ctrl = {k: parse_value(v) for k, _, v in (item.partition("=") for item in args.set)}
     est = {k: float(v) for k, _, v in (item.partition("=") for item in args.estimate)}
     work = [(c, s, args.duration, args.preset, ctrl, est, solref) for c in args.conditions for s in args.seeds]
     start = time.perf_counter()
