@@ -14,7 +14,7 @@
         [--duration 63] [--seeds 0 1 2] [--jobs 2] [--realism ideal|realistic] [--conditions 5lb-F ...] [--no-oracle]
         [--no-physics] [--eq5] [--drop-duration S] [--adapt "COMPARE ADAPTATION OPTIONS"]
 
-The twin preset is the scenarios' default (``go1``): training data, held-out runs and the comparison all run on it.
+Training data, held-out runs and the comparison all run on one twin preset: ``--twin`` (default ``go1``).
 """
 
 from __future__ import annotations
@@ -32,17 +32,17 @@ from typing import Any
 TRAIN_CONDITIONS = ("0lb", "5lb", "10lb")
 
 
-def record(args: tuple[str, float, int, str, str]) -> str:
+def record(args: tuple[str, float, int, str, str, str]) -> str:
     """Simulate one training condition without compensation and write its residual Run; return the path."""
     from rina_logs.replay.closed_loop import RecordingCompensator, run_meta_from_twin
     from rina_logs.replay.twin.scenarios import Scenario
     from rina_logs.replay.twin.sim import simulate
     from rina_logs.run import write_run
 
-    cond, duration, seed, folder, realism = args
-    rec = RecordingCompensator()
+    cond, duration, seed, folder, realism, twin = args
+    rec = RecordingCompensator(twin=twin)
     log = simulate(
-        Scenario(f"train-{cond}", payload=cond, seed=seed, realism=realism),
+        Scenario(f"train-{cond}", payload=cond, seed=seed, realism=realism, twin=twin),
         duration=duration,
         compensator=rec,
         seed=seed,
@@ -61,16 +61,16 @@ def _identified(params: Path) -> list[object]:
     return [{"effect": f"{e.get('effect')}[{e.get('target')}]", "params": e.get("params")} for e in effects]
 
 
-def identify(args: tuple[str, float, int, str, str]) -> str:
+def identify(args: tuple[str, float, int, str, str, str]) -> str:
     """Log ``cond`` in the twin with its payload undeclared, import, estimate and diagnose it; return params.json."""
     from rina_logs.cli import main as cli
 
-    cond, seconds, seed, folder, realism = args
+    cond, seconds, seed, folder, realism, twin = args
     root = Path(folder)
     log = root / "logs" / f"{cond}.mcap"
     steps = [
-        ["twin", "run", "--scenario", cond, "--realism", realism, "--undeclared-payload", "--duration", str(seconds),
-         "--seed", str(seed), "--no-progress", "--out", str(log), "--force"],
+        ["twin", "run", "--scenario", cond, "--realism", realism, "--twin", twin, "--undeclared-payload",
+         "--duration", str(seconds), "--seed", str(seed), "--no-progress", "--out", str(log), "--force"],
         ["import", str(log), "--out", str(root / "runs"), "--force"],
         ["estimate", str(root / "runs" / f"{cond}.parquet"), "--out", str(root / "est"), "--force"],
         ["diagnose", str(root / "est" / f"{cond}.parquet"), "--out", str(root / "diag" / cond), "--force"],
@@ -112,6 +112,7 @@ def main() -> int:
     p.add_argument("--drop-at", type=float, default=8.0)
     p.add_argument("--skip-train", action="store_true", help="reuse the models already in --work")
     p.add_argument("--realism", default="ideal", help="twin realism preset for training data and comparison")
+    p.add_argument("--twin", default="go1", help="twin preset for training data, held-out runs and comparison")
     p.add_argument("--conditions", nargs="+", default=None, help="compare only these payload conditions")
     p.add_argument("--no-oracle", action="store_true", help="leave out the payload-aware controller (Oracle)")
     p.add_argument("--no-physics", action="store_true", help="leave out the diagnosed physics compensator")
@@ -133,7 +134,7 @@ def main() -> int:
     figures: dict[str, object] = {}
     if not a.skip_train:
         t0 = time.perf_counter()
-        jobs = [(c, a.train_s, 100 + i, str(work), a.realism) for i, c in enumerate(TRAIN_CONDITIONS)]
+        jobs = [(c, a.train_s, 100 + i, str(work), a.realism, a.twin) for i, c in enumerate(TRAIN_CONDITIONS)]
         paths = _each(record, jobs, a.jobs, "record")
         figures["record_s"] = time.perf_counter() - t0
         from rina_logs.datasets import DatasetOptions, build_dataset_from_paths
@@ -151,13 +152,13 @@ def main() -> int:
 
     val = work / "val"
     val.mkdir(exist_ok=True)
-    held_out = [record((c, 15.0, s, str(val), a.realism)) for c, s in (("5lb", 7), ("7.5lb-F", 8))]
+    held_out = [record((c, 15.0, s, str(val), a.realism, a.twin)) for c, s in (("5lb", 7), ("7.5lb-F", 8))]
     cli(["replay", *held_out, "--model", str(work / "model_rina"), str(work / "model_mlp"), "--law", "ls", "kalman",
          "--out", str(work / "open_loop"), "--force"])  # fmt: skip
     figures["open_loop"] = json.loads((work / "open_loop" / "metrics.json").read_text())["runs"]
     argv = ["compare", "--table", "indoor", "--model", str(work / "model_rina"), str(work / "model_mlp"),
             "--seeds", *map(str, a.seeds), "--duration", str(a.duration), "--jobs", str(a.jobs),
-            "--drop-at", str(a.drop_at), "--realism", a.realism, "--out", str(work / "compare"),
+            "--drop-at", str(a.drop_at), "--realism", a.realism, "--twin", a.twin, "--out", str(work / "compare"),
             "--force"]  # fmt: skip
     if a.conditions:
         argv += ["--conditions", *a.conditions]
@@ -175,7 +176,10 @@ def main() -> int:
         ident = work / "physics"
         conds = a.conditions or TABLES["indoor"][0]
         found = _each(
-            identify, [(c, 15.0, 300 + i, str(ident), a.realism) for i, c in enumerate(conds)], a.jobs, "identify"
+            identify,
+            [(c, 15.0, 300 + i, str(ident), a.realism, a.twin) for i, c in enumerate(conds)],
+            a.jobs,
+            "identify",
         )
         figures["identify_s"] = time.perf_counter() - t3
         figures["identified"] = {c: _identified(Path(f)) for c, f in zip(conds, found, strict=True)}

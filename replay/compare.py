@@ -23,6 +23,7 @@ import numpy as np
 
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import AdaptationConfig, FloatArray
+from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.run import JSONValue
 from rina_logs.storage import Location
 
@@ -124,6 +125,7 @@ class Trial:
     realism: str = "ideal"
     duration: float | None = None
     feed: str | None = None  # how every compensator's ŷ reaches the robot (twin.compensator.FEEDS); None: its own
+    twin: str = DEFAULT_PRESET  # the twin preset: controller, plant and state estimate (twin.presets)
 
 
 def with_feed(compensator: Compensator | None, feed: str | None) -> Compensator | None:
@@ -186,6 +188,7 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         profile=trial.profile,
         realism=trial.realism,
         seed=trial.seed,
+        twin=trial.twin,
     )
     rec = RecordingCompensator(
         inner=with_feed(trial.method.build(config, trial.condition), trial.feed),
@@ -254,7 +257,8 @@ def trial_name(trial: Trial) -> str:
     """Return a file-safe name unique to the trial's condition, terrain, method, seed, profile and length."""
     method = re.sub(r"[^A-Za-z0-9.+-]+", "_", trial.method.spec).strip("_")
     length = "full" if trial.duration is None else f"{trial.duration:g}s"
-    return f"{trial.terrain}_{trial.condition}_{method}_seed{trial.seed}_{trial.profile}_{trial.realism}_{length}"
+    twin = "" if trial.twin == DEFAULT_PRESET else f"_{trial.twin}"  # the default's names stay as they were
+    return f"{trial.terrain}_{trial.condition}_{method}_seed{trial.seed}_{trial.profile}_{trial.realism}_{length}{twin}"
 
 
 def _spec_inputs(trial: Trial) -> tuple[Path, ...]:
@@ -323,18 +327,19 @@ def plan_trials(
     realism: str = "ideal",
     duration: float | None = None,
     feed: str | None = None,
+    twin: str = DEFAULT_PRESET,
 ) -> list[Trial]:
     """Return every (condition, terrain, method, seed) trial, validating names before any simulation."""
     from rina_logs.replay.twin.scenarios import Scenario
 
     for c in conditions:
         for terr in terrains:
-            Scenario("check", payload=c, terrain=terr, profile=profile, realism=realism)
+            Scenario("check", payload=c, terrain=terr, profile=profile, realism=realism, twin=twin)
     if not methods or not seeds:
         raise ConfigError("compare needs at least one method and one seed")
     with_feed(None, feed)  # an unknown feed fails here, before any simulation
     return [
-        Trial(c, terr, m, s, profile, realism, duration, feed)
+        Trial(c, terr, m, s, profile, realism, duration, feed, twin)
         for terr in terrains
         for c in conditions
         for m in methods
@@ -357,6 +362,7 @@ def run_drop_trial(
     payload: str = "10lb",
     profile: str = "indoor",
     feed: str | None = None,
+    twin: str = DEFAULT_PRESET,
 ) -> dict[str, JSONValue]:
     """Return how fast ``method``'s residual prediction recovers after the payload is dropped at ``t_drop``.
 
@@ -379,6 +385,7 @@ def run_drop_trial(
         profile=profile,
         seed=seed,
         payload_events=(PayloadEvent(t_drop, "drop"),),
+        twin=twin,
     )
     inner = with_feed(method.build(config, payload), feed)
     rec = RecordingCompensator(inner=inner, name=method.spec, twin=scenario.twin)

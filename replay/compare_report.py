@@ -29,6 +29,7 @@ from rina_logs.replay.compare import (
 from rina_logs.replay.plots import radar_png
 from rina_logs.replay.report import fmt, markdown_table, write_json, write_text
 from rina_logs.replay.tables import FELL, table_data, table_markdown
+from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.run import JSONValue
 from rina_logs.storage import Location, join, name_of, write_bytes
 
@@ -70,6 +71,7 @@ class ClosedLoopOptions:
     drop_duration: float = 16.0
     drop_profile: str = "outdoor"
     feed: str | None = None  # "torque" / "mpc" for every compensator (replay.twin.compensator); None: each one's own
+    twin: str = DEFAULT_PRESET  # the twin preset every trial runs on (replay.twin.presets)
     jobs: int | None = None
     scheduler: str | None = None
 
@@ -134,6 +136,7 @@ def closed_loop_compare(
         realism=opts.realism,
         duration=opts.duration,
         feed=opts.feed,
+        twin=opts.twin,
     )
     # each finished trial is kept under trials/: an interrupted compare resumes where it stopped
     results = run_trials(trials, config, jobs=opts.jobs, scheduler=opts.scheduler, store=join(out, "trials"),
@@ -161,6 +164,7 @@ def closed_loop_compare(
                         duration=opts.drop_duration,
                         profile=opts.drop_profile,
                         feed=opts.feed,
+                        twin=opts.twin,
                     )
                 )
     cmd = opts.command
@@ -173,6 +177,7 @@ def closed_loop_compare(
         "seeds": list(opts.seeds),
         "duration_s": opts.duration,
         "realism": opts.realism,
+        "twin": opts.twin,
         "feed": opts.feed or "each method's own (torque for rina-eq5, mpc for the others)",
         "methods": specs,
         "stale_models": stale,
@@ -191,6 +196,11 @@ def closed_loop_compare(
         "",
         f"Regenerate: `{cmd}`",
         "",
+        *(
+            [f"Twin preset: `{opts.twin}` (not the default `{DEFAULT_PRESET}`).", ""]
+            if opts.twin != DEFAULT_PRESET
+            else []
+        ),
         f"Tracking RMSE between b_ex and the true base velocity after the first {1.0:g} s: linear over (vx, vy) "
         "in m/s, angular on the yaw rate in rad/s; each cell is the mean over seeds"
         + (" and terrains" if len(terrains) > 1 else "")

@@ -7,6 +7,7 @@ reads every step (no mj_setConst needed). The controller never sees this model: 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ import numpy as np
 from rina_logs._optional import requires_extra
 from rina_logs.errors import ModelError
 from rina_logs.replay.twin.effects import MODEL_KINDS, PlantIndex, apply_model_effects, box_inertia, set_body_inertia
+from rina_logs.replay.twin.presets import get_preset
 from rina_logs.replay.twin.scenarios import PayloadSpec, Scenario
 from rina_logs.replay.twin.terrain import apply_terrain_xml, fill_heightfield, get_terrain
 from rina_logs.robots.model import default_model_path
@@ -240,6 +242,9 @@ def build_plant(scenario: Scenario, plant_path: str | Path | None = None, *, see
         _add_body(trunk, PLATES_BODY, 0.0, np.zeros(3), np.zeros((3, 3)), None)
     _add_body(trunk, EXTRA_BODY, 0.0, np.zeros(3), np.zeros((3, 3)), None)
     terrain = get_terrain(scenario.terrain)
+    feet = get_preset(scenario.twin).ground_contact(terrain.name)
+    if feet is not None:  # the preset's feet on this ground (e.g. rubber rebounding on concrete)
+        terrain = dataclasses.replace(terrain, solref=feet)
     apply_terrain_xml(root, terrain)
     try:
         model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))

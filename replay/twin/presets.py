@@ -1,6 +1,7 @@
 """Twin presets: which controller, plant and state estimate a twin run uses, by name (``go1`` is the default).
 
-``legacy`` is the twin as it was before the go1 preset (SRB force fit, integrated xy position target, ideal motors,
+``go1-calibrated`` is go1 with two values fitted to the real robot's Table I (see its entry). ``legacy`` is the twin
+as it was before the go1 preset (SRB force fit, integrated xy position target, ideal motors,
 true base velocity), kept so that earlier results reproduce. ``go1`` aims at the real Go1 under the MIT-style
 stack (paper Table I, WBIC column): a velocity loop without xy integral action and real-robot-like gains, stance
 forces from a convex MPC over the gait schedule (the real controller's weights and force regularisation, the
@@ -13,6 +14,7 @@ controller's model does; it never knows the payload.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -59,11 +61,22 @@ class TwinPreset:
     # how the loop's residual probe gets the base's linear acceleration for a_act: "imu" (the accelerometer, as the
     # real robot measures it) or "diff" (the step difference of the controller's base-velocity estimate)
     residual_base_acc: str = "diff"
+    # the feet's contact on named terrains, MuJoCo solref (time constant s, damping ratio), instead of the terrain's:
+    # a rubber foot rebounds on hard ground, while soft ground damps the contact whatever the foot
+    ground_solref: tuple[tuple[str, tuple[float, float]], ...] = ()
 
     def __post_init__(self) -> None:
         if self.residual_base_acc not in RESIDUAL_BASE_ACC:
             raise ConfigError(f"twin preset {self.name!r}: residual_base_acc {self.residual_base_acc!r} unknown; "
                               f"known: {', '.join(RESIDUAL_BASE_ACC)}")  # fmt: skip
+        for terrain, solref in self.ground_solref:
+            if len(solref) != 2 or not all(v > 0 for v in solref):
+                raise ConfigError(f"twin preset {self.name!r}: ground_solref for {terrain!r} must be two positive "
+                                  f"numbers (time constant s, damping ratio), got {solref!r}")  # fmt: skip
+
+    def ground_contact(self, terrain: str) -> tuple[float, float] | None:
+        """Return the feet's contact solref this preset sets on ``terrain``, None to keep the terrain's."""
+        return dict(self.ground_solref).get(terrain)
 
     def as_dict(self) -> dict[str, object]:
         """Return the preset as plain values (for run metadata)."""
@@ -79,6 +92,7 @@ class TwinPreset:
             "joint_kp": self.joint_kp,
             "joint_kd": self.joint_kd,
             "residual_base_acc": self.residual_base_acc,
+            "ground_solref": {terrain: list(solref) for terrain, solref in self.ground_solref},
             "estimate": {
                 "lag_s": est.lag_s,
                 "sigma": est.sigma,
@@ -120,6 +134,18 @@ TWIN_PRESETS: dict[str, TwinPreset] = {
         residual_base_acc="imu",
     ),
 }
+# go1 calibrated to Table I's WBIC column (README, "The go1 twin against the real Go1"): the whole-body step's
+# base-acceleration relaxation weight at 0.001 instead of Cheetah-Software's 0.1 (the paper's controller weights
+# are not published; this is the value fitted), so the MPC's forces pass through with its soft roll and pitch
+# weights, and the rubber feet rebounding on concrete (damping ratio 0.35 instead of 1: about 30 % of the speed)
+TWIN_PRESETS["go1-calibrated"] = dataclasses.replace(
+    TWIN_PRESETS["go1"],
+    name="go1-calibrated",
+    description="go1 with the WBIC base relaxation weight at 0.001 (fitted to Table I) and rubber feet that "
+    "rebound on concrete (contact damping ratio 0.35)",
+    controller={**TWIN_PRESETS["go1"].controller, "wbic_w_base": (0.001,) * 6},
+    ground_solref=(("concrete", (0.02, 0.35)),),
+)
 DEFAULT_PRESET = "go1"
 
 

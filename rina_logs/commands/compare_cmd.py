@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 # compare options that only the twin's closed loop reads: an open-loop "Regenerate" line leaves them out
 CLOSED_LOOP_ONLY = ("table", "oracle", "methods", "conditions", "terrains", "seeds", "duration", "realism", "jobs",
-                    "drop_at", "drop_duration", "drop_profile", "feed")  # fmt: skip
+                    "drop_at", "drop_duration", "drop_profile", "feed", "twin")  # fmt: skip
 
 
 def register(sub: Any) -> None:
@@ -56,6 +56,12 @@ def register(sub: Any) -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds per cell (default 0 1 2)")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the whole profile)")
     p.add_argument("--realism", default="ideal", help="twin realism preset (default ideal)")
+    p.add_argument(
+        "--twin",
+        default="go1",
+        help="twin preset every trial runs on: controller, plant and state estimate (go1, go1-calibrated, legacy; "
+        "`rina-logs twin list` shows them; default go1)",
+    )
     p.add_argument(
         "--drop-at",
         type=float,
@@ -156,6 +162,6 @@ def closed_loop_options(args: argparse.Namespace) -> ClosedLoopOptions:
         conditions=None if args.conditions is None else tuple(args.conditions),
         terrains=None if args.terrains is None else tuple(args.terrains), seeds=tuple(args.seeds),
         duration=args.duration, realism=args.realism, laws=tuple(args.law), drop_at=args.drop_at,
-        drop_duration=args.drop_duration, drop_profile=args.drop_profile, feed=args.feed, jobs=args.jobs,
-        scheduler=args.scheduler,
+        drop_duration=args.drop_duration, drop_profile=args.drop_profile, feed=args.feed, twin=args.twin,
+        jobs=args.jobs, scheduler=args.scheduler,
     )  # fmt: skip

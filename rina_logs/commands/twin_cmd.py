@@ -51,7 +51,11 @@ def register(subparsers: Any) -> None:
     r.add_argument("--terrain", help="replace the scenario's terrain (concrete, dirt, grass, gravel)")
     r.add_argument("--profile", help="replace the command profile (indoor, outdoor, forward, lateral, yaw, stand)")
     r.add_argument("--realism", help="replace the realism preset (ideal, realistic)")
-    r.add_argument("--twin", help="replace the twin preset: go1 (default: MPC, armature, estimate error) or legacy")
+    r.add_argument(
+        "--twin",
+        help="replace the twin preset: go1 (default: MPC, armature, estimate error), "
+        "go1-calibrated (go1 fitted to Table I) or legacy",
+    )
     r.add_argument("--plant", type=Path, help="MJCF of the simulated robot (the controller keeps the nominal Go1)")
     r.add_argument("--compensator", default="none", help="compensator in the loop, NAME or NAME:ARG (default none)")
     r.add_argument(
@@ -122,7 +126,7 @@ def run_list(args: argparse.Namespace) -> int:
 
     print(f"twin presets (--twin, default {DEFAULT_PRESET}):")
     for tp in TWIN_PRESETS.values():
-        print(f"  {tp.name:<10} {tp.description}")
+        print(f"  {tp.name:<14} {tp.description}")
     print("effects (--effect KIND:key=value,...):")
     for kind, (desc, params) in EFFECT_KINDS.items():
         keys = ", ".join(f"{k}={spec.default}" for k, spec in params.items())

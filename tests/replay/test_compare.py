@@ -85,6 +85,18 @@ def test_feed_reaches_every_trial_and_an_unknown_one_is_refused() -> None:
         plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor", feed="wrench")
 
 
+def test_twin_preset_reaches_every_trial_its_name_and_an_unknown_one_is_refused() -> None:
+    from rina_logs.replay.compare import trial_name
+
+    trials = plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor", twin="go1-calibrated")
+    assert [t.twin for t in trials] == ["go1-calibrated"]
+    assert trial_name(trials[0]) == "concrete_5lb_none_seed0_indoor_ideal_full_go1-calibrated"
+    default = plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor")[0]
+    assert default.twin == "go1" and "go1" not in trial_name(default)  # the default's trial names are unchanged
+    with pytest.raises(ConfigError, match="unknown twin preset 'go2'"):
+        plan_trials(["5lb"], ["concrete"], [MethodSpec("none")], [0], profile="indoor", twin="go2")
+
+
 def test_compare_open_loop_cli(replay_files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     argv = ["compare", "--open-loop", str(replay_files["run"]), "--model", str(replay_files["rina"]),
@@ -135,6 +147,17 @@ def test_compare_closed_loop_cli_tiny(replay_files: dict[str, Path], tmp_path: P
     assert all(math.isfinite(t["linear"]) and t["sim_seconds"] == pytest.approx(1.3) for t in res["trials"])
     assert "WBIC lin (m/s)" in (out / "report.md").read_text() and (out / "radar.png").stat().st_size > 10_000
     assert main(argv) == 2  # the report exists: refuses without --force
+
+
+def test_compare_closed_loop_runs_on_the_twin_preset_it_is_given(tmp_path: Path) -> None:
+    argv = ["compare", "--conditions", "5lb-F", "--seeds", "0", "--duration", "1.2", "--oracle", "--out"]
+    assert main([*argv, str(tmp_path / "go1")]) == 0
+    assert main([*argv, str(tmp_path / "cal"), "--twin", "go1-calibrated"]) == 0
+    go1, cal = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("go1", "cal"))
+    assert cal["parameters"]["twin"] == "go1-calibrated" and go1["parameters"]["twin"] == "go1"
+    assert "--twin go1-calibrated" in cal["command"]
+    assert "Twin preset: `go1-calibrated`" in (tmp_path / "cal" / "report.md").read_text()
+    assert cal["trials"][0]["linear"] != go1["trials"][0]["linear"]  # another controller and plant ran
 
 
 def test_seeds_that_repeat_each_other_are_detected() -> None:

@@ -356,3 +356,23 @@ def test_the_whole_body_step_holds_the_trunk_wrench_as_pinocchio_applies_it() ->
     want = pin.rnea(ctl.model, ctl.model.createData(), ctl._q, ctl._v, np.zeros(ctl.model.nv), fext)
     np.testing.assert_allclose(got, want, atol=1e-9)
     assert not np.allclose(got, ctl.data.nle)
+
+
+def test_calibrated_preset_changes_the_base_relaxation_and_the_feet_on_concrete_only() -> None:
+    from rina_logs.replay.twin.plant import build_plant
+    from rina_logs.replay.twin.presets import TwinPreset
+    from rina_logs.replay.twin.terrain import get_terrain
+
+    cal, go1 = get_preset("go1-calibrated"), get_preset("go1")
+    assert controller_config("go1-calibrated").wbic_w_base == (0.001,) * 6
+    assert controller_config("go1").wbic_w_base == (0.1,) * 6
+    assert {k: v for k, v in cal.controller.items() if k != "wbic_w_base"} == go1.controller
+    assert cal.ground_contact("concrete") == (0.02, 0.35) and cal.ground_contact("grass") is None
+    assert cal.as_dict()["ground_solref"] == {"concrete": [0.02, 0.35]} and go1.as_dict()["ground_solref"] == {}
+    for terrain, want in (("concrete", (0.02, 0.35)), ("grass", get_terrain("grass").solref)):
+        plant = build_plant(Scenario("x", payload="0lb", terrain=terrain, twin="go1-calibrated"))
+        assert tuple(plant.model.geom_solref[plant.index.floor_geom]) == pytest.approx(want)
+    plain = build_plant(Scenario("x", payload="0lb", terrain="concrete"))
+    assert tuple(plain.model.geom_solref[plain.index.floor_geom]) == pytest.approx(get_terrain("concrete").solref)
+    with pytest.raises(ConfigError, match=r"ground_solref for 'concrete' must be two positive numbers"):
+        TwinPreset("bad", "", ground_solref=(("concrete", (0.02, 0.0)),))
