@@ -124,7 +124,7 @@ def closed_loop_compare(
             m.build(config, cond)
     from rina_logs.replay.compensators import stale_twin_models
 
-    stale = stale_twin_models(specs)
+    stale = stale_twin_models(specs, opts.twin)  # against the preset these trials run on
     for warning in stale:
         print(f"warning: {warning}", file=sys.stderr)
     trials = plan_trials(

@@ -92,3 +92,16 @@ def test_a_model_trained_on_the_legacy_twin_is_flagged_in_the_go1_loop(tmp_path:
     assert stale_twin_models([f"mlp:{model}"], "legacy") == []
     (warning,) = stale_twin_models([f"mlp:{model}"], "go1")
     assert twin_version("legacy") in warning and twin_version("go1") in warning and "'go1' preset" in warning
+
+
+def test_compare_on_another_preset_flags_a_model_of_the_default_and_not_one_of_its_own(
+    replay_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    go1 = _with_versions(replay_files["rina"], tmp_path / "go1", [twin_version("go1")])
+    cal = _with_versions(replay_files["mlp"], tmp_path / "cal", [twin_version("go1-calibrated")])
+    argv = ["compare", "--conditions", "5lb-F", "--seeds", "0", "--duration", "1.2", "--model", str(go1), str(cal),
+            "--law", "ls", "--twin", "go1-calibrated", "--out", str(tmp_path / "cl")]  # fmt: skip
+    assert main(argv) == 0
+    (warning,) = json.loads((tmp_path / "cl" / "results.json").read_text())["parameters"]["stale_models"]
+    assert str(go1) in warning and "'go1-calibrated' preset" in warning and str(cal) not in warning
+    assert "warning: " in capsys.readouterr().err
