@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import torch
 from safetensors.torch import load_file
 
 from rina_logs.models import load_model
+from tests.fixtures.scripts import load_script
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "regen_tiny_model.py"
 
 
 def _expected() -> dict[str, torch.Tensor]:
@@ -29,10 +28,7 @@ def test_committed_model_outputs_are_pinned() -> None:
 
 
 def test_recipe_retrains_to_the_committed_weights(tmp_path: Path) -> None:
-    spec = importlib.util.spec_from_file_location("regen_tiny_model", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("scripts/regen_tiny_model.py")
     fresh = load_file(str(module.build_tiny(tmp_path / "tiny") / "model.safetensors"))
     committed = load_file(str(DATA / "tiny_rina" / "model.safetensors"))
     assert fresh.keys() == committed.keys()

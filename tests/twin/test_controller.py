@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -20,19 +17,13 @@ from rina_logs.replay.twin.gait import TrotScheduler
 from rina_logs.replay.twin.swing import swing_reference
 from rina_logs.replay.twin.wbic import Task, prioritised_accelerations, relax_and_solve
 from rina_logs.robots.model import load_robot
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "controller_speed.py"
+from tests.fixtures.scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def loop() -> ModuleType:
     """The self-contained MuJoCo closed loop of benchmarks/controller_speed.py."""
-    spec = importlib.util.spec_from_file_location("controller_speed_bench", BENCH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/controller_speed.py", "controller_speed_bench")
 
 
 @pytest.mark.parametrize(

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import ModuleType
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "twin_calibration.py"
+from tests.fixtures.scripts import load_script
 
 
 def _calibration() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("twin_calibration", BENCH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/twin_calibration.py")
 
 
 @pytest.mark.slow
