@@ -127,11 +127,11 @@ def main(argv: list[str] | None = None) -> int:
 
     go1 = presets.TWIN_PRESETS["go1"]
     factories = compensator_factories()
+    variants = [parse_variant(text, args.models) for text in args.variants]  # a bad one fails before any run
     rows: list[dict[str, object]] = []
     for condition in args.condition:
         for seed in args.seed:
-            for text in args.variants:
-                name, spec, probe, feed, overrides = parse_variant(text, args.models)
+            for name, spec, probe, feed, overrides in variants:
                 build = compensators.build_compensator
                 feed_kind, _, feed_rest = (feed or "").partition(":")
                 if feed_rest:  # the wrench's smoothing and axes: replay's learned compensators only

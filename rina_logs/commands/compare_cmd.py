@@ -12,6 +12,7 @@ from rina_logs.commands.replay_cmd import adaptation_from_args, add_adaptation_a
 from rina_logs.commands.selection import add_execution_args, add_where_args, no_match, select_runs_from_args
 from rina_logs.errors import ConfigError
 from rina_logs.models.adaptation import CLOSED_LOOP_ADAPTATION, AdaptationConfig
+from rina_logs.replay.twin.presets import DEFAULT_PRESET
 from rina_logs.storage import join, location
 
 if TYPE_CHECKING:
@@ -58,9 +59,9 @@ def register(sub: Any) -> None:
     p.add_argument("--realism", default="ideal", help="twin realism preset (default ideal)")
     p.add_argument(
         "--twin",
-        default="go1",
+        default=DEFAULT_PRESET,
         help="twin preset every trial runs on: controller, plant and state estimate (go1, go1-calibrated, legacy; "
-        "`rina-logs twin list` shows them; default go1)",
+        f"`rina-logs twin list` shows them; default {DEFAULT_PRESET})",
     )
     p.add_argument(
         "--drop-at",
