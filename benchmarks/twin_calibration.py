@@ -79,17 +79,15 @@ def variant_terrain(solref: tuple[float, float] | None) -> str:
 def margins(log: object) -> dict[str, float]:
     """Return how near a run came to falling: largest |roll| / |pitch| (rad), lowest trunk height (m), and the 99th
     percentile of the commanded joint torque over the joint's limit (largest over the 12 joints), after 1 s."""
-    from rina_logs.orientation import rotation_matrices
     from rina_logs.replay.twin.controller_config import ControllerConfig
+    from rina_logs.replay.twin.twinlog import TwinLog
 
     keep = log.t > 1.0  # type: ignore[attr-defined]
     if not keep.any():
         return dict.fromkeys(("max_tilt_rad", "min_height_m", "torque_p99_of_limit"), float("nan"))
-    rot = rotation_matrices(log.gt_quat[keep])  # type: ignore[attr-defined]
-    roll, pitch = np.arctan2(rot[:, 2, 1], rot[:, 2, 2]), np.arcsin(np.clip(-rot[:, 2, 0], -1.0, 1.0))
     limit = np.tile(np.asarray(ControllerConfig().tau_max, dtype=float), 4)
     return {
-        "max_tilt_rad": float(max(np.max(np.abs(roll)), np.max(np.abs(pitch)))),
+        "max_tilt_rad": TwinLog.max_tilt(log, 1.0),  # type: ignore[arg-type]
         "min_height_m": float(np.min(log.gt_pos[keep, 2])),  # type: ignore[attr-defined]
         "torque_p99_of_limit": float(np.max(np.percentile(np.abs(log.tau_cmd[keep]) / limit, 99, axis=0))),  # type: ignore[attr-defined]
     }
@@ -230,8 +228,12 @@ def summarise(rows: list[dict[str, object]], conditions: list[str]) -> list[dict
     return out
 
 
-def verdicts(table: list[dict[str, object]]) -> list[str]:
-    """Return one line per calibration target: met, or missed and by how much."""
+NEARLY = 0.9  # a run "nearly fails" when its largest tilt reaches this fraction of where the run would end
+
+
+def verdicts(table: list[dict[str, object]], safety_tilt: float | None = None) -> list[str]:
+    """Return one line per calibration target: met, or missed and by how much. ``safety_tilt`` is the preset's
+    orientation safety stop (rad), where a run fails before it falls."""
     by = {str(r["condition"]): r for r in table}
     lines = []
 
@@ -249,15 +251,26 @@ def verdicts(table: list[dict[str, object]]) -> list[str]:
         check("7.5 lb FL linear cost vs the robot's estimate", est, *TARGETS["cost_fl"], "")
     from rina_logs.replay.twin.sim import FALL_TILT_SUSTAINED
 
+    end = FALL_TILT_SUSTAINED if safety_tilt is None else min(safety_tilt, FALL_TILT_SUSTAINED)
+    ends = f"a fall: {FALL_TILT_SUSTAINED} rad held"
+    if safety_tilt is not None:
+        ends = f"the controller stops at {safety_tilt} rad, {ends}"
     for c in OFF_CENTRE_10LB:
         if c not in by:
             continue
         r = by[c]
+        tilt = float(r["max_tilt_rad"])  # type: ignore[arg-type]
+        if int(r["falls"]) > 0:  # type: ignore[call-overload]
+            verdict = "fails: met"
+        elif tilt >= NEARLY * end:
+            verdict = f"nearly fails (tilt >= {NEARLY * 100:.0f} % of {end} rad): met"
+        else:
+            verdict = f"MISSED (tilt {tilt:.2f} rad, {tilt / end * 100:.0f} % of {end} rad)"
         lines.append(
-            f"{c}: {r['falls']}/{r['runs']} runs fell, linear {float(r['linear']):.3f} m/s, "  # type: ignore[arg-type]
-            f"tilt up to {float(r['max_tilt_rad']):.2f} rad (a fall: {FALL_TILT_SUSTAINED} rad held), "  # type: ignore[arg-type]
+            f"{c}: {r['falls']}/{r['runs']} runs failed, linear {float(r['linear']):.3f} m/s, "  # type: ignore[arg-type]
+            f"tilt up to {tilt:.2f} rad ({ends}), "
             f"torque p99 {float(r['torque_p99_of_limit']) * 100:.0f} % of the limit "  # type: ignore[arg-type]
-            f"(real robot: all methods failed)"
+            f"(real robot: all methods failed): {verdict}"
         )
     return lines
 
@@ -362,7 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     except TasksFailed as err:
         raise SystemExit(str(err)) from None
     table = summarise(rows, args.conditions)
-    lines = verdicts(table)
+    from rina_logs.replay.twin.presets import get_preset
+
+    lines = verdicts(table, get_preset(args.preset).safety_tilt)
     meta: dict[str, object] = {
         "preset": args.preset,
         "controller_overrides": ctrl,

@@ -217,6 +217,9 @@ def run_trial(trial: Trial, config: AdaptationConfig) -> TrialResult:
         "paper_linear_est": est.linear,
         "paper_angular_est": est.angular,
         "twin": scenario.twin,
+        # how near the trial came to failing (the preset's safety stop, a fall), and why it failed if it did
+        "max_tilt": log.max_tilt(SKIP_S),
+        "fall_reason": log.fall_reason,
     }
     return TrialResult(
         **_identity(trial),

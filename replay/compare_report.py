@@ -18,6 +18,7 @@ from rina_logs.models.adaptation import AdaptationConfig
 from rina_logs.replay.compare import (
     CONDITION_FIELD,
     DROP_WINDOW_S,
+    SKIP_S,
     TABLES,
     MethodSpec,
     TrialResult,
@@ -87,6 +88,30 @@ class OpenLoopOptions:
     command: str = ""
     jobs: int | None = None
     scheduler: str | None = None
+
+
+def failure_margins(results: Sequence[TrialResult]) -> list[str]:
+    """Return the report section on how near each method came to failing: failed runs (the controller's safety stop
+    among them) and the largest tilt of the runs that did not fail."""
+    rows = []
+    for label in dict.fromkeys(r.label for r in results if not r.error):
+        mine = [r for r in results if r.label == label and not r.error]
+        failed = [r for r in mine if r.fell]
+        stops = sum(str(r.extra.get("fall_reason") or "").startswith("safety stop") for r in failed)
+        tilts = [float(t) for r in mine if not r.fell and isinstance(t := r.extra.get("max_tilt"), int | float)]
+        rows.append([label, f"{len(failed)}/{len(mine)}", str(stops), f"{max(tilts):.2f}" if tilts else "–"])
+    if not rows:
+        return []
+    return [
+        "## How near each method came to failing",
+        "",
+        "A run fails when the robot falls or the controller's orientation safety check stops it (the twin preset's "
+        "`safety_tilt` on the estimated roll or pitch); the tilt is the largest true |roll| or |pitch| after the first "
+        f"{SKIP_S:g} s.",
+        "",
+        markdown_table(["method", "failed runs", "of them safety stops", "largest tilt of the others (rad)"], rows),
+        "",
+    ]
 
 
 def seeds_repeat(results: Sequence[TrialResult]) -> bool:
@@ -238,6 +263,7 @@ def closed_loop_compare(
             ),
             "",
         ]
+    lines += failure_margins(results)
     if errors:
         lines += [
             "## Failed runs",

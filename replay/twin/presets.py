@@ -64,11 +64,19 @@ class TwinPreset:
     # the feet's contact on named terrains, MuJoCo solref (time constant s, damping ratio), instead of the terrain's:
     # a rubber foot rebounds on hard ground, while soft ground damps the contact whatever the foot
     ground_solref: tuple[tuple[str, tuple[float, float]], ...] = ()
+    # rad: the controller's orientation safety check. When the estimated |roll| or |pitch| reaches it the
+    # controller stops (goes passive) and the run has failed, as on the real robot, whose MIT-style stack does so at
+    # 0.5 rad (Cheetah-Software, SafetyChecker::checkSafeOrientation); None: only a physical fall ends a run
+    safety_tilt: float | None = None
 
     def __post_init__(self) -> None:
         if self.residual_base_acc not in RESIDUAL_BASE_ACC:
             raise ConfigError(f"twin preset {self.name!r}: residual_base_acc {self.residual_base_acc!r} unknown; "
                               f"known: {', '.join(RESIDUAL_BASE_ACC)}")  # fmt: skip
+        tilt = self.safety_tilt
+        if tilt is not None and (isinstance(tilt, bool) or not isinstance(tilt, int | float) or not 0 < tilt <= 1.0):
+            raise ConfigError(f"twin preset {self.name!r}: safety_tilt must be a number in (0, 1] rad or None, "
+                              f"got {tilt!r}")  # fmt: skip
         for terrain, solref in self.ground_solref:
             if len(solref) != 2 or not all(v > 0 for v in solref):
                 raise ConfigError(f"twin preset {self.name!r}: ground_solref for {terrain!r} must be two positive "
@@ -93,6 +101,7 @@ class TwinPreset:
             "joint_kd": self.joint_kd,
             "residual_base_acc": self.residual_base_acc,
             "ground_solref": {terrain: list(solref) for terrain, solref in self.ground_solref},
+            "safety_tilt": self.safety_tilt,
             "estimate": {
                 "lag_s": est.lag_s,
                 "sigma": est.sigma,
@@ -132,6 +141,7 @@ TWIN_PRESETS: dict[str, TwinPreset] = {
         # the step difference of that estimate put 3.5-6 N·m rms of noise on every joint's residual; the
         # accelerometer 1-2.4 (0 lb, 6 s, README issue 16)
         residual_base_acc="imu",
+        safety_tilt=0.5,
     ),
 }
 # go1 calibrated to Table I's WBIC column (README, "The go1 twin against the real Go1"): the whole-body step's

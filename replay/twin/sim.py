@@ -59,14 +59,24 @@ class Controller(Protocol):
 
 
 class FallDetector:
-    """Tells when the robot has fallen: trunk low over the ground, tilted over, or lying on trunk, hip or thigh."""
+    """Tells when the robot has fallen: trunk low over the ground, tilted over, or lying on trunk, hip or thigh; or
+    when the controller's orientation safety check stops it (``safety_tilt``, rad, on the estimated attitude)."""
 
-    def __init__(self, dt: float) -> None:
+    def __init__(self, dt: float, safety_tilt: float | None = None) -> None:
         self.hold_steps = max(1, round(FALL_TILT_HOLD_S / dt))
         self.tilted_steps = 0
+        self.safety_tilt = safety_tilt
 
-    def check(self, height: float, roll: float, pitch: float, body_contact: str | None) -> str | None:
-        """Return why the robot has fallen (None while it has not); call once per control step."""
+    def check(
+        self,
+        height: float,
+        roll: float,
+        pitch: float,
+        body_contact: str | None,
+        estimated: tuple[float, float] | None = None,
+    ) -> str | None:
+        """Return why the run has failed (None while it has not); call once per control step. ``estimated`` is the
+        (roll, pitch) the controller sees, for its safety check (default: the true ones)."""
         tilt = max(abs(roll), abs(pitch))
         self.tilted_steps = self.tilted_steps + 1 if tilt > FALL_TILT_SUSTAINED else 0
         if not height >= FALL_HEIGHT:  # NaN height falls too
@@ -76,6 +86,13 @@ class FallDetector:
         if tilt > FALL_TILT or self.tilted_steps >= self.hold_steps:
             name, value = ("roll", roll) if abs(roll) >= abs(pitch) else ("pitch", pitch)
             return f"{name} {value:+.2f} rad"
+        if self.safety_tilt is not None:
+            e_roll, e_pitch = (roll, pitch) if estimated is None else estimated
+            if max(abs(e_roll), abs(e_pitch)) >= self.safety_tilt:
+                name, value = ("roll", e_roll) if abs(e_roll) >= abs(e_pitch) else ("pitch", e_pitch)
+                return (
+                    f"safety stop: estimated {name} {value:+.2f} rad (the controller stops at {self.safety_tilt} rad)"
+                )
         return None
 
 
@@ -258,7 +275,7 @@ def simulate(
         bar = tqdm(total=round(n * dt, 1), unit="sim s", desc=scenario.name, leave=False)
     fell_at: float | None = None
     fall_reason: str | None = None
-    falls, fall_geom = FallDetector(dt), _fall_geoms(m)
+    falls, fall_geom = FallDetector(dt, preset.safety_tilt), _fall_geoms(m)
     k_end = n
     qpos, qvel = d.qpos, d.qvel
     qsel, vsel = _as_slice(idx.qadr), _as_slice(idx.dofadr)  # a view instead of a gather when contiguous (Go1)
@@ -349,6 +366,7 @@ def simulate(
             roll,
             pitch,
             _body_on_ground(d, fall_geom, idx.floor_geom) if d.ncon else None,
+            quat_to_rpy(quat_meas)[:2] if quat_meas is not quat else None,
         )
         if fall_reason is not None:
             fell_at, k_end = tk, k + 1

@@ -172,6 +172,17 @@ class TwinLog:
         out: np.ndarray = np.einsum("nji,nj->ni", quat_to_matrix(self.gt_quat), self.gt_linvel)
         return out
 
+    def max_tilt(self, skip_s: float = 1.0) -> float:
+        """Return the largest true |roll| or |pitch| (rad) after the first ``skip_s`` (NaN when nothing is left):
+        how near the run came to the controller's safety stop or a fall."""
+        keep = self.t > skip_s
+        if not np.any(keep):
+            return float("nan")
+        rot = quat_to_matrix(self.gt_quat[keep])
+        roll = np.arctan2(rot[:, 2, 1], rot[:, 2, 2])
+        pitch = np.arcsin(np.clip(-rot[:, 2, 0], -1.0, 1.0))
+        return float(max(np.max(np.abs(roll)), np.max(np.abs(pitch))))
+
     def tracking_rmse(self, skip_s: float = 1.0) -> TrackingRMSE:
         """Return RMSE of true body-frame (vx, vy) and yaw rate against b_ex, ignoring the first ``skip_s``."""
         keep = self.t >= skip_s

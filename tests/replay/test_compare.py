@@ -146,7 +146,26 @@ def test_compare_closed_loop_cli_tiny(replay_files: dict[str, Path], tmp_path: P
     assert [t["label"] for t in res["trials"]] == ["WBIC", "RINA"]
     assert all(math.isfinite(t["linear"]) and t["sim_seconds"] == pytest.approx(1.3) for t in res["trials"])
     assert "WBIC lin (m/s)" in (out / "report.md").read_text() and (out / "radar.png").stat().st_size > 10_000
+    assert all(0.0 < t["extra"]["max_tilt"] < 0.5 and t["extra"]["fall_reason"] is None for t in res["trials"])
+    assert "| WBIC | 0/1 | 0 |" in (out / "report.md").read_text()  # how near each method came to failing
     assert main(argv) == 2  # the report exists: refuses without --force
+
+
+def test_failure_margins_count_safety_stops_and_the_largest_tilt_of_the_runs_that_stood() -> None:
+    from rina_logs.replay.compare import TrialResult
+    from rina_logs.replay.compare_report import failure_margins
+
+    def trial(label: str, tilt: float, reason: str | None) -> TrialResult:
+        return TrialResult("10lb-L", "concrete", label.lower(), label, 0, 0.1, 0.1, [0.0] * 3, [0.0] * 3,
+                           fell=reason is not None, fell_at=None if reason is None else 20.0, sim_seconds=20.0,
+                           wall_seconds=1.0, extra={"max_tilt": tilt, "fall_reason": reason})  # fmt: skip
+
+    stop = "safety stop: estimated roll -0.50 rad (the controller stops at 0.5 rad)"
+    runs = [trial("WBIC", 0.46, None), trial("WBIC", 0.51, stop), trial("MLP", 0.9, "roll +0.9 rad")]
+    text = "\n".join(failure_margins([*runs, trial("RINA", 0.31, None), trial("RINA", 0.28, None)]))
+    assert "| WBIC | 1/2 | 1 | 0.46 |" in text and "| MLP | 1/1 | 0 | – |" in text
+    assert "| RINA | 0/2 | 0 | 0.31 |" in text
+    assert failure_margins([]) == []
 
 
 def test_compare_closed_loop_runs_on_the_twin_preset_it_is_given(tmp_path: Path) -> None:

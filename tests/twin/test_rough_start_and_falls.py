@@ -70,7 +70,9 @@ class _FrontLegsLimp:
 
 
 def test_nose_down_fall_is_detected_by_the_trunk_on_the_ground() -> None:
-    log = simulate(get_scenario("mount").with_overrides(profile="stand"), duration=3.0, controller=_FrontLegsLimp())
+    # legacy: a preset without the controller's safety stop, which would end the run at 0.5 rad of pitch first
+    scenario = get_scenario("mount").with_overrides(profile="stand", twin="legacy")
+    log = simulate(scenario, duration=3.0, controller=_FrontLegsLimp())
     assert log.fell and log.fell_at is not None and log.fell_at < 1.0
     assert log.fall_reason == "trunk touches the ground"
     assert log.metadata["scenario"]["fall_reason"] == log.fall_reason  # type: ignore[index]
@@ -102,3 +104,33 @@ def test_outdoor_straight_line_on_rough_ground_without_falling(terrain: str, see
     log = simulate(get_scenario(f"outdoor-{terrain}"), seed=seed)  # the whole 17.5 s outdoor profile
     assert not log.fell, log.summary()
     assert log.tracking_rmse().linear < 0.10
+
+
+def test_safety_stop_acts_on_the_estimated_attitude() -> None:
+    det = FallDetector(dt=0.002, safety_tilt=0.5)
+    assert det.check(0.28, 0.45, 0.1, None) is None
+    # the truth is upright but the controller sees 0.52 rad of roll: it stops, as the real controller would
+    assert det.check(0.28, 0.0, 0.0, None, estimated=(0.52, 0.1)) == (
+        "safety stop: estimated roll +0.52 rad (the controller stops at 0.5 rad)"
+    )
+    assert (
+        det.check(0.28, 0.1, -0.5, None) == "safety stop: estimated pitch -0.50 rad (the controller stops at 0.5 rad)"
+    )
+    assert FallDetector(dt=0.002).check(0.28, 0.6, 0.0, None) is None  # no safety stop: 0.6 rad is not a fall
+
+
+def test_a_preset_with_a_safety_stop_ends_the_run_there(monkeypatch: pytest.MonkeyPatch) -> None:
+    import dataclasses
+
+    from rina_logs.errors import ConfigError
+    from rina_logs.replay.twin.presets import TWIN_PRESETS, TwinPreset, get_preset
+    from rina_logs.replay.twin.scenarios import Scenario
+
+    assert get_preset("go1").safety_tilt == 0.5 and get_preset("legacy").safety_tilt is None
+    with pytest.raises(ConfigError, match="safety_tilt must be a number in"):
+        TwinPreset("bad", "", safety_tilt=1.5)
+    # a stop at 0.03 rad: the trot's own rocking reaches it within the first seconds
+    monkeypatch.setitem(TWIN_PRESETS, "go1-touchy", dataclasses.replace(get_preset("go1"), safety_tilt=0.03))
+    log = simulate(Scenario("touchy", payload="0lb", twin="go1-touchy"), duration=3.0)
+    assert log.fell and log.fall_reason is not None and log.fall_reason.startswith("safety stop: estimated ")
+    assert log.fell_at is not None and log.fell_at < 3.0 and len(log.t) < 1500

@@ -78,8 +78,15 @@ def test_verdicts_report_every_ten_pound_off_centre_condition_run() -> None:
     row = {"falls": 1, "runs": 3, "linear": 0.2, "max_tilt_rad": 0.6, "torque_p99_of_limit": 0.7}
     lines = cal.verdicts([{"condition": "10lb-F", **row}, {"condition": "10lb-FL", **row, "falls": 0}])
     assert [line.split(":")[0] for line in lines] == ["10lb-F", "10lb-FL"]
-    assert lines[0].startswith("10lb-F: 1/3 runs fell, linear 0.200 m/s, tilt up to 0.60 rad")
+    assert lines[0].startswith("10lb-F: 1/3 runs failed, linear 0.200 m/s, tilt up to 0.60 rad")
+    assert lines[0].endswith("fails: met")
     assert "torque p99 70 % of the limit" in lines[1]
+    assert lines[1].endswith("MISSED (tilt 0.60 rad, 75 % of 0.8 rad)")  # no safety stop: a fall at 0.8 rad held
+    # with the controller's safety stop at 0.5 rad, 0.46 rad is near it, 0.40 is not
+    stop = [{"condition": c, **row, "falls": 0, "max_tilt_rad": v} for c, v in (("10lb-F", 0.46), ("10lb-L", 0.4))]
+    near, far = cal.verdicts(stop, safety_tilt=0.5)
+    assert "the controller stops at 0.5 rad" in near and near.endswith("nearly fails (tilt >= 90 % of 0.5 rad): met")
+    assert far.endswith("MISSED (tilt 0.40 rad, 80 % of 0.5 rad)")
     assert "10lb-L" in cal.DEFAULT_CONDITIONS
 
 
